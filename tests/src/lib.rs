@@ -1,1 +1,71 @@
+//! sononav-integration-tests: helpers for the multi-process tests over loopback DDS.
+//!
+//! The `loopback_talker` / `loopback_listener` binaries stream test images; the pure
+//! functions here define the image of frame `seq` so the receiver can check every byte.
 
+use sononav_msgs::builtin_interfaces::Time;
+use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::std_msgs::Header;
+
+/// The deterministic mono8 image of frame `seq`.
+pub fn test_image(seq: u32, width: u32, height: u32, stamp: Time) -> Image {
+    let data = (0..width * height)
+        .map(|i| (i.wrapping_mul(7).wrapping_add(seq.wrapping_mul(13)) % 251) as u8)
+        .collect();
+    Image::mono8(
+        Header::new(stamp, format!("probe_{seq}")),
+        width,
+        height,
+        data,
+    )
+}
+
+/// FNV-1a over the pixels, to compare frames across processes in one line.
+pub fn checksum(data: &[u8]) -> u64 {
+    data.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// Checks a received image against the one frame `seq` must be; returns `seq`.
+pub fn verify_image(img: &Image) -> Result<u32, String> {
+    let seq: u32 = img
+        .header
+        .frame_id
+        .strip_prefix("probe_")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| format!("frame_id {:?} is not probe_<seq>", img.header.frame_id))?;
+    let expected = test_image(seq, img.width, img.height, img.header.stamp);
+    if *img != expected {
+        return Err(format!(
+            "frame {seq}: pixels or fields differ from what was sent"
+        ));
+    }
+    Ok(seq)
+}
+
+/// Environment for a child process: loopback-only DDS on a test-unique domain.
+pub fn loopback_env(domain_id: u16) -> Vec<(&'static str, String)> {
+    vec![
+        ("ROS_DOMAIN_ID", domain_id.to_string()),
+        ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST".into()),
+        ("ROS_LOCALHOST_ONLY", "1".into()),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn verify_accepts_the_sent_frame_and_rejects_a_changed_one() {
+        let img = test_image(42, 150, 150, Time { sec: 3, nanosec: 4 });
+        assert_eq!(verify_image(&img), Ok(42));
+        let mut bad = img.clone();
+        bad.data[1000] ^= 1;
+        assert!(verify_image(&bad).is_err());
+        let mut renamed = img;
+        renamed.header.frame_id = "x".into();
+        assert!(verify_image(&renamed).is_err());
+    }
+}

@@ -1,0 +1,323 @@
+//! A ROS 2 node: DDS context on the right networks, parameters, typed topics, time, shutdown.
+
+use crate::args::RosArgs;
+use crate::discovery::DiscoveryConfig;
+use crate::params::{self, ParamValue};
+use crate::{Result, RuntimeError, logging};
+use futures::StreamExt;
+use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
+use serde::{Serialize, de::DeserializeOwned};
+use sononav_msgs::RosMessage;
+use sononav_msgs::builtin_interfaces::Time;
+use std::collections::BTreeMap;
+use std::marker::PhantomData;
+use std::net::{IpAddr, Ipv4Addr};
+
+/// Creates the DDS context: loopback-only when the environment asks for it.
+pub fn create_context(cfg: &DiscoveryConfig) -> Result<Context> {
+    let mut builder = rustdds::DomainParticipantBuilder::new(cfg.domain_id);
+    if cfg.localhost_only {
+        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    }
+    let dp = builder
+        .build()
+        .map_err(|e| RuntimeError::Dds(format!("cannot create DDS participant: {e:?}")))?;
+    Context::from_domain_participant(dp)
+        .map_err(|e| RuntimeError::Dds(format!("cannot create ROS context: {e:?}")))
+}
+
+/// Splits an absolute ROS name into a ros2-client [`Name`].
+fn ros_name(absolute: &str) -> Result<Name> {
+    let (ns, base) = absolute.rsplit_once('/').unwrap_or(("", absolute));
+    let ns = if ns.is_empty() { "/" } else { ns };
+    Name::new(ns, base).map_err(|e| RuntimeError::Name {
+        name: absolute.into(),
+        reason: format!("{e:?}"),
+    })
+}
+
+/// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph).
+pub struct RosNode {
+    node: ros2_client::Node,
+    name: String,
+    namespace: String,
+    args: RosArgs,
+    params: BTreeMap<String, ParamValue>,
+    _context: Context,
+}
+
+impl RosNode {
+    /// Starts a node named `default_name` (unless `-r __node:=` renames it), resolving its
+    /// `Config` from `defaults`, params files and `-p`, and declaring every field as a ROS 2
+    /// parameter. Returns the node and the resolved configuration.
+    pub fn start<C>(default_name: &str, args: RosArgs, defaults: &C) -> Result<(RosNode, C)>
+    where
+        C: Serialize + DeserializeOwned,
+    {
+        logging::init(args.log_level.as_deref());
+        let name = args
+            .node_name
+            .clone()
+            .unwrap_or_else(|| default_name.to_string());
+        let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_string());
+        let fqn = crate::args::absolute_name(&namespace, &name);
+        let resolved = params::resolve(&fqn, &args, defaults)?;
+        let discovery = DiscoveryConfig::from_env()?;
+        let context = create_context(&discovery)?;
+
+        let declared = resolved.values.clone();
+        let mut options = NodeOptions::new()
+            .enable_rosout(true)
+            .start_parameter_services(true);
+        for (k, v) in &resolved.values {
+            options = options.declare_parameter(k, v.to_ros2());
+        }
+        options = options.parameter_validator(Box::new(move |name, value| {
+            let Some(decl) = declared.get(name) else {
+                return Err(format!("unknown parameter {name}"));
+            };
+            ParamValue::from_ros2(value)
+                .coerce_to(decl)
+                .map(|_| ())
+                .ok_or_else(|| format!("{name} is a {}, not a {:?}", decl.type_name(), value))
+        }));
+        let node_name = NodeName::new(&namespace, &name).map_err(|e| RuntimeError::Name {
+            name: fqn.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        let mut node = context
+            .new_node(node_name, options)
+            .map_err(|e| RuntimeError::Dds(format!("cannot create node {fqn}: {e:?}")))?;
+        let spinner = node
+            .spinner()
+            .map_err(|e| RuntimeError::Dds(format!("cannot start spinner: {e:?}")))?;
+        std::thread::Builder::new()
+            .name(format!("{name}-spin"))
+            .spawn(move || {
+                if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                    tracing::error!("ROS spinner stopped: {e:?}");
+                }
+            })
+            .map_err(|e| RuntimeError::Dds(format!("cannot spawn spinner thread: {e}")))?;
+        logging::attach(node.logging_handle(), name.clone());
+        tracing::debug!(
+            "node {fqn} on domain {} ({})",
+            discovery.domain_id,
+            if discovery.localhost_only {
+                "loopback only"
+            } else {
+                "all interfaces"
+            }
+        );
+        let config = resolved.config;
+        Ok((
+            RosNode {
+                node,
+                name,
+                namespace,
+                args,
+                params: resolved.values,
+                _context: context,
+            },
+            config,
+        ))
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// `/namespace/name`.
+    pub fn fully_qualified_name(&self) -> String {
+        crate::args::absolute_name(&self.namespace, &self.name)
+    }
+
+    /// The topic `topic` resolves to after namespace and remaps.
+    pub fn resolve_topic(&self, topic: &str) -> String {
+        self.args.remap_topic(&self.name, &self.namespace, topic)
+    }
+
+    /// The value a parameter had at start-up (or as set since through the parameter services).
+    pub fn parameter(&self, name: &str) -> Option<ParamValue> {
+        self.node
+            .get_parameter(name)
+            .map(|v| ParamValue::from_ros2(&v))
+            .or_else(|| self.params.get(name).cloned())
+    }
+
+    /// ROS time now: the `/clock` time when `use_sim_time` is true, else the system clock.
+    pub fn now(&self) -> Time {
+        Time::from_nanos(self.node.time_now().to_nanos())
+    }
+
+    fn topic<T: RosMessage>(
+        &self,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> Result<(rustdds::Topic, String)> {
+        let resolved = self.resolve_topic(topic);
+        let name = ros_name(&resolved)?;
+        let ty = MessageTypeName::new(T::PACKAGE, T::NAME);
+        let t = self
+            .node
+            .create_topic(&name, ty, qos)
+            .map_err(|e| RuntimeError::Dds(format!("cannot create topic {resolved}: {e:?}")))?;
+        Ok((t, resolved))
+    }
+
+    /// A typed publisher on `topic` (after remaps).
+    pub fn publisher<T: RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+    ) -> Result<Publisher<T>> {
+        let (t, resolved) = self.topic::<T>(topic, &qos)?;
+        let inner = self
+            .node
+            .create_publisher::<T>(&t, Some(qos))
+            .map_err(|e| {
+                RuntimeError::Dds(format!("cannot create publisher on {resolved}: {e:?}"))
+            })?;
+        Ok(Publisher {
+            inner,
+            topic: resolved,
+        })
+    }
+
+    /// A typed subscription on `topic` (after remaps).
+    pub fn subscription<T: RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: QosProfile,
+    ) -> Result<Subscription<T>> {
+        let (t, resolved) = self.topic::<T>(topic, &qos)?;
+        let inner = self
+            .node
+            .create_subscription::<T>(&t, Some(qos))
+            .map_err(|e| {
+                RuntimeError::Dds(format!("cannot create subscription on {resolved}: {e:?}"))
+            })?;
+        Ok(Subscription {
+            inner,
+            topic: resolved,
+            _t: PhantomData,
+        })
+    }
+
+    /// Number of matched subscribers of a resolved topic name seen by discovery.
+    pub fn subscriber_count(&self, topic: &str) -> usize {
+        self.node.subscription_count(&self.resolve_topic(topic))
+    }
+
+    /// Number of matched publishers of a resolved topic name seen by discovery.
+    pub fn publisher_count(&self, topic: &str) -> usize {
+        self.node.publisher_count(&self.resolve_topic(topic))
+    }
+
+    /// The underlying ros2-client node, for services and actions.
+    pub fn raw(&mut self) -> &mut ros2_client::Node {
+        &mut self.node
+    }
+}
+
+/// A typed publisher.
+pub struct Publisher<T: RosMessage> {
+    inner: ros2_client::Publisher<T>,
+    topic: String,
+}
+
+impl<T: RosMessage> Publisher<T> {
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// Publishes without waiting (reliable writers may block briefly when the window is full).
+    pub fn publish(&self, msg: T) -> Result<()> {
+        self.inner
+            .publish(msg)
+            .map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
+    }
+
+    pub async fn publish_async(&self, msg: T) -> Result<()> {
+        self.inner
+            .async_publish(msg)
+            .await
+            .map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
+    }
+
+    /// Matched subscriptions right now.
+    pub fn subscription_count(&self, node: &RosNode) -> usize {
+        self.inner.get_subscription_count(&node.node)
+    }
+}
+
+/// A typed subscription. Undecodable samples are reported and skipped, never fatal.
+pub struct Subscription<T: RosMessage> {
+    inner: ros2_client::Subscription<T>,
+    topic: String,
+    _t: PhantomData<T>,
+}
+
+impl<T: RosMessage> Subscription<T> {
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// The next message (waits). Malformed samples are logged and skipped.
+    pub async fn recv(&self) -> T {
+        loop {
+            match self.inner.async_take().await {
+                Ok((msg, _info)) => return msg,
+                Err(e) => tracing::warn!(
+                    "dropped a malformed {} on {}: {e:?}",
+                    T::type_name(),
+                    self.topic
+                ),
+            }
+        }
+    }
+
+    /// A message if one is waiting.
+    pub fn try_recv(&self) -> Option<T> {
+        loop {
+            match self.inner.take() {
+                Ok(Some((msg, _))) => return Some(msg),
+                Ok(None) => return None,
+                Err(e) => tracing::warn!(
+                    "dropped a malformed {} on {}: {e:?}",
+                    T::type_name(),
+                    self.topic
+                ),
+            }
+        }
+    }
+
+    /// The messages as a stream (malformed samples skipped).
+    pub fn stream(&self) -> impl futures::Stream<Item = T> + '_ {
+        self.inner.async_stream().filter_map(|r| async move {
+            match r {
+                Ok((m, _)) => Some(m),
+                Err(e) => {
+                    tracing::warn!("dropped a malformed {}: {e:?}", T::type_name());
+                    None
+                }
+            }
+        })
+    }
+}
+
+/// Resolves when the process receives SIGINT or SIGTERM (needs a tokio runtime).
+pub async fn shutdown_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    let (Ok(mut int), Ok(mut term)) = (
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::terminate()),
+    ) else {
+        tracing::warn!("cannot install signal handlers; Ctrl-C ends the process abruptly");
+        return std::future::pending().await;
+    };
+    tokio::select! {
+        _ = int.recv() => tracing::info!("SIGINT: shutting down"),
+        _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
+    }
+}
