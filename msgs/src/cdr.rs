@@ -12,22 +12,11 @@ pub enum CdrError {
     #[error("unsupported CDR encapsulation {0:#06x} (only plain CDR_BE 0x0000 / CDR_LE 0x0001)")]
     Encapsulation(u16),
     #[error("malformed CDR body for {type_name}: {source}")]
-    Body {
-        type_name: &'static str,
-        source: cdr_encoding::Error,
-    },
-    #[error(
-        "{extra} unexpected bytes after a complete {type_name} (more than alignment padding: wrong type?)"
-    )]
-    TrailingBytes {
-        type_name: &'static str,
-        extra: usize,
-    },
+    Body { type_name: &'static str, source: cdr_encoding::Error },
+    #[error("{extra} unexpected bytes after a complete {type_name} (more than alignment padding: wrong type?)")]
+    TrailingBytes { type_name: &'static str, extra: usize },
     #[error("cannot encode {type_name}: {source}")]
-    Encode {
-        type_name: &'static str,
-        source: cdr_encoding::Error,
-    },
+    Encode { type_name: &'static str, source: cdr_encoding::Error },
 }
 
 const CDR_BE: u16 = 0x0000;
@@ -37,12 +26,8 @@ const CDR_LE: u16 = 0x0001;
 pub fn encode<T: Serialize>(msg: &T) -> Result<Vec<u8>, CdrError> {
     let mut out = Vec::with_capacity(64);
     out.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
-    cdr_encoding::to_writer::<T, LittleEndian, _>(&mut out, msg).map_err(|source| {
-        CdrError::Encode {
-            type_name: std::any::type_name::<T>(),
-            source,
-        }
-    })?;
+    cdr_encoding::to_writer::<T, LittleEndian, _>(&mut out, msg)
+        .map_err(|source| CdrError::Encode { type_name: std::any::type_name::<T>(), source })?;
     Ok(out)
 }
 

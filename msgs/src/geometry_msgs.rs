@@ -28,12 +28,7 @@ pub struct Quaternion {
 
 impl Default for Quaternion {
     fn default() -> Self {
-        Quaternion {
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-            w: 1.0,
-        }
+        Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
     }
 }
 
@@ -49,8 +44,7 @@ impl Pose {
         let p = self.position;
         let q = self.orientation;
         let all = [p.x, p.y, p.z, q.x, q.y, q.z, q.w];
-        all.iter().all(|v| v.is_finite())
-            && ((q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt() - 1.0).abs() <= tol
+        all.iter().all(|v| v.is_finite()) && ((q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt() - 1.0).abs() <= tol
     }
 }
 

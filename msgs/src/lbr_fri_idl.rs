@@ -39,8 +39,4 @@ pub struct LBRJointPositionCommand {
 
 crate::ros_message!(LBRState, "lbr_fri_idl", "LBRState");
 crate::ros_message!(LBRWrenchCommand, "lbr_fri_idl", "LBRWrenchCommand");
-crate::ros_message!(
-    LBRJointPositionCommand,
-    "lbr_fri_idl",
-    "LBRJointPositionCommand"
-);
+crate::ros_message!(LBRJointPositionCommand, "lbr_fri_idl", "LBRJointPositionCommand");

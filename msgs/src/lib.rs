@@ -24,9 +24,7 @@ pub use schema::SchemaError;
 use serde::{Serialize, de::DeserializeOwned};
 
 /// A ROS 2 interface type with a fixed wire layout.
-pub trait RosMessage:
-    Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static
-{
+pub trait RosMessage: Serialize + DeserializeOwned + Clone + std::fmt::Debug + Send + 'static {
     /// Package, e.g. `sensor_msgs`.
     const PACKAGE: &'static str;
     /// Interface kind: `msg`, or `action` for the parts of an action.
@@ -78,17 +76,13 @@ pub mod testdata {
     pub fn shared(rel: &str) -> Option<PathBuf> {
         let base = std::env::var_os("SONONAV_SHARED_DATA")
             .map(PathBuf::from)
-            .unwrap_or_else(|| {
-                PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data"))
-            });
+            .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data")));
         let path = base.join(rel);
         if path.exists() {
             return Some(path);
         }
-        let msg = format!(
-            "reference data {} is absent (set SONONAV_SHARED_DATA to the shared/data folder)",
-            path.display()
-        );
+        let msg =
+            format!("reference data {} is absent (set SONONAV_SHARED_DATA to the shared/data folder)", path.display());
         if std::env::var_os("CI").is_some() {
             panic!("{msg}; CI is set, so this is a failure, not a skip");
         }

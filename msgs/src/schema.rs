@@ -31,6 +31,7 @@ static MSG_DEFINITIONS: &[(&str, &str)] = defs![
     "builtin_interfaces" / "Duration",
     "std_msgs" / "Header",
     "std_msgs" / "String",
+    "rosgraph_msgs" / "Clock",
     "geometry_msgs" / "Point",
     "geometry_msgs" / "Quaternion",
     "geometry_msgs" / "Pose",
@@ -66,9 +67,7 @@ pub fn definition(full_name: &str) -> Option<String> {
         return Some((*text).to_string());
     }
     let part = key.strip_prefix("sononav_msgs/AcquireView_")?;
-    let idx = ["Goal", "Result", "Feedback"]
-        .iter()
-        .position(|p| *p == part)?;
+    let idx = ["Goal", "Result", "Feedback"].iter().position(|p| *p == part)?;
     action_parts(ACQUIRE_VIEW).get(idx).cloned()
 }
 
@@ -92,16 +91,14 @@ fn normalize(name: &str) -> Option<String> {
     let parts: Vec<&str> = name.split('/').collect();
     match parts.as_slice() {
         [pkg, ty] if !pkg.is_empty() && !ty.is_empty() => Some(format!("{pkg}/{ty}")),
-        [pkg, "msg" | "action" | "srv", ty] if !pkg.is_empty() && !ty.is_empty() => {
-            Some(format!("{pkg}/{ty}"))
-        }
+        [pkg, "msg" | "action" | "srv", ty] if !pkg.is_empty() && !ty.is_empty() => Some(format!("{pkg}/{ty}")),
         _ => None,
     }
 }
 
 const PRIMITIVES: &[&str] = &[
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-    "uint32", "int64", "uint64", "string", "wstring",
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
+    "uint64", "string", "wstring",
 ];
 
 /// The non-primitive types a definition refers to, resolved to `pkg/Type`, sorted.
@@ -117,19 +114,13 @@ pub fn dependencies(owner: &str, text: &str) -> Result<BTreeSet<String>, SchemaE
         let base = ty.split('[').next().unwrap_or_default();
         let base = base.split("<=").next().unwrap_or_default();
         if base.is_empty() {
-            return Err(SchemaError::BadType {
-                owner: owner.into(),
-                ty: ty.into(),
-            });
+            return Err(SchemaError::BadType { owner: owner.into(), ty: ty.into() });
         }
         if PRIMITIVES.contains(&base) {
             continue;
         }
         let resolved = if base.contains('/') {
-            normalize(base).ok_or_else(|| SchemaError::BadType {
-                owner: owner.into(),
-                ty: ty.into(),
-            })?
+            normalize(base).ok_or_else(|| SchemaError::BadType { owner: owner.into(), ty: ty.into() })?
         } else {
             format!("{pkg}/{base}")
         };
@@ -164,10 +155,7 @@ fn append(name: &str, seen: &mut BTreeSet<String>) -> Result<String, SchemaError
 
 /// Parses a concatenated `ros2msg` schema into `pkg/Type → definition` (root under `root`).
 /// Section order, comments and blank lines do not matter to readers of the result.
-pub fn parse_ros2msg_schema(
-    root: &str,
-    text: &str,
-) -> Result<BTreeMap<String, String>, SchemaError> {
+pub fn parse_ros2msg_schema(root: &str, text: &str) -> Result<BTreeMap<String, String>, SchemaError> {
     let mut out = BTreeMap::new();
     let mut name = normalize(root).unwrap_or_else(|| root.to_string());
     let mut cur = String::new();
@@ -176,10 +164,8 @@ pub fn parse_ros2msg_schema(
         if line.len() >= 3 && line.chars().all(|c| c == '=') {
             out.insert(std::mem::take(&mut name), std::mem::take(&mut cur));
             let header = lines.next().unwrap_or_default();
-            let ty = header
-                .strip_prefix("MSG:")
-                .map(str::trim)
-                .ok_or_else(|| SchemaError::BadSection(header.into()))?;
+            let ty =
+                header.strip_prefix("MSG:").map(str::trim).ok_or_else(|| SchemaError::BadSection(header.into()))?;
             name = normalize(ty).ok_or_else(|| SchemaError::BadSection(header.into()))?;
         } else {
             cur.push_str(line);

@@ -20,24 +20,11 @@ pub struct Image {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ImageError {
     #[error("encoding is {found:?}, expected {expected:?}")]
-    Encoding {
-        found: String,
-        expected: &'static str,
-    },
+    Encoding { found: String, expected: &'static str },
     #[error("image is {width}x{height}, expected {ew}x{eh}")]
-    Size {
-        width: u32,
-        height: u32,
-        ew: u32,
-        eh: u32,
-    },
+    Size { width: u32, height: u32, ew: u32, eh: u32 },
     #[error("data holds {len} bytes, but step {step} x height {height} needs {need}")]
-    DataLength {
-        len: usize,
-        step: u32,
-        height: u32,
-        need: usize,
-    },
+    DataLength { len: usize, step: u32, height: u32, need: usize },
     #[error("step {step} is shorter than width {width} x {bpp} bytes per pixel")]
     Step { step: u32, width: u32, bpp: usize },
     #[error("image is empty ({width}x{height})")]
@@ -61,55 +48,27 @@ impl Image {
     /// A mono8 image from row-major pixels (`data.len()` must be `width * height`).
     pub fn mono8(header: Header, width: u32, height: u32, data: Vec<u8>) -> Self {
         debug_assert_eq!(data.len(), width as usize * height as usize);
-        Image {
-            header,
-            height,
-            width,
-            encoding: "mono8".into(),
-            is_bigendian: 0,
-            step: width,
-            data,
-        }
+        Image { header, height, width, encoding: "mono8".into(), is_bigendian: 0, step: width, data }
     }
 
     /// A 32FC1 image (little-endian floats) from row-major values.
     pub fn float32(header: Header, width: u32, height: u32, values: &[f32]) -> Self {
         let data = values.iter().flat_map(|v| v.to_le_bytes()).collect();
-        Image {
-            header,
-            height,
-            width,
-            encoding: "32FC1".into(),
-            is_bigendian: 0,
-            step: width * 4,
-            data,
-        }
+        Image { header, height, width, encoding: "32FC1".into(), is_bigendian: 0, step: width * 4, data }
     }
 
     /// Checks that step and data length agree with width, height and encoding.
     pub fn validate(&self) -> Result<(), ImageError> {
         if self.width == 0 || self.height == 0 {
-            return Err(ImageError::Empty {
-                width: self.width,
-                height: self.height,
-            });
+            return Err(ImageError::Empty { width: self.width, height: self.height });
         }
         let bpp = bytes_per_pixel(&self.encoding).unwrap_or(1);
         if (self.step as usize) < self.width as usize * bpp {
-            return Err(ImageError::Step {
-                step: self.step,
-                width: self.width,
-                bpp,
-            });
+            return Err(ImageError::Step { step: self.step, width: self.width, bpp });
         }
         let need = self.step as usize * self.height as usize;
         if self.data.len() < need {
-            return Err(ImageError::DataLength {
-                len: self.data.len(),
-                step: self.step,
-                height: self.height,
-                need,
-            });
+            return Err(ImageError::DataLength { len: self.data.len(), step: self.step, height: self.height, need });
         }
         Ok(())
     }
@@ -117,16 +76,11 @@ impl Image {
     /// Row-major mono8 pixels without row padding, after validation.
     pub fn mono8_pixels(&self) -> Result<Vec<u8>, ImageError> {
         if self.encoding != "mono8" && self.encoding != "8UC1" {
-            return Err(ImageError::Encoding {
-                found: self.encoding.clone(),
-                expected: "mono8",
-            });
+            return Err(ImageError::Encoding { found: self.encoding.clone(), expected: "mono8" });
         }
         self.validate()?;
         let (w, s) = (self.width as usize, self.step as usize);
-        Ok((0..self.height as usize)
-            .flat_map(|r| self.data[r * s..r * s + w].iter().copied())
-            .collect())
+        Ok((0..self.height as usize).flat_map(|r| self.data[r * s..r * s + w].iter().copied()).collect())
     }
 }
 

@@ -117,15 +117,5 @@ crate::ros_message!(NavigationQ, "sononav_msgs", "NavigationQ");
 crate::ros_message!(ViewRecognition, "sononav_msgs", "ViewRecognition");
 crate::ros_message!(ScanStatus, "sononav_msgs", "ScanStatus");
 crate::ros_message!(AcquireViewGoal, "sononav_msgs", action, "AcquireView_Goal");
-crate::ros_message!(
-    AcquireViewResult,
-    "sononav_msgs",
-    action,
-    "AcquireView_Result"
-);
-crate::ros_message!(
-    AcquireViewFeedback,
-    "sononav_msgs",
-    action,
-    "AcquireView_Feedback"
-);
+crate::ros_message!(AcquireViewResult, "sononav_msgs", action, "AcquireView_Result");
+crate::ros_message!(AcquireViewFeedback, "sononav_msgs", action, "AcquireView_Feedback");

@@ -11,10 +11,7 @@ pub struct Header {
 
 impl Header {
     pub fn new(stamp: Time, frame_id: impl Into<String>) -> Self {
-        Header {
-            stamp,
-            frame_id: frame_id.into(),
-        }
+        Header { stamp, frame_id: frame_id.into() }
     }
 }
 

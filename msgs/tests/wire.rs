@@ -49,24 +49,16 @@ proptest! {
 #[test]
 fn big_endian_payload_decodes() {
     // Header{stamp 1 s + 2 ns, "probe"} hand-encoded big endian.
-    let be = [
-        0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 6, b'p', b'r', b'o', b'b', b'e', 0,
-    ];
+    let be = [0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 6, b'p', b'r', b'o', b'b', b'e', 0];
     let h: Header = decode(&be).unwrap();
     assert_eq!(h, Header::new(Time { sec: 1, nanosec: 2 }, "probe"));
 }
 
 #[test]
 fn malformed_payloads_give_clear_errors() {
-    assert!(matches!(
-        decode::<Header>(&[0, 1]),
-        Err(CdrError::TooShort(2))
-    ));
+    assert!(matches!(decode::<Header>(&[0, 1]), Err(CdrError::TooShort(2))));
     let pl = [0, 3, 0, 0, 0, 0, 0, 0];
-    assert!(matches!(
-        decode::<Header>(&pl),
-        Err(CdrError::Encapsulation(3))
-    ));
+    assert!(matches!(decode::<Header>(&pl), Err(CdrError::Encapsulation(3))));
     // A PoseStamped payload read as a Header leaves many bytes: flagged, not silently accepted.
     let ps = encode(&PoseStamped::default()).unwrap();
     let err = decode::<Header>(&ps).unwrap_err();
@@ -75,30 +67,16 @@ fn malformed_payloads_give_clear_errors() {
     // A string length running past the end.
     let mut bad = encode(&Header::new(Time::ZERO, "probe")).unwrap();
     bad[12] = 0xff;
-    assert!(
-        decode::<Header>(&bad)
-            .unwrap_err()
-            .to_string()
-            .contains("malformed CDR body")
-    );
+    assert!(decode::<Header>(&bad).unwrap_err().to_string().contains("malformed CDR body"));
 }
 
 #[test]
 fn type_names_follow_ros2_conventions() {
     assert_eq!(Image::type_name(), "sensor_msgs/msg/Image");
     assert_eq!(Image::dds_type_name(), "sensor_msgs::msg::dds_::Image_");
-    assert_eq!(
-        LBRWrenchCommand::dds_type_name(),
-        "lbr_fri_idl::msg::dds_::LBRWrenchCommand_"
-    );
-    assert_eq!(
-        AcquireViewGoal::type_name(),
-        "sononav_msgs/action/AcquireView_Goal"
-    );
-    assert_eq!(
-        AcquireViewGoal::dds_type_name(),
-        "sononav_msgs::action::dds_::AcquireView_Goal_"
-    );
+    assert_eq!(LBRWrenchCommand::dds_type_name(), "lbr_fri_idl::msg::dds_::LBRWrenchCommand_");
+    assert_eq!(AcquireViewGoal::type_name(), "sononav_msgs/action/AcquireView_Goal");
+    assert_eq!(AcquireViewGoal::dds_type_name(), "sononav_msgs::action::dds_::AcquireView_Goal_");
 }
 
 #[test]
@@ -109,19 +87,13 @@ fn every_known_type_has_a_complete_schema() {
         let parsed = schema::parse_ros2msg_schema(&name, &text).unwrap();
         for (owner, def) in &parsed {
             for dep in schema::dependencies(owner, def).unwrap() {
-                assert!(
-                    parsed.contains_key(&dep),
-                    "{name}: {owner} needs {dep}, which has no section"
-                );
+                assert!(parsed.contains_key(&dep), "{name}: {owner} needs {dep}, which has no section");
             }
         }
     }
     let ss = ScanStatus::schema_text();
     assert!(ss.starts_with("# State of the dual-agent coordinator."));
-    assert!(
-        ss.contains("\nMSG: geometry_msgs/Pose\n")
-            && ss.contains("\nMSG: builtin_interfaces/Time\n")
-    );
+    assert!(ss.contains("\nMSG: geometry_msgs/Pose\n") && ss.contains("\nMSG: builtin_interfaces/Time\n"));
     let fb = AcquireViewFeedback::schema_text();
     assert!(fb.starts_with("uint32 step\n"), "{fb}");
     assert!(fb.contains("MSG: geometry_msgs/PoseStamped"));
@@ -129,20 +101,10 @@ fn every_known_type_has_a_complete_schema() {
 
 #[test]
 fn schema_errors_are_clear() {
-    assert!(matches!(
-        schema::ros2msg_schema("nope/Missing"),
-        Err(schema::SchemaError::Unknown(_))
-    ));
+    assert!(matches!(schema::ros2msg_schema("nope/Missing"), Err(schema::SchemaError::Unknown(_))));
     assert!(schema::ros2msg_schema("not a type").is_err());
-    let deps = schema::dependencies(
-        "pkg/T",
-        "Foo[] a\nother_pkg/msg/Bar b # c\nstring<=5 s\nuint8 X=3\n",
-    )
-    .unwrap();
-    assert_eq!(
-        deps.into_iter().collect::<Vec<_>>(),
-        ["other_pkg/Bar", "pkg/Foo"]
-    );
+    let deps = schema::dependencies("pkg/T", "Foo[] a\nother_pkg/msg/Bar b # c\nstring<=5 s\nuint8 X=3\n").unwrap();
+    assert_eq!(deps.into_iter().collect::<Vec<_>>(), ["other_pkg/Bar", "pkg/Foo"]);
     assert!(schema::parse_ros2msg_schema("a/B", "x\n====\nnot a header\n").is_err());
 }
 
@@ -153,13 +115,7 @@ fn image_validation() {
     assert_eq!(ok.mono8_pixels().unwrap().len(), 12);
     let mut short = ok.clone();
     short.data.truncate(11);
-    assert!(
-        short
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("needs 12")
-    );
+    assert!(short.validate().unwrap_err().to_string().contains("needs 12"));
     let f = Image::float32(Header::default(), 2, 2, &[0.0, 1.0, 0.5, 0.25]);
     assert!(f.validate().is_ok());
     assert!(f.mono8_pixels().unwrap_err().to_string().contains("32FC1"));

@@ -9,22 +9,14 @@ use sononav_msgs::std_msgs::Header;
 
 /// The deterministic mono8 image of frame `seq`.
 pub fn test_image(seq: u32, width: u32, height: u32, stamp: Time) -> Image {
-    let data = (0..width * height)
-        .map(|i| (i.wrapping_mul(7).wrapping_add(seq.wrapping_mul(13)) % 251) as u8)
-        .collect();
-    Image::mono8(
-        Header::new(stamp, format!("probe_{seq}")),
-        width,
-        height,
-        data,
-    )
+    let data =
+        (0..width * height).map(|i| (i.wrapping_mul(7).wrapping_add(seq.wrapping_mul(13)) % 251) as u8).collect();
+    Image::mono8(Header::new(stamp, format!("probe_{seq}")), width, height, data)
 }
 
 /// FNV-1a over the pixels, to compare frames across processes in one line.
 pub fn checksum(data: &[u8]) -> u64 {
-    data.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
+    data.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ *b as u64).wrapping_mul(0x0100_0000_01b3))
 }
 
 /// Checks a received image against the one frame `seq` must be; returns `seq`.
@@ -37,9 +29,7 @@ pub fn verify_image(img: &Image) -> Result<u32, String> {
         .ok_or_else(|| format!("frame_id {:?} is not probe_<seq>", img.header.frame_id))?;
     let expected = test_image(seq, img.width, img.height, img.header.stamp);
     if *img != expected {
-        return Err(format!(
-            "frame {seq}: pixels or fields differ from what was sent"
-        ));
+        return Err(format!("frame {seq}: pixels or fields differ from what was sent"));
     }
     Ok(seq)
 }

@@ -37,44 +37,21 @@ fn images_at_30hz_for_5s_arrive_complete_in_order_and_intact() {
         .unwrap();
     let status = listener.wait().unwrap();
     let recv_lines = reader.join().unwrap();
-    assert!(
-        talker.status.success(),
-        "talker failed: {}",
-        String::from_utf8_lossy(&talker.stderr)
-    );
-    assert!(
-        status.success(),
-        "listener failed; it printed:\n{}",
-        recv_lines.join("\n")
-    );
+    assert!(talker.status.success(), "talker failed: {}", String::from_utf8_lossy(&talker.stderr));
+    assert!(status.success(), "listener failed; it printed:\n{}", recv_lines.join("\n"));
 
     let sent: Vec<String> = String::from_utf8_lossy(&talker.stdout)
         .lines()
         .filter_map(|l| l.strip_prefix("sent ").map(String::from))
         .collect();
-    let recv: Vec<String> = recv_lines
-        .iter()
-        .filter_map(|l| l.strip_prefix("recv ").map(String::from))
-        .collect();
+    let recv: Vec<String> = recv_lines.iter().filter_map(|l| l.strip_prefix("recv ").map(String::from)).collect();
     assert_eq!(sent.len(), 150);
-    assert_eq!(
-        recv, sent,
-        "received frames (seq, stamp, checksum) differ from the sent ones"
-    );
+    assert_eq!(recv, sent, "received frames (seq, stamp, checksum) differ from the sent ones");
     // 150 frames at 30 Hz take about 5 s of publishing.
-    let stamps: Vec<i64> = sent
-        .iter()
-        .map(|l| l.split(' ').nth(1).unwrap().parse().unwrap())
-        .collect();
+    let stamps: Vec<i64> = sent.iter().map(|l| l.split(' ').nth(1).unwrap().parse().unwrap()).collect();
     let span_s = (stamps[149] - stamps[0]) as f64 * 1e-9;
-    assert!(
-        (4.8..6.0).contains(&span_s),
-        "publishing took {span_s:.2} s, expected about 4.97 s"
-    );
-    assert!(
-        stamps.windows(2).all(|w| w[1] > w[0]),
-        "stamps must increase"
-    );
+    assert!((4.8..6.0).contains(&span_s), "publishing took {span_s:.2} s, expected about 4.97 s");
+    assert!(stamps.windows(2).all(|w| w[1] > w[0]), "stamps must increase");
     eprintln!("stream test took {:.1} s", start.elapsed().as_secs_f64());
 }
 
@@ -94,70 +71,30 @@ fn bad_input_exits_non_zero_with_a_clear_error_and_no_panic() {
     let dir = std::env::temp_dir().join(format!("sononav-bad-input-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let malformed = dir.join("malformed.yaml");
-    std::fs::write(
-        &malformed,
-        "loopback_talker:\n  ros__parameters:\n    rate_hz: [unclosed\n",
-    )
-    .unwrap();
+    std::fs::write(&malformed, "loopback_talker:\n  ros__parameters:\n    rate_hz: [unclosed\n").unwrap();
     let wrong_type = dir.join("wrong_type.yaml");
     std::fs::write(&wrong_type, "/**:\n  ros__parameters:\n    count: many\n").unwrap();
     let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["--ros-args".into(), "-p".into(), "no_such_param:=1".into()], "unknown parameter \"no_such_param\""),
+        (vec!["--ros-args".into(), "-p".into(), "count:=lots".into()], "wrong type: expected integer, got string"),
         (
-            vec!["--ros-args".into(), "-p".into(), "no_such_param:=1".into()],
-            "unknown parameter \"no_such_param\"",
-        ),
-        (
-            vec!["--ros-args".into(), "-p".into(), "count:=lots".into()],
-            "wrong type: expected integer, got string",
-        ),
-        (
-            vec![
-                "--ros-args".into(),
-                "--params-file".into(),
-                "/nonexistent/params.yaml".into(),
-            ],
+            vec!["--ros-args".into(), "--params-file".into(), "/nonexistent/params.yaml".into()],
             "cannot read params file /nonexistent/params.yaml",
         ),
+        (vec!["--ros-args".into(), "--params-file".into(), malformed.display().to_string()], "not valid YAML"),
         (
-            vec![
-                "--ros-args".into(),
-                "--params-file".into(),
-                malformed.display().to_string(),
-            ],
-            "not valid YAML",
-        ),
-        (
-            vec![
-                "--ros-args".into(),
-                "--params-file".into(),
-                wrong_type.display().to_string(),
-            ],
+            vec!["--ros-args".into(), "--params-file".into(), wrong_type.display().to_string()],
             "expected integer, got string",
         ),
-        (
-            vec!["--ros-args".into(), "-r".into(), "/test/image".into()],
-            "remap must be written name:=value",
-        ),
-        (
-            vec!["--ros-args".into(), "-r".into(), "/test/image:=".into()],
-            "needs a target name",
-        ),
-        (
-            vec!["--ros-args".into(), "-p".into(), "rate_hz:=-1.0".into()],
-            "invalid configuration",
-        ),
+        (vec!["--ros-args".into(), "-r".into(), "/test/image".into()], "remap must be written name:=value"),
+        (vec!["--ros-args".into(), "-r".into(), "/test/image:=".into()], "needs a target name"),
+        (vec!["--ros-args".into(), "-p".into(), "rate_hz:=-1.0".into()], "invalid configuration"),
     ];
     for (args, expect) in cases {
         let argv: Vec<&str> = args.iter().map(String::as_str).collect();
         let (code, stderr) = run_bad(&argv);
-        assert_eq!(
-            code, 1,
-            "{argv:?} should exit 1 (an error, not a panic); stderr: {stderr}"
-        );
-        assert!(
-            stderr.contains(expect),
-            "{argv:?}: stderr lacks {expect:?}:\n{stderr}"
-        );
+        assert_eq!(code, 1, "{argv:?} should exit 1 (an error, not a panic); stderr: {stderr}");
+        assert!(stderr.contains(expect), "{argv:?}: stderr lacks {expect:?}:\n{stderr}");
         assert!(!stderr.contains("panicked"), "{argv:?} panicked:\n{stderr}");
     }
     // Sanity: a good command line with nobody listening times out cleanly, also exit 1.

@@ -32,16 +32,11 @@ pub struct Remap {
 }
 
 fn err(arg: &str, reason: impl Into<String>) -> RuntimeError {
-    RuntimeError::Args {
-        arg: arg.to_string(),
-        reason: reason.into(),
-    }
+    RuntimeError::Args { arg: arg.to_string(), reason: reason.into() }
 }
 
 fn split_assign<'a>(arg: &'a str, what: &str) -> Result<(&'a str, &'a str)> {
-    let (l, r) = arg
-        .split_once(":=")
-        .ok_or_else(|| err(arg, format!("{what} must be written name:=value")))?;
+    let (l, r) = arg.split_once(":=").ok_or_else(|| err(arg, format!("{what} must be written name:=value")))?;
     if l.is_empty() {
         return Err(err(arg, format!("{what} has an empty name")));
     }
@@ -50,8 +45,7 @@ fn split_assign<'a>(arg: &'a str, what: &str) -> Result<(&'a str, &'a str)> {
 
 fn valid_name(s: &str) -> bool {
     !s.is_empty()
-        && s.chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/' || c == '~')
+        && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/' || c == '~')
         && !s.contains("//")
         && !s.starts_with(|c: char| c.is_ascii_digit())
 }
@@ -87,16 +81,10 @@ impl RosArgs {
                 "-p" | "--param" => {
                     let v = value(&arg)?;
                     let (name, raw) = split_assign(&v, "a parameter")?;
-                    if !name
-                        .chars()
-                        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
-                    {
+                    if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.') {
                         return Err(err(&v, "parameter names use letters, digits, '_' and '.'"));
                     }
-                    out.params.push((
-                        name.to_string(),
-                        ParamValue::parse_cli(raw).map_err(|e| err(&v, e))?,
-                    ));
+                    out.params.push((name.to_string(), ParamValue::parse_cli(raw).map_err(|e| err(&v, e))?));
                 }
                 "-r" | "--remap" => {
                     let v = value(&arg)?;
@@ -106,22 +94,13 @@ impl RosArgs {
                 "--log-level" => {
                     let v = value(&arg)?;
                     // `--log-level name:=level` sets a logger's level; we accept the level part.
-                    let level = v
-                        .rsplit_once(":=")
-                        .map(|(_, l)| l.to_string())
-                        .unwrap_or(v.clone());
+                    let level = v.rsplit_once(":=").map(|(_, l)| l.to_string()).unwrap_or(v.clone());
                     let ok = ["debug", "info", "warn", "error", "fatal", "trace"];
                     if !ok.contains(&level.to_ascii_lowercase().as_str()) {
-                        return Err(err(
-                            &v,
-                            "log level must be debug, info, warn, error or fatal",
-                        ));
+                        return Err(err(&v, "log level must be debug, info, warn, error or fatal"));
                     }
-                    let level = if level.eq_ignore_ascii_case("fatal") {
-                        "error".into()
-                    } else {
-                        level.to_ascii_lowercase()
-                    };
+                    let level =
+                        if level.eq_ignore_ascii_case("fatal") { "error".into() } else { level.to_ascii_lowercase() };
                     out.log_level = Some(level);
                 }
                 "-e" | "--enclave" => {
@@ -134,10 +113,7 @@ impl RosArgs {
                 | "--enable-external-lib-logs"
                 | "--disable-external-lib-logs" => {}
                 other => {
-                    return Err(err(
-                        other,
-                        "unknown ROS argument (expected -p, -r, --params-file, --log-level)",
-                    ));
+                    return Err(err(other, "unknown ROS argument (expected -p, -r, --params-file, --log-level)"));
                 }
             }
         }
@@ -172,11 +148,7 @@ impl RosArgs {
                 if !valid_name(from) || !valid_name(to) {
                     return Err(err(v, "topic names use letters, digits, '_', '/' and '~'"));
                 }
-                self.remaps.push(Remap {
-                    node,
-                    from: from.to_string(),
-                    to: to.to_string(),
-                });
+                self.remaps.push(Remap { node, from: from.to_string(), to: to.to_string() });
             }
         }
         Ok(())
@@ -225,14 +197,8 @@ mod tests {
         .unwrap();
         assert_eq!(a.user_args, ["--volume", "x.mha", "tail"]);
         assert_eq!(a.params[0], ("rate_hz".into(), ParamValue::Integer(30)));
-        assert_eq!(
-            a.params[1],
-            ("name".into(), ParamValue::String("probe".into()))
-        );
-        assert_eq!(
-            a.params[2],
-            ("gains".into(), ParamValue::DoubleArray(vec![1.0, 2.5]))
-        );
+        assert_eq!(a.params[1], ("name".into(), ParamValue::String("probe".into())));
+        assert_eq!(a.params[2], ("gains".into(), ParamValue::DoubleArray(vec![1.0, 2.5])));
         assert_eq!(a.node_name.as_deref(), Some("sim"));
         assert_eq!(a.namespace.as_deref(), Some("/lab"));
         assert_eq!(a.params_files, ["p.yaml"]);
@@ -264,10 +230,7 @@ mod tests {
             "--ros-args --log-level loud",
         ] {
             let e = parse(bad).expect_err(bad);
-            assert!(
-                e.to_string().contains("invalid command-line argument"),
-                "{bad}: {e}"
-            );
+            assert!(e.to_string().contains("invalid command-line argument"), "{bad}: {e}");
         }
     }
 }

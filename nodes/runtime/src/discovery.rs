@@ -32,9 +32,7 @@ impl DiscoveryConfig {
                 // RTPS port mapping: 7400 + 250 * domain must stay below 65536 (ROS 2 allows 0–232).
                 if id > 232 {
                     return Err(RuntimeError::Env {
-                        name: "ROS_DOMAIN_ID",
-                        value: v,
-                        reason: "must be 0–232".into(),
+                        name: "ROS_DOMAIN_ID", value: v, reason: "must be 0–232".into()
                     });
                 }
                 id
@@ -53,10 +51,7 @@ impl DiscoveryConfig {
             }
         };
         let legacy_local = get("ROS_LOCALHOST_ONLY").is_some_and(|v| v.trim() == "1");
-        Ok(DiscoveryConfig {
-            domain_id,
-            localhost_only: range_local || legacy_local,
-        })
+        Ok(DiscoveryConfig { domain_id, localhost_only: range_local || legacy_local })
     }
 }
 
@@ -66,41 +61,19 @@ mod tests {
     use std::collections::HashMap;
 
     fn cfg(vars: &[(&str, &str)]) -> Result<DiscoveryConfig> {
-        let m: HashMap<String, String> = vars
-            .iter()
-            .map(|(k, v)| (k.to_string(), v.to_string()))
-            .collect();
+        let m: HashMap<String, String> = vars.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect();
         DiscoveryConfig::from_vars(|k| m.get(k).cloned())
     }
 
     #[test]
     fn env_rules() {
-        assert_eq!(
-            cfg(&[]).unwrap(),
-            DiscoveryConfig {
-                domain_id: 0,
-                localhost_only: false
-            }
-        );
-        assert!(
-            cfg(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")])
-                .unwrap()
-                .localhost_only
-        );
-        assert!(
-            cfg(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "localhost")])
-                .unwrap()
-                .localhost_only
-        );
+        assert_eq!(cfg(&[]).unwrap(), DiscoveryConfig { domain_id: 0, localhost_only: false });
+        assert!(cfg(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")]).unwrap().localhost_only);
+        assert!(cfg(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "localhost")]).unwrap().localhost_only);
         assert!(cfg(&[("ROS_LOCALHOST_ONLY", "1")]).unwrap().localhost_only);
         assert!(!cfg(&[("ROS_LOCALHOST_ONLY", "0")]).unwrap().localhost_only);
         assert_eq!(cfg(&[("ROS_DOMAIN_ID", "42")]).unwrap().domain_id, 42);
-        assert!(
-            cfg(&[("ROS_DOMAIN_ID", "x")])
-                .unwrap_err()
-                .to_string()
-                .contains("ROS_DOMAIN_ID")
-        );
+        assert!(cfg(&[("ROS_DOMAIN_ID", "x")]).unwrap_err().to_string().contains("ROS_DOMAIN_ID"));
         assert!(cfg(&[("ROS_DOMAIN_ID", "300")]).is_err());
         assert!(cfg(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "MARS")]).is_err());
     }

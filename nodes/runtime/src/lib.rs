@@ -21,32 +21,22 @@ pub use args::RosArgs;
 pub use discovery::DiscoveryConfig;
 pub use node::{Publisher, RosNode, Subscription, shutdown_signal};
 pub use params::ParamValue;
+/// The ROS 2 client library, for peers in tests and for services and actions.
+pub use ros2_client;
 
 /// Everything that can go wrong while starting or running a node.
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
     #[error("invalid environment variable {name}={value:?}: {reason}")]
-    Env {
-        name: &'static str,
-        value: String,
-        reason: String,
-    },
+    Env { name: &'static str, value: String, reason: String },
     #[error("invalid command-line argument {arg:?}: {reason}")]
     Args { arg: String, reason: String },
     #[error("cannot read params file {path}: {reason}")]
     ParamsFile { path: String, reason: String },
     #[error("unknown parameter {name:?} for node {node} (known: {known})")]
-    UnknownParameter {
-        name: String,
-        node: String,
-        known: String,
-    },
+    UnknownParameter { name: String, node: String, known: String },
     #[error("parameter {name:?} has the wrong type: expected {expected}, got {got}")]
-    ParameterType {
-        name: String,
-        expected: String,
-        got: String,
-    },
+    ParameterType { name: String, expected: String, got: String },
     #[error("invalid configuration: {0}")]
     Config(String),
     #[error("invalid ROS name {name:?}: {reason}")]

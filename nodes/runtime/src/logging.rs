@@ -28,20 +28,12 @@ pub fn init(level: Option<&str>) {
     static ONCE: OnceLock<()> = OnceLock::new();
     ONCE.get_or_init(|| {
         let filter = match level {
-            Some(l) => EnvFilter::new(format!(
-                "{l},rustdds=off,ros2_client=warn,ros2_client::rosout=off"
-            )),
-            None => EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-                EnvFilter::new("info,rustdds=off,ros2_client=warn,ros2_client::rosout=off")
-            }),
+            Some(l) => EnvFilter::new(format!("{l},rustdds=off,ros2_client=warn,ros2_client::rosout=off")),
+            None => EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| EnvFilter::new("info,rustdds=off,ros2_client=warn,ros2_client::rosout=off")),
         };
         let _ = tracing_subscriber::registry()
-            .with(
-                tracing_subscriber::fmt::layer()
-                    .with_writer(std::io::stderr)
-                    .with_target(false)
-                    .with_filter(filter),
-            )
+            .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_target(false).with_filter(filter))
             .with(RosoutLayer.with_filter(tracing_subscriber::filter::LevelFilter::INFO))
             .try_init();
     });
@@ -79,10 +71,7 @@ impl Visit for Message {
 impl<S: tracing::Subscriber> Layer<S> for RosoutLayer {
     fn on_event(&self, event: &tracing::Event<'_>, _ctx: Context<'_, S>) {
         let meta = event.metadata();
-        if meta.target().starts_with("ros2_client")
-            || meta.target().starts_with("rustdds")
-            || IN_ROSOUT.get()
-        {
+        if meta.target().starts_with("ros2_client") || meta.target().starts_with("rustdds") || IN_ROSOUT.get() {
             return;
         }
         let Ok(guard) = sink().read() else { return };

@@ -19,21 +19,15 @@ pub fn create_context(cfg: &DiscoveryConfig) -> Result<Context> {
     if cfg.localhost_only {
         builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
     }
-    let dp = builder
-        .build()
-        .map_err(|e| RuntimeError::Dds(format!("cannot create DDS participant: {e:?}")))?;
-    Context::from_domain_participant(dp)
-        .map_err(|e| RuntimeError::Dds(format!("cannot create ROS context: {e:?}")))
+    let dp = builder.build().map_err(|e| RuntimeError::Dds(format!("cannot create DDS participant: {e:?}")))?;
+    Context::from_domain_participant(dp).map_err(|e| RuntimeError::Dds(format!("cannot create ROS context: {e:?}")))
 }
 
 /// Splits an absolute ROS name into a ros2-client [`Name`].
 fn ros_name(absolute: &str) -> Result<Name> {
     let (ns, base) = absolute.rsplit_once('/').unwrap_or(("", absolute));
     let ns = if ns.is_empty() { "/" } else { ns };
-    Name::new(ns, base).map_err(|e| RuntimeError::Name {
-        name: absolute.into(),
-        reason: format!("{e:?}"),
-    })
+    Name::new(ns, base).map_err(|e| RuntimeError::Name { name: absolute.into(), reason: format!("{e:?}") })
 }
 
 /// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph).
@@ -54,21 +48,29 @@ impl RosNode {
     where
         C: Serialize + DeserializeOwned,
     {
+        let discovery = DiscoveryConfig::from_env()?;
+        Self::start_in(&discovery, default_name, args, defaults)
+    }
+
+    /// Like [`RosNode::start`], on an explicit domain and discovery range.
+    pub fn start_in<C>(
+        discovery: &DiscoveryConfig,
+        default_name: &str,
+        args: RosArgs,
+        defaults: &C,
+    ) -> Result<(RosNode, C)>
+    where
+        C: Serialize + DeserializeOwned,
+    {
         logging::init(args.log_level.as_deref());
-        let name = args
-            .node_name
-            .clone()
-            .unwrap_or_else(|| default_name.to_string());
+        let name = args.node_name.clone().unwrap_or_else(|| default_name.to_string());
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_string());
         let fqn = crate::args::absolute_name(&namespace, &name);
         let resolved = params::resolve(&fqn, &args, defaults)?;
-        let discovery = DiscoveryConfig::from_env()?;
-        let context = create_context(&discovery)?;
+        let context = create_context(discovery)?;
 
         let declared = resolved.values.clone();
-        let mut options = NodeOptions::new()
-            .enable_rosout(true)
-            .start_parameter_services(true);
+        let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
         for (k, v) in &resolved.values {
             options = options.declare_parameter(k, v.to_ros2());
         }
@@ -81,16 +83,12 @@ impl RosNode {
                 .map(|_| ())
                 .ok_or_else(|| format!("{name} is a {}, not a {:?}", decl.type_name(), value))
         }));
-        let node_name = NodeName::new(&namespace, &name).map_err(|e| RuntimeError::Name {
-            name: fqn.clone(),
-            reason: format!("{e:?}"),
-        })?;
+        let node_name = NodeName::new(&namespace, &name)
+            .map_err(|e| RuntimeError::Name { name: fqn.clone(), reason: format!("{e:?}") })?;
         let mut node = context
             .new_node(node_name, options)
             .map_err(|e| RuntimeError::Dds(format!("cannot create node {fqn}: {e:?}")))?;
-        let spinner = node
-            .spinner()
-            .map_err(|e| RuntimeError::Dds(format!("cannot start spinner: {e:?}")))?;
+        let spinner = node.spinner().map_err(|e| RuntimeError::Dds(format!("cannot start spinner: {e:?}")))?;
         std::thread::Builder::new()
             .name(format!("{name}-spin"))
             .spawn(move || {
@@ -103,24 +101,10 @@ impl RosNode {
         tracing::debug!(
             "node {fqn} on domain {} ({})",
             discovery.domain_id,
-            if discovery.localhost_only {
-                "loopback only"
-            } else {
-                "all interfaces"
-            }
+            if discovery.localhost_only { "loopback only" } else { "all interfaces" }
         );
         let config = resolved.config;
-        Ok((
-            RosNode {
-                node,
-                name,
-                namespace,
-                args,
-                params: resolved.values,
-                _context: context,
-            },
-            config,
-        ))
+        Ok((RosNode { node, name, namespace, args, params: resolved.values, _context: context }, config))
     }
 
     pub fn name(&self) -> &str {
@@ -139,10 +123,7 @@ impl RosNode {
 
     /// The value a parameter had at start-up (or as set since through the parameter services).
     pub fn parameter(&self, name: &str) -> Option<ParamValue> {
-        self.node
-            .get_parameter(name)
-            .map(|v| ParamValue::from_ros2(&v))
-            .or_else(|| self.params.get(name).cloned())
+        self.node.get_parameter(name).map(|v| ParamValue::from_ros2(&v)).or_else(|| self.params.get(name).cloned())
     }
 
     /// ROS time now: the `/clock` time when `use_sim_time` is true, else the system clock.
@@ -150,11 +131,7 @@ impl RosNode {
         Time::from_nanos(self.node.time_now().to_nanos())
     }
 
-    fn topic<T: RosMessage>(
-        &self,
-        topic: &str,
-        qos: &QosProfile,
-    ) -> Result<(rustdds::Topic, String)> {
+    fn topic<T: RosMessage>(&self, topic: &str, qos: &QosProfile) -> Result<(rustdds::Topic, String)> {
         let resolved = self.resolve_topic(topic);
         let name = ros_name(&resolved)?;
         let ty = MessageTypeName::new(T::PACKAGE, T::NAME);
@@ -166,42 +143,23 @@ impl RosNode {
     }
 
     /// A typed publisher on `topic` (after remaps).
-    pub fn publisher<T: RosMessage>(
-        &mut self,
-        topic: &str,
-        qos: QosProfile,
-    ) -> Result<Publisher<T>> {
+    pub fn publisher<T: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Publisher<T>> {
         let (t, resolved) = self.topic::<T>(topic, &qos)?;
         let inner = self
             .node
             .create_publisher::<T>(&t, Some(qos))
-            .map_err(|e| {
-                RuntimeError::Dds(format!("cannot create publisher on {resolved}: {e:?}"))
-            })?;
-        Ok(Publisher {
-            inner,
-            topic: resolved,
-        })
+            .map_err(|e| RuntimeError::Dds(format!("cannot create publisher on {resolved}: {e:?}")))?;
+        Ok(Publisher { inner, topic: resolved })
     }
 
     /// A typed subscription on `topic` (after remaps).
-    pub fn subscription<T: RosMessage>(
-        &mut self,
-        topic: &str,
-        qos: QosProfile,
-    ) -> Result<Subscription<T>> {
+    pub fn subscription<T: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<T>> {
         let (t, resolved) = self.topic::<T>(topic, &qos)?;
         let inner = self
             .node
             .create_subscription::<T>(&t, Some(qos))
-            .map_err(|e| {
-                RuntimeError::Dds(format!("cannot create subscription on {resolved}: {e:?}"))
-            })?;
-        Ok(Subscription {
-            inner,
-            topic: resolved,
-            _t: PhantomData,
-        })
+            .map_err(|e| RuntimeError::Dds(format!("cannot create subscription on {resolved}: {e:?}")))?;
+        Ok(Subscription { inner, topic: resolved, _t: PhantomData })
     }
 
     /// Number of matched subscribers of a resolved topic name seen by discovery.
@@ -233,16 +191,11 @@ impl<T: RosMessage> Publisher<T> {
 
     /// Publishes without waiting (reliable writers may block briefly when the window is full).
     pub fn publish(&self, msg: T) -> Result<()> {
-        self.inner
-            .publish(msg)
-            .map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
+        self.inner.publish(msg).map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
     }
 
     pub async fn publish_async(&self, msg: T) -> Result<()> {
-        self.inner
-            .async_publish(msg)
-            .await
-            .map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
+        self.inner.async_publish(msg).await.map_err(|e| RuntimeError::Dds(format!("publish on {}: {e:?}", self.topic)))
     }
 
     /// Matched subscriptions right now.
@@ -268,11 +221,7 @@ impl<T: RosMessage> Subscription<T> {
         loop {
             match self.inner.async_take().await {
                 Ok((msg, _info)) => return msg,
-                Err(e) => tracing::warn!(
-                    "dropped a malformed {} on {}: {e:?}",
-                    T::type_name(),
-                    self.topic
-                ),
+                Err(e) => tracing::warn!("dropped a malformed {} on {}: {e:?}", T::type_name(), self.topic),
             }
         }
     }
@@ -283,11 +232,7 @@ impl<T: RosMessage> Subscription<T> {
             match self.inner.take() {
                 Ok(Some((msg, _))) => return Some(msg),
                 Ok(None) => return None,
-                Err(e) => tracing::warn!(
-                    "dropped a malformed {} on {}: {e:?}",
-                    T::type_name(),
-                    self.topic
-                ),
+                Err(e) => tracing::warn!("dropped a malformed {} on {}: {e:?}", T::type_name(), self.topic),
             }
         }
     }
@@ -309,10 +254,7 @@ impl<T: RosMessage> Subscription<T> {
 /// Resolves when the process receives SIGINT or SIGTERM (needs a tokio runtime).
 pub async fn shutdown_signal() {
     use tokio::signal::unix::{SignalKind, signal};
-    let (Ok(mut int), Ok(mut term)) = (
-        signal(SignalKind::interrupt()),
-        signal(SignalKind::terminate()),
-    ) else {
+    let (Ok(mut int), Ok(mut term)) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) else {
         tracing::warn!("cannot install signal handlers; Ctrl-C ends the process abruptly");
         return std::future::pending().await;
     };

@@ -48,10 +48,8 @@ impl ParamValue {
             Value::Number(n) => ParamValue::Double(n.as_f64().unwrap_or(f64::NAN)),
             Value::String(s) => ParamValue::String(s.clone()),
             Value::Sequence(items) => {
-                let scalars: Vec<ParamValue> = items
-                    .iter()
-                    .map(Self::from_yaml)
-                    .collect::<std::result::Result<_, _>>()?;
+                let scalars: Vec<ParamValue> =
+                    items.iter().map(Self::from_yaml).collect::<std::result::Result<_, _>>()?;
                 let all = |f: fn(&ParamValue) -> bool| scalars.iter().all(f);
                 if scalars.is_empty() {
                     ParamValue::StringArray(vec![])
@@ -59,26 +57,14 @@ impl ParamValue {
                     ParamValue::BoolArray(
                         scalars
                             .iter()
-                            .filter_map(|s| {
-                                if let ParamValue::Bool(b) = s {
-                                    Some(*b)
-                                } else {
-                                    None
-                                }
-                            })
+                            .filter_map(|s| if let ParamValue::Bool(b) = s { Some(*b) } else { None })
                             .collect(),
                     )
                 } else if all(|s| matches!(s, ParamValue::Integer(_))) {
                     ParamValue::IntegerArray(
                         scalars
                             .iter()
-                            .filter_map(|s| {
-                                if let ParamValue::Integer(i) = s {
-                                    Some(*i)
-                                } else {
-                                    None
-                                }
-                            })
+                            .filter_map(|s| if let ParamValue::Integer(i) = s { Some(*i) } else { None })
                             .collect(),
                     )
                 } else if all(|s| matches!(s, ParamValue::Integer(_) | ParamValue::Double(_))) {
@@ -96,19 +82,11 @@ impl ParamValue {
                     ParamValue::StringArray(
                         scalars
                             .iter()
-                            .filter_map(|s| {
-                                if let ParamValue::String(x) = s {
-                                    Some(x.clone())
-                                } else {
-                                    None
-                                }
-                            })
+                            .filter_map(|s| if let ParamValue::String(x) = s { Some(x.clone()) } else { None })
                             .collect(),
                     )
                 } else {
-                    return Err(
-                        "arrays must hold one type (bool, integer, double or string)".into(),
-                    );
+                    return Err("arrays must hold one type (bool, integer, double or string)".into());
                 }
             }
             Value::Mapping(_) => return Err("a parameter value cannot be a mapping".into()),
@@ -123,18 +101,10 @@ impl ParamValue {
             ParamValue::Integer(i) => Value::Number((*i).into()),
             ParamValue::Double(d) => Value::Number((*d).into()),
             ParamValue::String(s) => Value::String(s.clone()),
-            ParamValue::BoolArray(v) => {
-                Value::Sequence(v.iter().map(|b| Value::Bool(*b)).collect())
-            }
-            ParamValue::IntegerArray(v) => {
-                Value::Sequence(v.iter().map(|i| Value::Number((*i).into())).collect())
-            }
-            ParamValue::DoubleArray(v) => {
-                Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect())
-            }
-            ParamValue::StringArray(v) => {
-                Value::Sequence(v.iter().map(|s| Value::String(s.clone())).collect())
-            }
+            ParamValue::BoolArray(v) => Value::Sequence(v.iter().map(|b| Value::Bool(*b)).collect()),
+            ParamValue::IntegerArray(v) => Value::Sequence(v.iter().map(|i| Value::Number((*i).into())).collect()),
+            ParamValue::DoubleArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
+            ParamValue::StringArray(v) => Value::Sequence(v.iter().map(|s| Value::String(s.clone())).collect()),
         }
     }
 
@@ -203,11 +173,7 @@ impl ParamValue {
 }
 
 /// Flattens nested YAML mappings into `a.b.c → value`.
-fn flatten(
-    prefix: &str,
-    v: &Value,
-    out: &mut BTreeMap<String, Value>,
-) -> std::result::Result<(), String> {
+fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, Value>) -> std::result::Result<(), String> {
     match v {
         Value::Mapping(m) => {
             for (k, v) in m {
@@ -217,11 +183,7 @@ fn flatten(
                     Value::Bool(b) => b.to_string(),
                     other => return Err(format!("parameter key {other:?} is not a string")),
                 };
-                let name = if prefix.is_empty() {
-                    key
-                } else {
-                    format!("{prefix}.{key}")
-                };
+                let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
                 flatten(&name, v, out)?;
             }
             Ok(())
@@ -239,18 +201,14 @@ fn unflatten(values: &BTreeMap<String, ParamValue>) -> Value {
         let parts: Vec<&str> = name.split('.').collect();
         let mut cur = &mut root;
         for p in &parts[..parts.len() - 1] {
-            let entry = cur
-                .entry(Value::String((*p).to_string()))
-                .or_insert_with(|| Value::Mapping(Default::default()));
+            let entry =
+                cur.entry(Value::String((*p).to_string())).or_insert_with(|| Value::Mapping(Default::default()));
             if !entry.is_mapping() {
                 *entry = Value::Mapping(Default::default());
             }
             cur = entry.as_mapping_mut().expect("just made a mapping");
         }
-        cur.insert(
-            Value::String(parts[parts.len() - 1].to_string()),
-            v.to_yaml(),
-        );
+        cur.insert(Value::String(parts[parts.len() - 1].to_string()), v.to_yaml());
     }
     Value::Mapping(root)
 }
@@ -286,8 +244,7 @@ pub fn resolve<C>(fqn: &str, args: &RosArgs, defaults: &C) -> Result<ResolvedPar
 where
     C: Serialize + DeserializeOwned,
 {
-    let default_yaml =
-        serde_yaml::to_value(defaults).map_err(|e| RuntimeError::Config(e.to_string()))?;
+    let default_yaml = serde_yaml::to_value(defaults).map_err(|e| RuntimeError::Config(e.to_string()))?;
     let mut flat = BTreeMap::new();
     if !matches!(default_yaml, Value::Null) {
         flatten("", &default_yaml, &mut flat).map_err(RuntimeError::Config)?;
@@ -295,52 +252,39 @@ where
     let mut values: BTreeMap<String, ParamValue> = flat
         .iter()
         .map(|(k, v)| {
-            ParamValue::from_yaml(v)
-                .map(|p| (k.clone(), p))
-                .map_err(|e| RuntimeError::Config(format!("{k}: {e}")))
+            ParamValue::from_yaml(v).map(|p| (k.clone(), p)).map_err(|e| RuntimeError::Config(format!("{k}: {e}")))
         })
         .collect::<Result<_>>()?;
     let config_names: Vec<String> = values.keys().cloned().collect();
     values.extend(standard_parameters());
     let declared = values.clone();
 
-    let set =
-        |name: &str, v: ParamValue, values: &mut BTreeMap<String, ParamValue>| -> Result<()> {
-            let Some(decl) = declared.get(name) else {
-                return Err(RuntimeError::UnknownParameter {
-                    name: name.into(),
-                    node: fqn.into(),
-                    known: declared.keys().cloned().collect::<Vec<_>>().join(", "),
-                });
-            };
-            let coerced = v
-                .coerce_to(decl)
-                .ok_or_else(|| RuntimeError::ParameterType {
-                    name: name.into(),
-                    expected: decl.type_name().into(),
-                    got: v.type_name().into(),
-                })?;
-            values.insert(name.into(), coerced);
-            Ok(())
+    let set = |name: &str, v: ParamValue, values: &mut BTreeMap<String, ParamValue>| -> Result<()> {
+        let Some(decl) = declared.get(name) else {
+            return Err(RuntimeError::UnknownParameter {
+                name: name.into(),
+                node: fqn.into(),
+                known: declared.keys().cloned().collect::<Vec<_>>().join(", "),
+            });
         };
+        let coerced = v.coerce_to(decl).ok_or_else(|| RuntimeError::ParameterType {
+            name: name.into(),
+            expected: decl.type_name().into(),
+            got: v.type_name().into(),
+        })?;
+        values.insert(name.into(), coerced);
+        Ok(())
+    };
 
     for path in &args.params_files {
-        let perr = |reason: String| RuntimeError::ParamsFile {
-            path: path.clone(),
-            reason,
-        };
+        let perr = |reason: String| RuntimeError::ParamsFile { path: path.clone(), reason };
         let text = std::fs::read_to_string(path).map_err(|e| perr(e.to_string()))?;
-        let doc: Value =
-            serde_yaml::from_str(&text).map_err(|e| perr(format!("not valid YAML: {e}")))?;
+        let doc: Value = serde_yaml::from_str(&text).map_err(|e| perr(format!("not valid YAML: {e}")))?;
         let Value::Mapping(nodes) = doc else {
-            return Err(perr(
-                "top level must map node names to `ros__parameters`".into(),
-            ));
+            return Err(perr("top level must map node names to `ros__parameters`".into()));
         };
         for (key, body) in &nodes {
-            let key = key
-                .as_str()
-                .ok_or_else(|| perr(format!("node key {key:?} is not a string")))?;
+            let key = key.as_str().ok_or_else(|| perr(format!("node key {key:?} is not a string")))?;
             let params = body
                 .get("ros__parameters")
                 .ok_or_else(|| perr(format!("node {key:?} has no `ros__parameters` section")))?;
@@ -359,16 +303,12 @@ where
         set(name, v.clone(), &mut values)?;
     }
 
-    let config_values: BTreeMap<String, ParamValue> = values
-        .iter()
-        .filter(|(k, _)| config_names.contains(k))
-        .map(|(k, v)| (k.clone(), v.clone()))
-        .collect();
+    let config_values: BTreeMap<String, ParamValue> =
+        values.iter().filter(|(k, _)| config_names.contains(k)).map(|(k, v)| (k.clone(), v.clone())).collect();
     let config: C = if config_names.is_empty() {
         serde_yaml::from_value(default_yaml).map_err(|e| RuntimeError::Config(e.to_string()))?
     } else {
-        serde_yaml::from_value(unflatten(&config_values))
-            .map_err(|e| RuntimeError::Config(e.to_string()))?
+        serde_yaml::from_value(unflatten(&config_values)).map_err(|e| RuntimeError::Config(e.to_string()))?
     };
     Ok(ResolvedParams { config, values })
 }
@@ -408,10 +348,7 @@ mod tests {
             count: 3,
             volume: String::new(),
             mode: Mode::Pose,
-            inner: Inner {
-                gain: 1.0,
-                on: true,
-            },
+            inner: Inner { gain: 1.0, on: true },
             pose: vec![0.0, 0.0, 0.1],
             seed: None,
         }
@@ -449,13 +386,7 @@ mod tests {
         assert_eq!(r.config.rate_hz, 10.0); // integer in YAML → double field
         assert_eq!(r.config.count, 4);
         assert_eq!(r.config.mode, Mode::Robot);
-        assert_eq!(
-            r.config.inner,
-            Inner {
-                gain: 2.5,
-                on: false
-            }
-        );
+        assert_eq!(r.config.inner, Inner { gain: 2.5, on: false });
         assert_eq!(r.config.seed, Some(5));
         assert_eq!(r.values["use_sim_time"], ParamValue::Bool(true));
     }
@@ -466,21 +397,13 @@ mod tests {
         assert!(matches!(e, RuntimeError::UnknownParameter { .. }), "{e}");
         assert!(e.to_string().contains("nope") && e.to_string().contains("rate_hz"));
         let e = resolve("/n", &args("--ros-args -p count:=abc"), &defaults()).unwrap_err();
-        assert!(
-            e.to_string().contains("expected integer, got string"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("expected integer, got string"), "{e}");
         let e = resolve("/n", &args("--ros-args -p inner.on:=3"), &defaults()).unwrap_err();
         assert!(matches!(e, RuntimeError::ParameterType { .. }));
         // Right YAML type, but not a value the Config accepts.
         let e = resolve("/n", &args("--ros-args -p mode:=flying"), &defaults()).unwrap_err();
         assert!(matches!(e, RuntimeError::Config(_)), "{e}");
-        let e = resolve(
-            "/n",
-            &args("--ros-args --params-file /nonexistent/p.yaml"),
-            &defaults(),
-        )
-        .unwrap_err();
+        let e = resolve("/n", &args("--ros-args --params-file /nonexistent/p.yaml"), &defaults()).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/p.yaml"), "{e}");
     }
 
@@ -499,17 +422,10 @@ mod tests {
         {
             let f = dir.join(format!("bad{i}.yaml"));
             std::fs::write(&f, body).unwrap();
-            let e = resolve(
-                "/n",
-                &args(&format!("--ros-args --params-file {}", f.display())),
-                &defaults(),
-            )
-            .unwrap_err();
+            let e =
+                resolve("/n", &args(&format!("--ros-args --params-file {}", f.display())), &defaults()).unwrap_err();
             assert!(
-                matches!(
-                    e,
-                    RuntimeError::ParamsFile { .. } | RuntimeError::UnknownParameter { .. }
-                ),
+                matches!(e, RuntimeError::ParamsFile { .. } | RuntimeError::UnknownParameter { .. }),
                 "{body}: {e}"
             );
         }
@@ -517,26 +433,11 @@ mod tests {
 
     #[test]
     fn cli_values_parse_like_yaml() {
-        assert_eq!(
-            ParamValue::parse_cli("true").unwrap(),
-            ParamValue::Bool(true)
-        );
-        assert_eq!(
-            ParamValue::parse_cli("-3").unwrap(),
-            ParamValue::Integer(-3)
-        );
-        assert_eq!(
-            ParamValue::parse_cli("1e-3").unwrap(),
-            ParamValue::Double(1e-3)
-        );
-        assert_eq!(
-            ParamValue::parse_cli("[1, 2]").unwrap(),
-            ParamValue::IntegerArray(vec![1, 2])
-        );
-        assert_eq!(
-            ParamValue::parse_cli("a.mha").unwrap(),
-            ParamValue::String("a.mha".into())
-        );
+        assert_eq!(ParamValue::parse_cli("true").unwrap(), ParamValue::Bool(true));
+        assert_eq!(ParamValue::parse_cli("-3").unwrap(), ParamValue::Integer(-3));
+        assert_eq!(ParamValue::parse_cli("1e-3").unwrap(), ParamValue::Double(1e-3));
+        assert_eq!(ParamValue::parse_cli("[1, 2]").unwrap(), ParamValue::IntegerArray(vec![1, 2]));
+        assert_eq!(ParamValue::parse_cli("a.mha").unwrap(), ParamValue::String("a.mha".into()));
         assert!(ParamValue::parse_cli("[1, true]").is_err());
     }
 }

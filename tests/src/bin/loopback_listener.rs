@@ -17,11 +17,7 @@ struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        Config {
-            topic: "/test/image".into(),
-            count: 150,
-            timeout_s: 60.0,
-        }
+        Config { topic: "/test/image".into(), count: 150, timeout_s: 60.0 }
     }
 }
 
@@ -29,19 +25,14 @@ impl Default for Config {
 async fn main() -> anyhow::Result<()> {
     let args = RosArgs::from_env()?;
     let (mut node, cfg) = RosNode::start("loopback_listener", args, &Config::default())?;
-    let sub =
-        node.subscription::<Image>(&cfg.topic, qos::reliable_depth(cfg.count.max(1) as usize))?;
+    let sub = node.subscription::<Image>(&cfg.topic, qos::reliable_depth(cfg.count.max(1) as usize))?;
     println!("ready {}", sub.topic());
     let receive = async {
         let mut next = 0u32;
         while (next as i64) < cfg.count {
             let img = sub.recv().await;
             let seq = verify_image(&img).map_err(anyhow::Error::msg)?;
-            println!(
-                "recv {seq} {} {}",
-                img.header.stamp.to_nanos(),
-                checksum(&img.data)
-            );
+            println!("recv {seq} {} {}", img.header.stamp.to_nanos(), checksum(&img.data));
             if seq != next {
                 bail!("frame {seq} arrived when {next} was due (lost or reordered)");
             }

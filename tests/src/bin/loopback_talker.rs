@@ -44,11 +44,7 @@ async fn main() -> anyhow::Result<()> {
     let deadline = Instant::now() + Duration::from_secs_f64(cfg.match_timeout_s);
     while publisher.subscription_count(&node) == 0 {
         if Instant::now() > deadline {
-            bail!(
-                "no subscriber on {} after {} s",
-                publisher.topic(),
-                cfg.match_timeout_s
-            );
+            bail!("no subscriber on {} after {} s", publisher.topic(), cfg.match_timeout_s);
         }
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
@@ -59,15 +55,8 @@ async fn main() -> anyhow::Result<()> {
     for seq in 0..cfg.count as u32 {
         tick.tick().await;
         let img = test_image(seq, cfg.width as u32, cfg.height as u32, node.now());
-        println!(
-            "sent {seq} {} {}",
-            img.header.stamp.to_nanos(),
-            checksum(&img.data)
-        );
-        publisher
-            .publish_async(img)
-            .await
-            .with_context(|| format!("publishing frame {seq}"))?;
+        println!("sent {seq} {} {}", img.header.stamp.to_nanos(), checksum(&img.data));
+        publisher.publish_async(img).await.with_context(|| format!("publishing frame {seq}"))?;
     }
     // Reliable delivery: give retransmissions time before the writer disappears.
     tokio::time::sleep(Duration::from_secs(2)).await;

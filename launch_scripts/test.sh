@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The whole sononav test suite: set-up if needed, then format, lints and every test.
+# DDS traffic stays on loopback; each test picks its own ROS_DOMAIN_ID (tests/README.md).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+
+if [ ! -f .venv/.sononav-setup-done ] || [ ! -f .cargo/config.toml ]; then
+    bash launch_scripts/setup.sh
+fi
+
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_LOCALHOST_ONLY=1
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-60}"
+export SONONAV_SHARED_DATA="${SONONAV_SHARED_DATA:-$ROOT/../shared/data}"
+export PATH="$ROOT/.venv/bin:$PATH"
+
+echo "[test] cargo fmt --check"
+cargo fmt --all -- --check
+echo "[test] cargo clippy --all-targets -- -D warnings"
+cargo clippy --workspace --all-targets --quiet -- -D warnings
+echo "[test] cargo test"
+cargo test --workspace --no-fail-fast "$@"
