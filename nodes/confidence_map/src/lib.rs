@@ -1,0 +1,361 @@
+//! confidence_map: random-walk ultrasound confidence maps (Karamalis et al. 2012), computed
+//! exactly as the authors' public code (and MONAI ≥ 1.4 `UltrasoundConfidenceMap`) does.
+//!
+//! Input: a B-mode image, row-major, `height × width`, any numeric range (rows are depth,
+//! row 0 at the transducer). Output: a map of the same size in [0, 1], row 0 = 1 (source),
+//! last row = 0 (sink): the probability that a random walk from a pixel reaches the
+//! transducer before the bottom. Parameters α (attenuation), β (edge sensitivity), γ
+//! (horizontal/diagonal penalty) are dimensionless; defaults 2, 90, 0.05.
+//!
+//! The linear system's pattern depends only on the image size, so [`ConfidenceSolver`] does
+//! the symbolic Cholesky work (geometric nested-dissection ordering) once per size and only
+//! the numeric factorization and solve per frame. [`roi`] has the acoustic-shadow ROI means.
+
+pub mod npy;
+pub mod ordering;
+pub mod png_gray;
+pub mod roi;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+
+/// Parameters of the confidence map (DESIGN.md §6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Beer–Lambert attenuation: row r is weighted by 1 − exp(−α·r/(H−1)).
+    pub alpha: f64,
+    /// Sensitivity of the edge weights w = exp(−β·s) to intensity differences.
+    pub beta: f64,
+    /// Penalty added to the normalised differences of horizontal and diagonal edges.
+    pub gamma: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params { alpha: 2.0, beta: 90.0, gamma: 0.05 }
+    }
+}
+
+impl Params {
+    pub fn validate(&self) -> Result<(), Error> {
+        for (name, v) in [("alpha", self.alpha), ("beta", self.beta), ("gamma", self.gamma)] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(Error::Param(format!("{name} must be finite and ≥ 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a map could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    #[error("image is {height}x{width}: a confidence map needs at least 2 rows and 1 column")]
+    TooSmall { height: usize, width: usize },
+    #[error("image buffer holds {len} pixels, but {height}x{width} needs {need}")]
+    Size { len: usize, height: usize, width: usize, need: usize },
+    #[error("pixel {index} (row {row}, column {col}) is {value}: images must be finite")]
+    NotFinite { index: usize, row: usize, col: usize, value: f64 },
+    #[error("invalid parameter: {0}")]
+    Param(String),
+    #[error("sparse Cholesky failed: {0}")]
+    Solver(String),
+}
+
+const EPS: f64 = f64::EPSILON; // MATLAB's eps = numpy's finfo(float64).eps = 2^-52
+const W_FLOOR: f64 = 1.0e-5; // the official code's EPSILON = 10e-6
+
+/// Cached symbolic factorization and buffers for one image size.
+pub struct ConfidenceSolver {
+    height: usize,
+    width: usize,
+    /// Lower triangle of L_UU in CSC over the interior pixels (rows 1..H−1), row-major order.
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    values: Vec<f64>,
+    symbolic: Option<SymbolicCholesky<usize>>,
+    l_values: Vec<f64>,
+    stack: MemBuffer,
+    // Per-frame scratch: weighted image, edge weights by kind, rhs.
+    img: Vec<f64>,
+    wv: Vec<f64>,
+    wh: Vec<f64>,
+    wd1: Vec<f64>,
+    wd2: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+/// Fill-reducing ordering used for the symbolic factorization.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Ordering {
+    /// Geometric nested dissection of the pixel grid (fastest here; the default).
+    #[default]
+    NestedDissection,
+    /// faer's approximate minimum degree.
+    Amd,
+}
+
+impl ConfidenceSolver {
+    /// Prepares the solver for `height × width` images (symbolic work happens here).
+    pub fn new(height: usize, width: usize) -> Result<Self, Error> {
+        Self::with_ordering(height, width, Ordering::default())
+    }
+
+    pub fn with_ordering(height: usize, width: usize, ordering: Ordering) -> Result<Self, Error> {
+        if height < 2 || width < 1 {
+            return Err(Error::TooSmall { height, width });
+        }
+        let ni = height - 2; // interior rows
+        let n = ni * width;
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let mut row_idx = Vec::with_capacity(n * 5);
+        col_ptr.push(0);
+        for r in 0..ni {
+            for c in 0..width {
+                let u = r * width + c;
+                row_idx.push(u);
+                if c + 1 < width {
+                    row_idx.push(u + 1);
+                }
+                if r + 1 < ni {
+                    if c > 0 {
+                        row_idx.push(u + width - 1);
+                    }
+                    row_idx.push(u + width);
+                    if c + 1 < width {
+                        row_idx.push(u + width + 1);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let values = vec![0.0; row_idx.len()];
+        let mut solver = ConfidenceSolver {
+            height,
+            width,
+            col_ptr,
+            row_idx,
+            values,
+            symbolic: None,
+            l_values: vec![],
+            stack: MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
+            img: vec![0.0; height * width],
+            wv: vec![0.0; (height - 1) * width],
+            wh: vec![0.0; height * width.saturating_sub(1)],
+            wd1: vec![0.0; (height - 1) * width.saturating_sub(1)],
+            wd2: vec![0.0; (height - 1) * width.saturating_sub(1)],
+            rhs: vec![0.0; n],
+        };
+        if n > 0 {
+            let a = SymbolicSparseColMatRef::new_checked(n, n, &solver.col_ptr, None, &solver.row_idx);
+            let (fwd, inv) = ordering::nested_dissection(ni, width);
+            let ord = match ordering {
+                Ordering::NestedDissection => SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n)),
+                Ordering::Amd => SymmetricOrdering::Amd,
+            };
+            let symbolic = factorize_symbolic_cholesky(a, Side::Lower, ord, CholeskySymbolicParams::default())
+                .map_err(|e| Error::Solver(format!("symbolic factorization: {e:?}")))?;
+            let req = faer::dyn_stack::StackReq::any_of(&[
+                symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
+                symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
+            ]);
+            solver.l_values = vec![0.0; symbolic.len_val()];
+            solver.stack = MemBuffer::new(req);
+            solver.symbolic = Some(symbolic);
+        }
+        Ok(solver)
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Nonzeros of the Cholesky factor (a measure of the ordering's quality).
+    pub fn factor_nnz(&self) -> usize {
+        self.l_values.len()
+    }
+
+    /// Computes the map of a row-major image into `out` (same size).
+    pub fn compute_into<T: Copy + Into<f64>>(
+        &mut self,
+        image: &[T],
+        params: &Params,
+        out: &mut [f64],
+    ) -> Result<(), Error> {
+        let (h, w) = (self.height, self.width);
+        let need = h * w;
+        if image.len() != need {
+            return Err(Error::Size { len: image.len(), height: h, width: w, need });
+        }
+        if out.len() != need {
+            return Err(Error::Size { len: out.len(), height: h, width: w, need });
+        }
+        params.validate()?;
+        self.edge_weights(image, params)?;
+        self.assemble();
+        // Boundary rows.
+        out[..w].fill(1.0);
+        out[(h - 1) * w..].fill(0.0);
+        let Some(symbolic) = self.symbolic.as_ref() else { return Ok(()) };
+        let n = self.rhs.len();
+        let a = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
+            &self.values,
+        );
+        let stack = MemStack::new(&mut self.stack);
+        let llt = symbolic
+            .factorize_numeric_llt(
+                &mut self.l_values,
+                a,
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                stack,
+                Default::default(),
+            )
+            .map_err(|e| Error::Solver(format!("numeric factorization: {e:?}")))?;
+        let rhs = MatMut::from_column_major_slice_mut(&mut self.rhs, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.stack));
+        out[w..(h - 1) * w].copy_from_slice(&self.rhs);
+        Ok(())
+    }
+
+    /// Computes the map of a row-major image.
+    pub fn compute<T: Copy + Into<f64>>(&mut self, image: &[T], params: &Params) -> Result<Vec<f64>, Error> {
+        let mut out = vec![0.0; self.height * self.width];
+        self.compute_into(image, params, &mut out)?;
+        Ok(out)
+    }
+
+    /// Steps 1–3 of DESIGN.md §6: normalise, attenuate, edge weights w = exp(−β·s) + 1e-5.
+    fn edge_weights<T: Copy + Into<f64>>(&mut self, image: &[T], p: &Params) -> Result<(), Error> {
+        let (h, w) = (self.height, self.width);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (i, v) in image.iter().enumerate() {
+            let v: f64 = (*v).into();
+            if !v.is_finite() {
+                return Err(Error::NotFinite { index: i, row: i / w, col: i % w, value: v });
+            }
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        let range = hi - lo + EPS;
+        for r in 0..h {
+            // numpy linspace(0, 1, H)[r] = r * (1 / (H − 1)) — the step is computed first.
+            let depth = if h > 1 { r as f64 * (1.0 / (h - 1) as f64) } else { 0.0 };
+            let att = 1.0 - (-p.alpha * depth).exp();
+            for c in 0..w {
+                let i = r * w + c;
+                self.img[i] = ((image[i].into() - lo) / range) * att;
+            }
+        }
+        let img = &self.img;
+        let mut gmax: f64 = 0.0;
+        for r in 0..h {
+            for c in 0..w {
+                let a = img[r * w + c];
+                if c + 1 < w {
+                    let g = (a - img[r * w + c + 1]).abs();
+                    self.wh[r * (w - 1) + c] = g;
+                    gmax = gmax.max(g);
+                }
+                if r + 1 < h {
+                    let g = (a - img[(r + 1) * w + c]).abs();
+                    self.wv[r * w + c] = g;
+                    gmax = gmax.max(g);
+                    if c + 1 < w {
+                        let g = (a - img[(r + 1) * w + c + 1]).abs();
+                        self.wd1[r * (w - 1) + c] = g;
+                        gmax = gmax.max(g);
+                    }
+                    if c > 0 {
+                        let g = (a - img[(r + 1) * w + c - 1]).abs();
+                        self.wd2[r * (w - 1) + c - 1] = g;
+                        gmax = gmax.max(g);
+                    }
+                }
+            }
+        }
+        // First normalisation (the diagonal's zeros make the minimum 0), then the penalty.
+        let d1 = gmax + EPS;
+        let mut smax: f64 = 0.0;
+        for g in self.wv.iter_mut() {
+            *g /= d1;
+            smax = smax.max(*g);
+        }
+        for g in self.wh.iter_mut().chain(self.wd1.iter_mut()).chain(self.wd2.iter_mut()) {
+            *g = *g / d1 + p.gamma;
+            smax = smax.max(*g);
+        }
+        let d2 = smax + EPS;
+        for g in self.wv.iter_mut().chain(self.wh.iter_mut()).chain(self.wd1.iter_mut()).chain(self.wd2.iter_mut()) {
+            *g = (-p.beta * (*g / d2)).exp() + W_FLOOR;
+        }
+        Ok(())
+    }
+
+    /// L_UU values (lower triangle, pattern order) and rhs = −L_UM·x_M (top row = 1).
+    fn assemble(&mut self) {
+        let (h, w) = (self.height, self.width);
+        let ni = h - 2;
+        let (wv, wh, wd1, wd2) = (&self.wv, &self.wh, &self.wd1, &self.wd2);
+        let mut k = 0;
+        for ri in 0..ni {
+            let r = ri + 1; // image row
+            for c in 0..w {
+                // Degree: all 8 neighbours inside the image (seeds included).
+                let up = wv[(r - 1) * w + c];
+                let down = wv[r * w + c];
+                let left = if c > 0 { wh[r * (w - 1) + c - 1] } else { 0.0 };
+                let right = if c + 1 < w { wh[r * (w - 1) + c] } else { 0.0 };
+                let ul = if c > 0 { wd1[(r - 1) * (w - 1) + c - 1] } else { 0.0 };
+                let ur = if c + 1 < w { wd2[(r - 1) * (w - 1) + c] } else { 0.0 };
+                let dr = if c + 1 < w { wd1[r * (w - 1) + c] } else { 0.0 };
+                let dl = if c > 0 { wd2[r * (w - 1) + c - 1] } else { 0.0 };
+                self.values[k] = up + down + left + right + ul + ur + dr + dl;
+                k += 1;
+                self.rhs[ri * w + c] = if r == 1 { up + ul + ur } else { 0.0 };
+                if c + 1 < w {
+                    self.values[k] = -right;
+                    k += 1;
+                }
+                if ri + 1 < ni {
+                    if c > 0 {
+                        self.values[k] = -dl;
+                        k += 1;
+                    }
+                    self.values[k] = -down;
+                    k += 1;
+                    if c + 1 < w {
+                        self.values[k] = -dr;
+                        k += 1;
+                    }
+                }
+            }
+        }
+        debug_assert_eq!(k, self.values.len());
+    }
+}
+
+/// One-shot convenience: the map of a row-major `height × width` image.
+pub fn confidence_map<T: Copy + Into<f64>>(
+    image: &[T],
+    height: usize,
+    width: usize,
+    params: &Params,
+) -> Result<Vec<f64>, Error> {
+    if height.checked_mul(width) != Some(image.len()) {
+        return Err(Error::Size { len: image.len(), height, width, need: height.saturating_mul(width) });
+    }
+    ConfidenceSolver::new(height, width)?.compute(image, params)
+}
