@@ -49,6 +49,7 @@ static MSG_DEFINITIONS: &[(&str, &str)] = defs![
     "sononav_msgs" / "NavigationQ",
     "sononav_msgs" / "ViewRecognition",
     "sononav_msgs" / "ScanStatus",
+    "sononav_msgs" / "RoiConfidence",
 ];
 
 /// Names of every known definition (`pkg/Type`), including the action parts.

@@ -59,6 +59,13 @@ impl ViewRecognition {
     pub const BACKGROUND: u8 = 3;
 }
 
+/// Mean confidence in the 8 candidate ROIs (index order of `confidence_map::roi`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RoiConfidence {
+    pub header: Header,
+    pub means: [f32; 8],
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ScanStatus {
     pub header: Header,
@@ -116,6 +123,7 @@ pub struct AcquireViewFeedback {
 crate::ros_message!(NavigationQ, "sononav_msgs", "NavigationQ");
 crate::ros_message!(ViewRecognition, "sononav_msgs", "ViewRecognition");
 crate::ros_message!(ScanStatus, "sononav_msgs", "ScanStatus");
+crate::ros_message!(RoiConfidence, "sononav_msgs", "RoiConfidence");
 crate::ros_message!(AcquireViewGoal, "sononav_msgs", action, "AcquireView_Goal");
 crate::ros_message!(AcquireViewResult, "sononav_msgs", action, "AcquireView_Result");
 crate::ros_message!(AcquireViewFeedback, "sononav_msgs", action, "AcquireView_Feedback");

@@ -40,7 +40,23 @@ pub fn loopback_env(domain_id: u16) -> Vec<(&'static str, String)> {
         ("ROS_DOMAIN_ID", domain_id.to_string()),
         ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST".into()),
         ("ROS_LOCALHOST_ONLY", "1".into()),
+        ("ROS_DISTRO", "jazzy".into()),
     ]
+}
+
+/// Path of a workspace binary built next to the running test (`cargo test --workspace`
+/// builds every package's binaries into the same target directory), or in
+/// `$SONONAV_BIN_DIR` when set (e.g. `target/release` to test optimised nodes).
+pub fn workspace_bin(name: &str) -> std::path::PathBuf {
+    if let Some(dir) = std::env::var_os("SONONAV_BIN_DIR") {
+        return std::path::PathBuf::from(dir).join(name);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target/<profile>/<name>
+    let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>");
+    let path = dir.join(name);
+    assert!(path.exists(), "{} not built: run `cargo build --workspace` (test.sh does)", path.display());
+    path
 }
 
 #[cfg(test)]

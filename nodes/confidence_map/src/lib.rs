@@ -11,6 +11,7 @@
 //! the symbolic Cholesky work (geometric nested-dissection ordering) once per size and only
 //! the numeric factorization and solve per frame. [`roi`] has the acoustic-shadow ROI means.
 
+pub mod node;
 pub mod npy;
 pub mod ordering;
 pub mod png_gray;
@@ -68,6 +69,10 @@ pub enum Error {
     Solver(String),
 }
 
+/// Supernode amalgamation thresholds (columns, zero fraction), tuned on 150×150 with
+/// `cargo run --release -p confidence_map --example tune`.
+const DEFAULT_RELAX: &[(usize, f64)] = &[(8, 1.0), (32, 0.6), (128, 0.2), (usize::MAX, 0.05)];
+
 const EPS: f64 = f64::EPSILON; // MATLAB's eps = numpy's finfo(float64).eps = 2^-52
 const W_FLOOR: f64 = 1.0e-5; // the official code's EPSILON = 10e-6
 
@@ -108,6 +113,18 @@ impl ConfidenceSolver {
     }
 
     pub fn with_ordering(height: usize, width: usize, ordering: Ordering) -> Result<Self, Error> {
+        Self::with_options(height, width, ordering, ordering::DEFAULT_LEAF, Some(DEFAULT_RELAX))
+    }
+
+    /// Full control over the symbolic phase (for tuning; see `sononav bench confidence`).
+    #[doc(hidden)]
+    pub fn with_options(
+        height: usize,
+        width: usize,
+        ordering: Ordering,
+        leaf: usize,
+        relax: Option<&[(usize, f64)]>,
+    ) -> Result<Self, Error> {
         if height < 2 || width < 1 {
             return Err(Error::TooSmall { height, width });
         }
@@ -154,12 +171,17 @@ impl ConfidenceSolver {
         };
         if n > 0 {
             let a = SymbolicSparseColMatRef::new_checked(n, n, &solver.col_ptr, None, &solver.row_idx);
-            let (fwd, inv) = ordering::nested_dissection(ni, width);
+            let (fwd, inv) = ordering::nested_dissection_with_leaf(ni, width, leaf);
             let ord = match ordering {
                 Ordering::NestedDissection => SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n)),
                 Ordering::Amd => SymmetricOrdering::Amd,
             };
-            let symbolic = factorize_symbolic_cholesky(a, Side::Lower, ord, CholeskySymbolicParams::default())
+            let params = CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
+                supernodal_params: faer::sparse::linalg::SymbolicSupernodalParams { relax },
+                ..Default::default()
+            };
+            let symbolic = factorize_symbolic_cholesky(a, Side::Lower, ord, params)
                 .map_err(|e| Error::Solver(format!("symbolic factorization: {e:?}")))?;
             let req = faer::dyn_stack::StackReq::any_of(&[
                 symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
@@ -183,6 +205,55 @@ impl ConfidenceSolver {
     /// Nonzeros of the Cholesky factor (a measure of the ordering's quality).
     pub fn factor_nnz(&self) -> usize {
         self.l_values.len()
+    }
+
+    /// (supernodes, factorization flops) of the symbolic structure.
+    #[doc(hidden)]
+    pub fn flops(&self) -> (usize, f64) {
+        use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+        let Some(SymbolicCholeskyRaw::Supernodal(sn)) = self.symbolic.as_ref().map(|s| s.raw()) else {
+            return (0, 0.0);
+        };
+        let (b, e, rp) = (sn.supernode_begin(), sn.supernode_end(), sn.col_ptr_for_row_idx());
+        let mut f = 0.0;
+        for s in 0..sn.n_supernodes() {
+            let k = (e[s] - b[s]) as f64;
+            let m = (rp[s + 1] - rp[s]) as f64;
+            f += k * k * k / 3.0 + k * k * m + k * m * m;
+        }
+        (sn.n_supernodes(), f)
+    }
+
+    /// Phase timings of one map in ms: (weights, assembly, factorization, solve).
+    #[doc(hidden)]
+    pub fn profile(&mut self, image: &[f64], params: &Params) -> [f64; 4] {
+        let t = std::time::Instant::now();
+        self.edge_weights(image, params).expect("finite image");
+        let t1 = t.elapsed().as_secs_f64();
+        self.assemble();
+        let t2 = t.elapsed().as_secs_f64();
+        let symbolic = self.symbolic.as_ref().expect("interior rows");
+        let n = self.rhs.len();
+        let a = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
+            &self.values,
+        );
+        let llt = symbolic
+            .factorize_numeric_llt(
+                &mut self.l_values,
+                a,
+                Side::Lower,
+                LltRegularization::default(),
+                Par::Seq,
+                MemStack::new(&mut self.stack),
+                Default::default(),
+            )
+            .expect("SPD");
+        let t3 = t.elapsed().as_secs_f64();
+        let rhs = MatMut::from_column_major_slice_mut(&mut self.rhs, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.stack));
+        let t4 = t.elapsed().as_secs_f64();
+        [t1 * 1e3, (t2 - t1) * 1e3, (t3 - t2) * 1e3, (t4 - t3) * 1e3]
     }
 
     /// Computes the map of a row-major image into `out` (same size).

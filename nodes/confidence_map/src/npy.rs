@@ -1,4 +1,5 @@
-//! Minimal NumPy `.npy` (format 1.0) I/O for 2-D little-endian f64/f32 arrays, C order.
+//! Minimal NumPy `.npy` I/O for 2-D little-endian f64/f32 arrays (writes C order; reads C
+//! or Fortran order).
 
 use std::io::{self, Read, Write};
 
@@ -61,9 +62,7 @@ pub fn read<R: Read>(mut r: R) -> io::Result<Array2> {
     } else {
         return Err(bad(format!("unsupported dtype in {header:?} (need <f8 or <f4)")));
     };
-    if header.contains("'fortran_order': True") {
-        return Err(bad("Fortran-order arrays are not supported"));
-    }
+    let fortran = header.contains("'fortran_order': True");
     let shape = header
         .split("'shape':")
         .nth(1)
@@ -85,10 +84,22 @@ pub fn read<R: Read>(mut r: R) -> io::Result<Array2> {
     if raw.len() != rows * cols * descr {
         return Err(bad(format!("data is {} bytes, shape {rows}x{cols} needs {}", raw.len(), rows * cols * descr)));
     }
-    let data = if descr == 8 {
+    let data: Vec<f64> = if descr == 8 {
         raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect()
     } else {
         raw.chunks_exact(4).map(|b| f32::from_le_bytes(b.try_into().expect("4 bytes")) as f64).collect()
+    };
+    let data = if fortran {
+        // Column-major on disk: transpose into row-major.
+        let mut t = vec![0.0; data.len()];
+        for c in 0..cols {
+            for r in 0..rows {
+                t[r * cols + c] = data[c * rows + r];
+            }
+        }
+        t
+    } else {
+        data
     };
     Ok(Array2 { rows, cols, data })
 }

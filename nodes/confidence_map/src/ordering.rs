@@ -6,9 +6,14 @@
 
 /// Returns (forward, inverse): `forward[k]` is the row-major index eliminated k-th.
 pub fn nested_dissection(rows: usize, cols: usize) -> (Vec<usize>, Vec<usize>) {
+    nested_dissection_with_leaf(rows, cols, DEFAULT_LEAF)
+}
+
+/// Like [`nested_dissection`], stopping at blocks of at most `leaf` pixels.
+pub fn nested_dissection_with_leaf(rows: usize, cols: usize, leaf: usize) -> (Vec<usize>, Vec<usize>) {
     let n = rows * cols;
     let mut fwd = Vec::with_capacity(n);
-    dissect(0, rows, 0, cols, cols, &mut fwd);
+    dissect(0, rows, 0, cols, cols, leaf.max(1), &mut fwd);
     let mut inv = vec![0; n];
     for (k, &i) in fwd.iter().enumerate() {
         inv[i] = k;
@@ -16,14 +21,15 @@ pub fn nested_dissection(rows: usize, cols: usize) -> (Vec<usize>, Vec<usize>) {
     (fwd, inv)
 }
 
-const LEAF: usize = 64;
+/// Blocks at most this many pixels are ordered row by row (tuned by `sononav bench confidence`).
+pub const DEFAULT_LEAF: usize = 32;
 
-fn dissect(r0: usize, r1: usize, c0: usize, c1: usize, cols: usize, out: &mut Vec<usize>) {
+fn dissect(r0: usize, r1: usize, c0: usize, c1: usize, cols: usize, leaf: usize, out: &mut Vec<usize>) {
     let (h, w) = (r1 - r0, c1 - c0);
     if h == 0 || w == 0 {
         return;
     }
-    if h * w <= LEAF || h < 3 && w < 3 {
+    if h * w <= leaf || h < 3 && w < 3 {
         for r in r0..r1 {
             for c in c0..c1 {
                 out.push(r * cols + c);
@@ -33,13 +39,13 @@ fn dissect(r0: usize, r1: usize, c0: usize, c1: usize, cols: usize, out: &mut Ve
     }
     if h >= w {
         let m = r0 + h / 2;
-        dissect(r0, m, c0, c1, cols, out);
-        dissect(m + 1, r1, c0, c1, cols, out);
+        dissect(r0, m, c0, c1, cols, leaf, out);
+        dissect(m + 1, r1, c0, c1, cols, leaf, out);
         out.extend((c0..c1).map(|c| m * cols + c));
     } else {
         let m = c0 + w / 2;
-        dissect(r0, r1, c0, m, cols, out);
-        dissect(r0, r1, m + 1, c1, cols, out);
+        dissect(r0, r1, c0, m, cols, leaf, out);
+        dissect(r0, r1, m + 1, c1, cols, leaf, out);
         out.extend((r0..r1).map(|r| r * cols + m));
     }
 }

@@ -1,9 +1,13 @@
 //! `sononav`: the umbrella CLI for offline work (interfaces today; phantom, train, evaluate,
 //! reconstruct, bag and launch join as they land).
 
+mod bench;
+
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
+use confidence_map::{Params, npy, png_gray};
 use sononav_msgs::schema;
+use std::path::PathBuf;
 
 #[derive(Parser)]
 #[command(name = "sononav", version, about = "Autonomous robotic spine sonography (Li et al., T-MRB 2022)")]
@@ -18,6 +22,40 @@ enum Command {
     Msgs {
         #[command(subcommand)]
         command: MsgsCommand,
+    },
+    /// Random-walk confidence map of a PNG image, written as a float64 .npy.
+    Confidence {
+        input: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 2.0)]
+        alpha: f64,
+        #[arg(long, default_value_t = 90.0)]
+        beta: f64,
+        #[arg(long, default_value_t = 0.05)]
+        gamma: f64,
+        /// Also write the map as an 8-bit PNG (1 = white) at this path.
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+    /// Benchmarks, each against a baseline run in the same command.
+    Bench {
+        #[command(subcommand)]
+        command: BenchCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// ms per exact confidence map at several sizes, one core, against MONAI on the same images.
+    Confidence {
+        #[arg(long, value_delimiter = ',', default_values_t = [150usize, 256, 512])]
+        sizes: Vec<usize>,
+        #[arg(long, default_value_t = 50)]
+        reps: usize,
+        /// Skip the MONAI baseline.
+        #[arg(long)]
+        no_monai: bool,
     },
 }
 
@@ -53,6 +91,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 let text = schema::ros2msg_schema(&type_name)
                     .with_context(|| format!("{type_name:?}; `sononav msgs list` shows the known ones"))?;
                 print!("{text}");
+            }
+        },
+        Command::Confidence { input, out, alpha, beta, gamma, png } => {
+            let img = png_gray::read(&input)?;
+            let params = Params { alpha, beta, gamma };
+            let map = confidence_map::confidence_map(&img.data, img.height, img.width, &params)
+                .with_context(|| format!("confidence map of {}", input.display()))?;
+            let f = std::fs::File::create(&out).with_context(|| format!("creating {}", out.display()))?;
+            npy::write_f64(std::io::BufWriter::new(f), img.height, img.width, &map)
+                .with_context(|| format!("writing {}", out.display()))?;
+            if let Some(p) = png {
+                png_gray::write_unit(&p, img.height, img.width, &map)?;
+            }
+            eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
+        }
+        Command::Bench { command } => match command {
+            BenchCommand::Confidence { sizes, reps, no_monai } => {
+                if sizes.iter().any(|&n| n < 2) || reps == 0 {
+                    bail!("sizes must be ≥ 2 and reps ≥ 1");
+                }
+                bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
             }
         },
     }

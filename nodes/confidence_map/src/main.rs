@@ -1,0 +1,77 @@
+//! The confidence_map node: `/us/image` → `/us/confidence` (32FC1, same stamp) and
+//! `/us/confidence_roi` (8 ROI means). Parameters: alpha, beta, gamma, topics.
+
+use anyhow::Context;
+use confidence_map::Params;
+use confidence_map::node::{ConfidenceNode, DropReason, Io, Output, run};
+use serde::{Deserialize, Serialize};
+use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::sononav_msgs::RoiConfidence;
+use sononav_runtime::{Publisher, RosArgs, RosNode, Subscription, qos, shutdown_signal};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Config {
+    alpha: f64,
+    beta: f64,
+    gamma: f64,
+    image_topic: String,
+    confidence_topic: String,
+    roi_topic: String,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        let p = Params::default();
+        Config {
+            alpha: p.alpha,
+            beta: p.beta,
+            gamma: p.gamma,
+            image_topic: "/us/image".into(),
+            confidence_topic: "/us/confidence".into(),
+            roi_topic: "/us/confidence_roi".into(),
+        }
+    }
+}
+
+struct DdsIo {
+    images: Subscription<Image>,
+    confidence: Publisher<Image>,
+    roi: Publisher<RoiConfidence>,
+}
+
+impl Io for DdsIo {
+    async fn recv(&mut self) -> Option<Image> {
+        tokio::select! {
+            img = self.images.recv() => Some(img),
+            _ = shutdown_signal() => None,
+        }
+    }
+
+    fn publish(&mut self, out: Output) {
+        if let Err(e) = self.confidence.publish(out.confidence) {
+            tracing::warn!("{e}");
+        }
+        if let Err(e) = self.roi.publish(out.roi) {
+            tracing::warn!("{e}");
+        }
+    }
+
+    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
+        tracing::warn!("dropped image stamped {stamp_ns} ns: {reason}");
+    }
+}
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() -> anyhow::Result<()> {
+    let (mut node, cfg) = RosNode::start("confidence_map", RosArgs::from_env()?, &Config::default())?;
+    let params = Params { alpha: cfg.alpha, beta: cfg.beta, gamma: cfg.gamma };
+    let mut core = ConfidenceNode::new(params).context("invalid confidence parameters")?;
+    let mut io = DdsIo {
+        images: node.subscription(&cfg.image_topic, qos::sensor_data())?,
+        confidence: node.publisher(&cfg.confidence_topic, qos::sensor_data())?,
+        roi: node.publisher(&cfg.roi_topic, qos::sensor_data())?,
+    };
+    tracing::info!("{} → {} and {}", io.images.topic(), io.confidence.topic(), io.roi.topic());
+    run(&mut io, &mut core).await;
+    Ok(())
+}

@@ -1,0 +1,100 @@
+//! The confidence_map node's logic, without DDS: `/us/image` in, `/us/confidence` (32FC1,
+//! same stamp) and `/us/confidence_roi` out. `main.rs` wires it to the runtime; tests wire it
+//! to channels.
+
+use crate::{ConfidenceSolver, Params, roi};
+use sononav_msgs::sensor_msgs::{Image, ImageError};
+use sononav_msgs::sononav_msgs::RoiConfidence;
+
+/// Why an input image was dropped.
+#[derive(Debug, thiserror::Error)]
+pub enum DropReason {
+    #[error("encoding {0:?} is not supported (mono8/8UC1 or mono16/16UC1 expected)")]
+    Encoding(String),
+    #[error(transparent)]
+    Image(#[from] ImageError),
+    #[error(transparent)]
+    Map(#[from] crate::Error),
+}
+
+/// One processed frame.
+#[derive(Debug, Clone)]
+pub struct Output {
+    pub confidence: Image,
+    pub roi: RoiConfidence,
+}
+
+/// The node's state: parameters and the solver for the current image size.
+pub struct ConfidenceNode {
+    params: Params,
+    solver: Option<ConfidenceSolver>,
+    pixels: Vec<f64>,
+    map: Vec<f64>,
+}
+
+impl ConfidenceNode {
+    pub fn new(params: Params) -> Result<Self, crate::Error> {
+        params.validate()?;
+        Ok(ConfidenceNode { params, solver: None, pixels: vec![], map: vec![] })
+    }
+
+    /// Computes the map of one image; the output keeps the input's header.
+    pub fn process(&mut self, img: &Image) -> Result<Output, DropReason> {
+        if !matches!(img.encoding.as_str(), "mono8" | "8UC1" | "mono16" | "16UC1") {
+            return Err(DropReason::Encoding(img.encoding.clone()));
+        }
+        img.validate()?;
+        let (h, w, step) = (img.height as usize, img.width as usize, img.step as usize);
+        self.pixels.clear();
+        match img.encoding.as_str() {
+            "mono8" | "8UC1" => {
+                for r in 0..h {
+                    self.pixels.extend(img.data[r * step..r * step + w].iter().map(|&v| v as f64));
+                }
+            }
+            "mono16" | "16UC1" => {
+                for r in 0..h {
+                    let row = &img.data[r * step..r * step + 2 * w];
+                    self.pixels.extend(row.chunks_exact(2).map(|b| {
+                        let v = if img.is_bigendian != 0 {
+                            u16::from_be_bytes([b[0], b[1]])
+                        } else {
+                            u16::from_le_bytes([b[0], b[1]])
+                        };
+                        v as f64
+                    }));
+                }
+            }
+            other => return Err(DropReason::Encoding(other.to_string())),
+        }
+        if self.solver.as_ref().is_none_or(|s| s.height() != h || s.width() != w) {
+            self.solver = Some(ConfidenceSolver::new(h, w)?);
+        }
+        let solver = self.solver.as_mut().expect("just set");
+        self.map.resize(h * w, 0.0);
+        solver.compute_into(&self.pixels, &self.params, &mut self.map)?;
+        let values: Vec<f32> = self.map.iter().map(|&v| v as f32).collect();
+        let confidence = Image::float32(img.header.clone(), img.width, img.height, &values);
+        let means = roi::roi_means(&self.map, h, w).map(|v| v as f32);
+        Ok(Output { confidence, roi: RoiConfidence { header: img.header.clone(), means } })
+    }
+}
+
+/// The node's inputs and outputs.
+#[allow(async_fn_in_trait)]
+pub trait Io {
+    /// The next image, or `None` when the input has ended (shutdown).
+    async fn recv(&mut self) -> Option<Image>;
+    fn publish(&mut self, out: Output);
+    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason);
+}
+
+/// Processes images until the input ends; bad images are reported and skipped.
+pub async fn run<I: Io>(io: &mut I, node: &mut ConfidenceNode) {
+    while let Some(img) = io.recv().await {
+        match node.process(&img) {
+            Ok(out) => io.publish(out),
+            Err(e) => io.dropped(img.header.stamp.to_nanos(), &e),
+        }
+    }
+}

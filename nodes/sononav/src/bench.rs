@@ -1,0 +1,167 @@
+//! `sononav bench …`: performance figures as ratios against a baseline run in the same command.
+
+use anyhow::{Context, bail};
+use confidence_map::{ConfidenceSolver, Ordering, Params, npy};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+/// A deterministic B-mode-like test image: speckle, a bright curved reflector with an
+/// acoustic shadow under its middle, and depth attenuation (values 0–255).
+pub fn synthetic_bmode(h: usize, w: usize, seed: u64) -> Vec<f64> {
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut rnd = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut img = vec![0.0; h * w];
+    for r in 0..h {
+        for c in 0..w {
+            let depth = r as f64 / h as f64;
+            let u = (c as f64 / w as f64 - 0.5) * 2.0;
+            let surface = 0.45 + 0.1 * u * u;
+            let speckle = -rnd().max(1e-12).ln(); // Rayleigh-ish intensity
+            let mut v = 90.0 * speckle * (1.0 - 0.5 * depth);
+            if (depth - surface).abs() < 0.015 && u.abs() < 0.6 {
+                v = 250.0;
+            } else if depth > surface && u.abs() < 0.5 {
+                v *= 0.05;
+            }
+            img[r * w + c] = v.clamp(0.0, 255.0).round();
+        }
+    }
+    img
+}
+
+struct Timing {
+    min_ms: f64,
+    median_ms: f64,
+}
+
+fn time_it(reps: usize, mut f: impl FnMut()) -> Timing {
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    Timing { min_ms: t[0], median_ms: t[t.len() / 2] }
+}
+
+fn venv_python() -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    root.join(".venv/bin/python")
+}
+
+/// Ensures MONAI (and scipy) are importable by the project venv's Python; installs them if not.
+fn ensure_monai(py: &Path) -> anyhow::Result<()> {
+    if !py.exists() {
+        bail!("{} not found: run launch_scripts/setup.sh first", py.display());
+    }
+    let ok = Command::new(py).args(["-c", "import monai, scipy"]).output().is_ok_and(|o| o.status.success());
+    if ok {
+        return Ok(());
+    }
+    eprintln!("[bench] installing monai and scipy into the venv (one-off)");
+    let st = Command::new(py).args(["-m", "pip", "install", "--quiet", "monai>=1.4", "scipy"]).status()?;
+    if !st.success() {
+        bail!("pip could not install monai into {}", py.display());
+    }
+    Ok(())
+}
+
+pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool) -> anyhow::Result<()> {
+    let dir = std::env::temp_dir().join(format!("sononav-bench-confidence-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    println!(
+        "confidence map, exact, one core (α={}, β={}, γ={}), {reps} runs each",
+        params.alpha, params.beta, params.gamma
+    );
+    let mut rows = vec![];
+    let mut inputs = vec![];
+    for &n in sizes {
+        let img = synthetic_bmode(n, n, 7);
+        let t0 = Instant::now();
+        let mut solver = ConfidenceSolver::new(n, n)?;
+        let symbolic_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let mut out = vec![0.0; n * n];
+        solver.compute_into(&img, &params, &mut out)?;
+        let ours = time_it(reps, || solver.compute_into(&img, &params, &mut out).expect("valid image"));
+        let mut amd = ConfidenceSolver::with_ordering(n, n, Ordering::Amd)?;
+        let mut out_amd = vec![0.0; n * n];
+        let t_amd = time_it(reps.min(20), || amd.compute_into(&img, &params, &mut out_amd).expect("valid image"));
+        let path = dir.join(format!("img{n}.npy"));
+        npy::write_f64(std::fs::File::create(&path)?, n, n, &img)?;
+        inputs.push(path.clone());
+        rows.push((n, symbolic_ms, ours, t_amd, out, path, solver.factor_nnz(), amd.factor_nnz()));
+    }
+
+    let mut monai: std::collections::HashMap<String, (f64, f64, String)> = Default::default();
+    let mut monai_note = String::new();
+    if with_monai {
+        let py = venv_python();
+        match ensure_monai(&py) {
+            Err(e) => monai_note = format!("MONAI not run: {e:#}"),
+            Ok(()) => {
+                let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/monai_confidence.py");
+                let out = Command::new(&py)
+                    .arg(&script)
+                    .args([params.alpha.to_string(), params.beta.to_string(), params.gamma.to_string()])
+                    .arg(reps.min(10).to_string())
+                    .args(&inputs)
+                    .output()
+                    .context("running MONAI")?;
+                if !out.status.success() {
+                    monai_note = format!("MONAI failed: {}", String::from_utf8_lossy(&out.stderr).trim());
+                }
+                for line in String::from_utf8_lossy(&out.stdout).lines() {
+                    let get = |k: &str| {
+                        line.split(&format!("\"{k}\": "))
+                            .nth(1)
+                            .map(|s| s.split([',', '}']).next().unwrap_or("").trim().trim_matches('"').to_string())
+                    };
+                    if let (Some(i), Some(m), Some(med), Some(v)) =
+                        (get("input"), get("ms_min"), get("ms_median"), get("monai"))
+                    {
+                        monai.insert(i, (m.parse().unwrap_or(f64::NAN), med.parse().unwrap_or(f64::NAN), v));
+                    }
+                }
+            }
+        }
+    }
+
+    println!();
+    println!(
+        "| size | ours ms (min / median) | symbolic ms (once per size) | AMD ordering ms (median) | factor nnz ND / AMD | MONAI ms (median) | MONAI / ours | max abs diff |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (n, sym, ours, amd, map, path, nnz_nd, nnz_amd) in &rows {
+        let key = path.display().to_string();
+        let (m_med, ratio, diff) = match monai.get(&key) {
+            Some((_, med, _)) => {
+                let theirs = npy::read(std::fs::File::open(key.replace(".npy", ".monai.npy"))?)?;
+                let d = map.iter().zip(&theirs.data).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                (format!("{med:.1}"), format!("{:.1}×", med / ours.median_ms), format!("{d:.1e}"))
+            }
+            None => ("–".into(), "–".into(), "–".into()),
+        };
+        println!(
+            "| {n}×{n} | {:.2} / {:.2} | {sym:.1} | {:.2} | {nnz_nd} / {nnz_amd} | {m_med} | {ratio} | {diff} |",
+            ours.min_ms, ours.median_ms, amd.median_ms
+        );
+    }
+    if let Some((_, _, v)) = monai.values().next() {
+        println!(
+            "\nbaseline: MONAI {v} UltrasoundConfidenceMapTransform (mode B, sink all, scipy spsolve), single thread, same images"
+        );
+    }
+    if !monai_note.is_empty() {
+        println!("\n{monai_note}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}
