@@ -1,7 +1,8 @@
-// Tuning harness: phase timings for leaf sizes and relaxations (not part of the API).
+// Tuning harness: per-map time of each solver on a 150×150 speckle image (not part of the API).
 use confidence_map::{ConfidenceSolver, Ordering, Params};
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(150);
+    let reps: usize = std::env::args().nth(2).and_then(|s| s.parse().ok()).unwrap_or(40);
     let mut x = 12345u64;
     let img: Vec<f64> = (0..n * n)
         .map(|_| {
@@ -11,35 +12,21 @@ fn main() {
             (x >> 56) as f64
         })
         .collect();
-    let relaxes: [Option<&[(usize, f64)]>; 5] = [
-        Some(&[(4, 1.0), (16, 0.8), (48, 0.1), (usize::MAX, 0.05)]),
-        Some(&[(8, 1.0), (32, 0.6), (128, 0.2), (usize::MAX, 0.05)]),
-        Some(&[(16, 1.0), (64, 0.5), (usize::MAX, 0.1)]),
-        Some(&[(32, 1.0), (128, 0.4), (usize::MAX, 0.15)]),
-        Some(&[(64, 1.0), (usize::MAX, 0.2)]),
-    ];
-    for leaf in [8, 32, 128] {
-        for (ri, relax) in relaxes.iter().enumerate() {
-            let mut s = ConfidenceSolver::with_options(n, n, Ordering::NestedDissection, leaf, *relax).unwrap();
-            let mut best = [f64::MAX; 4];
-            for _ in 0..40 {
-                let p = s.profile(&img, &Params::default());
-                for k in 0..4 {
-                    best[k] = best[k].min(p[k]);
-                }
-            }
-            let (ns, fl) = s.flops();
-            println!(
-                "leaf {leaf:4} relax {ri} nnz {:8} supernodes {ns} MFlop {:.0} GF/s {:.1}: weights {:.2} assemble {:.2} factor {:.2} solve {:.2} total {:.2}",
-                s.factor_nnz(),
-                fl / 1e6,
-                fl / 1e6 / best[2],
-                best[0],
-                best[1],
-                best[2],
-                best[3],
-                best.iter().sum::<f64>()
-            );
+    let only_mf = std::env::var_os("ONLY_ND").is_some();
+    for ord in [Ordering::NestedDissection, Ordering::Amd] {
+        if only_mf && ord != Ordering::NestedDissection {
+            continue;
         }
+        let mut s = ConfidenceSolver::with_ordering(n, n, ord).unwrap();
+        let mut out = vec![0.0; n * n];
+        let mut t: Vec<f64> = (0..reps)
+            .map(|_| {
+                let t0 = std::time::Instant::now();
+                s.compute_into(&img, &Params::default(), &mut out).unwrap();
+                t0.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        println!("{ord:?}: min {:.2} median {:.2} ms", t[0], t[t.len() / 2]);
     }
 }

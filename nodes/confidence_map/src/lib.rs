@@ -85,6 +85,7 @@ pub struct ConfidenceSolver {
     row_idx: Vec<usize>,
     values: Vec<f64>,
     symbolic: Option<SymbolicCholesky<usize>>,
+
     l_values: Vec<f64>,
     stack: MemBuffer,
     // Per-frame scratch: weighted image, edge weights by kind, rhs.
@@ -96,13 +97,13 @@ pub struct ConfidenceSolver {
     rhs: Vec<f64>,
 }
 
-/// Fill-reducing ordering used for the symbolic factorization.
+/// Fill-reducing ordering of the sparse Cholesky (both exact; they differ in speed only).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Ordering {
-    /// Geometric nested dissection of the pixel grid (fastest here; the default).
+    /// Geometric nested dissection of the pixel grid (the default: fastest at 150×150).
     #[default]
     NestedDissection,
-    /// faer's approximate minimum degree.
+    /// faer's general supernodal Cholesky with approximate minimum degree.
     Amd,
 }
 
@@ -205,55 +206,6 @@ impl ConfidenceSolver {
     /// Nonzeros of the Cholesky factor (a measure of the ordering's quality).
     pub fn factor_nnz(&self) -> usize {
         self.l_values.len()
-    }
-
-    /// (supernodes, factorization flops) of the symbolic structure.
-    #[doc(hidden)]
-    pub fn flops(&self) -> (usize, f64) {
-        use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
-        let Some(SymbolicCholeskyRaw::Supernodal(sn)) = self.symbolic.as_ref().map(|s| s.raw()) else {
-            return (0, 0.0);
-        };
-        let (b, e, rp) = (sn.supernode_begin(), sn.supernode_end(), sn.col_ptr_for_row_idx());
-        let mut f = 0.0;
-        for s in 0..sn.n_supernodes() {
-            let k = (e[s] - b[s]) as f64;
-            let m = (rp[s + 1] - rp[s]) as f64;
-            f += k * k * k / 3.0 + k * k * m + k * m * m;
-        }
-        (sn.n_supernodes(), f)
-    }
-
-    /// Phase timings of one map in ms: (weights, assembly, factorization, solve).
-    #[doc(hidden)]
-    pub fn profile(&mut self, image: &[f64], params: &Params) -> [f64; 4] {
-        let t = std::time::Instant::now();
-        self.edge_weights(image, params).expect("finite image");
-        let t1 = t.elapsed().as_secs_f64();
-        self.assemble();
-        let t2 = t.elapsed().as_secs_f64();
-        let symbolic = self.symbolic.as_ref().expect("interior rows");
-        let n = self.rhs.len();
-        let a = SparseColMatRef::new(
-            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
-            &self.values,
-        );
-        let llt = symbolic
-            .factorize_numeric_llt(
-                &mut self.l_values,
-                a,
-                Side::Lower,
-                LltRegularization::default(),
-                Par::Seq,
-                MemStack::new(&mut self.stack),
-                Default::default(),
-            )
-            .expect("SPD");
-        let t3 = t.elapsed().as_secs_f64();
-        let rhs = MatMut::from_column_major_slice_mut(&mut self.rhs, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.stack));
-        let t4 = t.elapsed().as_secs_f64();
-        [t1 * 1e3, (t2 - t1) * 1e3, (t3 - t2) * 1e3, (t4 - t3) * 1e3]
     }
 
     /// Computes the map of a row-major image into `out` (same size).

@@ -1,0 +1,76 @@
+//! The `sononav` CLI as a user runs it.
+
+use std::process::Command;
+
+fn sononav(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sononav")).args(args).output().unwrap()
+}
+
+fn shared(rel: &str) -> Option<std::path::PathBuf> {
+    sononav_msgs::testdata::shared(rel)
+}
+
+#[test]
+fn confidence_command_writes_the_official_map() {
+    let (Some(png), Some(reference)) =
+        (shared("confidence_map/neck_input.png"), shared("confidence_map/neck_result.npy"))
+    else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("sononav-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("neck.npy");
+    let preview = dir.join("neck.png");
+    let o = sononav(&[
+        "confidence",
+        png.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--gamma",
+        "0.03",
+        "--png",
+        preview.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ours = confidence_map::npy::read(std::fs::File::open(&out).unwrap()).unwrap();
+    let theirs = confidence_map::npy::read(std::fs::File::open(reference).unwrap()).unwrap();
+    assert_eq!((ours.rows, ours.cols), (theirs.rows, theirs.cols));
+    let d = ours.data.iter().zip(&theirs.data).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(d <= 1e-6, "max abs difference {d}");
+    let png = confidence_map::png_gray::read(&preview).unwrap();
+    assert_eq!((png.height, png.width), (ours.rows, ours.cols));
+    assert_eq!(png.data[0], 255.0);
+}
+
+#[test]
+fn confidence_command_bad_input_is_a_clear_error() {
+    let dir = std::env::temp_dir().join(format!("sononav-cli-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let not_png = dir.join("not.png");
+    std::fs::write(&not_png, b"hello").unwrap();
+    let out = dir.join("o.npy");
+    for (input, expect) in [
+        ("/nonexistent/in.png", "cannot open /nonexistent/in.png"),
+        (not_png.to_str().unwrap(), "is not a readable PNG"),
+    ] {
+        let o = sononav(&["confidence", input, "--out", out.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains(expect), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
+#[test]
+fn msgs_schema_prints_the_rosbag2_text() {
+    let Some(reference) = shared("ros2/ros2msg_schemas/sensor_msgs__msg__Image.ros2msg") else { return };
+    let o = sononav(&["msgs", "schema", "sensor_msgs/msg/Image"]);
+    assert!(o.status.success());
+    assert_eq!(String::from_utf8(o.stdout).unwrap(), std::fs::read_to_string(reference).unwrap());
+    let o = sononav(&["msgs", "schema", "nope/msg/Nothing"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("msgs list"));
+    let o = sononav(&["msgs", "list"]);
+    let list = String::from_utf8(o.stdout).unwrap();
+    assert!(list.contains("lbr_fri_idl/msg/LBRWrenchCommand") && list.contains("sononav_msgs/action/AcquireView_Goal"));
+}
