@@ -11,6 +11,7 @@
 //! the symbolic Cholesky work (geometric nested-dissection ordering) once per size and only
 //! the numeric factorization and solve per frame. [`roi`] has the acoustic-shadow ROI means.
 
+pub mod fast;
 pub mod node;
 pub mod npy;
 pub mod ordering;

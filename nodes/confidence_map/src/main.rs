@@ -14,6 +14,8 @@ struct Config {
     alpha: f64,
     beta: f64,
     gamma: f64,
+    /// 1 = exact map; k > 1 = reduced-accuracy mode (exact map of the k× downsampled image).
+    downsample: i64,
     image_topic: String,
     confidence_topic: String,
     roi_topic: String,
@@ -26,6 +28,7 @@ impl Default for Config {
             alpha: p.alpha,
             beta: p.beta,
             gamma: p.gamma,
+            downsample: 1,
             image_topic: "/us/image".into(),
             confidence_topic: "/us/confidence".into(),
             roi_topic: "/us/confidence_roi".into(),
@@ -65,7 +68,8 @@ impl Io for DdsIo {
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("confidence_map", RosArgs::from_env()?, &Config::default())?;
     let params = Params { alpha: cfg.alpha, beta: cfg.beta, gamma: cfg.gamma };
-    let mut core = ConfidenceNode::new(params).context("invalid confidence parameters")?;
+    let downsample = usize::try_from(cfg.downsample).context("downsample must be ≥ 1")?;
+    let mut core = ConfidenceNode::with_downsample(params, downsample).context("invalid confidence parameters")?;
     let mut io = DdsIo {
         images: node.subscription(&cfg.image_topic, qos::sensor_data())?,
         confidence: node.publisher(&cfg.confidence_topic, qos::sensor_data())?,

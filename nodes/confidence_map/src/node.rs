@@ -2,6 +2,7 @@
 //! same stamp) and `/us/confidence_roi` out. `main.rs` wires it to the runtime; tests wire it
 //! to channels.
 
+use crate::fast::FastConfidence;
 use crate::{ConfidenceSolver, Params, roi};
 use sononav_msgs::sensor_msgs::{Image, ImageError};
 use sononav_msgs::sononav_msgs::RoiConfidence;
@@ -27,15 +28,29 @@ pub struct Output {
 /// The node's state: parameters and the solver for the current image size.
 pub struct ConfidenceNode {
     params: Params,
+    /// 1 = exact; k > 1 = the reduced-accuracy mode downsampling by k.
+    downsample: usize,
     solver: Option<ConfidenceSolver>,
+    fast: Option<FastConfidence>,
+    /// The image size the solver was built for.
+    size: (usize, usize),
     pixels: Vec<f64>,
     map: Vec<f64>,
 }
 
 impl ConfidenceNode {
+    /// Exact maps.
     pub fn new(params: Params) -> Result<Self, crate::Error> {
+        Self::with_downsample(params, 1)
+    }
+
+    /// `downsample` = 1: exact; k > 1: the reduced-accuracy mode of [`crate::fast`].
+    pub fn with_downsample(params: Params, downsample: usize) -> Result<Self, crate::Error> {
         params.validate()?;
-        Ok(ConfidenceNode { params, solver: None, pixels: vec![], map: vec![] })
+        if downsample == 0 {
+            return Err(crate::Error::Param("downsample must be ≥ 1".into()));
+        }
+        Ok(ConfidenceNode { params, downsample, solver: None, fast: None, size: (0, 0), pixels: vec![], map: vec![] })
     }
 
     /// Computes the map of one image; the output keeps the input's header.
@@ -67,12 +82,26 @@ impl ConfidenceNode {
             }
             other => return Err(DropReason::Encoding(other.to_string())),
         }
-        if self.solver.as_ref().is_none_or(|s| s.height() != h || s.width() != w) {
-            self.solver = Some(ConfidenceSolver::new(h, w)?);
-        }
-        let solver = self.solver.as_mut().expect("just set");
         self.map.resize(h * w, 0.0);
-        solver.compute_into(&self.pixels, &self.params, &mut self.map)?;
+        if self.size != (h, w) {
+            // New image size: redo the symbolic work once.
+            self.solver = None;
+            self.fast = None;
+            self.size = (h, w);
+        }
+        if self.downsample > 1 {
+            if self.fast.is_none() {
+                self.fast = Some(FastConfidence::new(h, w, self.downsample)?);
+            }
+            let fast = self.fast.as_mut().expect("just set");
+            fast.compute_into(&self.pixels, &self.params, &mut self.map)?;
+        } else {
+            if self.solver.is_none() {
+                self.solver = Some(ConfidenceSolver::new(h, w)?);
+            }
+            let solver = self.solver.as_mut().expect("just set");
+            solver.compute_into(&self.pixels, &self.params, &mut self.map)?;
+        }
         let values: Vec<f32> = self.map.iter().map(|&v| v as f32).collect();
         let confidence = Image::float32(img.header.clone(), img.width, img.height, &values);
         let means = roi::roi_means(&self.map, h, w).map(|v| v as f32);

@@ -121,3 +121,27 @@ proptest! {
         prop_assert!(d < 1e-9, "scale changed the map by {d}");
     }
 }
+
+#[test]
+fn fast_mode_error_on_the_neck_image_is_small_and_stated() {
+    let Some(png) = testdata::shared("confidence_map/neck_input.png") else { return };
+    let img = png_gray::read(&png).unwrap();
+    let params = Params::default();
+    let exact = confidence_map(&img.data, img.height, img.width, &params).unwrap();
+    // Measured on this image: ×2 max 0.22, mean 0.023 (×4: max 0.37, mean 0.068 — too coarse
+    // to recommend). Tolerances add margin.
+    {
+        let (factor, max_tol, mean_tol) = (2usize, 0.3, 0.03);
+        let mut fast = confidence_map::fast::FastConfidence::new(img.height, img.width, factor).unwrap();
+        let mut out = vec![0.0; exact.len()];
+        fast.compute_into(&img.data, &params, &mut out).unwrap();
+        let diffs: Vec<f64> = out.iter().zip(&exact).map(|(a, b)| (a - b).abs()).collect();
+        let max = diffs.iter().cloned().fold(0.0, f64::max);
+        let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
+        eprintln!("fast ×{factor}: max |fast − exact| = {max:.4}, mean = {mean:.5}");
+        assert!(max < max_tol && mean < mean_tol, "×{factor}: max {max}, mean {mean}");
+        assert!(out[..img.width].iter().all(|v| *v == 1.0));
+        assert!(out.iter().all(|v| (0.0..=1.0).contains(v)));
+    }
+    assert!(confidence_map::fast::FastConfidence::new(10, 10, 0).is_err());
+}

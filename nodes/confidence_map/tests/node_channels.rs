@@ -74,3 +74,15 @@ fn invalid_parameters_are_rejected_up_front() {
     assert!(ConfidenceNode::new(Params { alpha: f64::NAN, ..Params::default() }).is_err());
     assert!(ConfidenceNode::new(Params { gamma: -1.0, ..Params::default() }).is_err());
 }
+
+#[tokio::test(flavor = "current_thread")]
+async fn fast_mode_and_size_changes() {
+    let input = VecDeque::from(vec![frame(1, 40, 30), frame(2, 24, 20), frame(3, 40, 30)]);
+    let mut io = ChannelIo { input, out: vec![], drops: vec![] };
+    let mut node = ConfidenceNode::with_downsample(Params::default(), 2).unwrap();
+    run(&mut io, &mut node).await;
+    assert!(io.drops.is_empty(), "{:?}", io.drops);
+    let sizes: Vec<(u32, u32)> = io.out.iter().map(|o| (o.confidence.width, o.confidence.height)).collect();
+    assert_eq!(sizes, [(40, 30), (24, 20), (40, 30)]);
+    assert!(ConfidenceNode::with_downsample(Params::default(), 0).is_err());
+}

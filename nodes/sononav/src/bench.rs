@@ -82,6 +82,7 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
         params.alpha, params.beta, params.gamma
     );
     let mut rows = vec![];
+    let mut fast_rows = vec![];
     let mut inputs = vec![];
     for &n in sizes {
         let img = synthetic_bmode(n, n, 7);
@@ -94,6 +95,12 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
         let mut amd = ConfidenceSolver::with_ordering(n, n, Ordering::Amd)?;
         let mut out_amd = vec![0.0; n * n];
         let t_amd = time_it(reps.min(20), || amd.compute_into(&img, &params, &mut out_amd).expect("valid image"));
+        let mut fast = confidence_map::fast::FastConfidence::new(n, n, 2)?;
+        let mut out_fast = vec![0.0; n * n];
+        let t_fast = time_it(reps, || fast.compute_into(&img, &params, &mut out_fast).expect("valid image"));
+        let fast_err = out_fast.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let fast_mean = out_fast.iter().zip(&out).map(|(a, b)| (a - b).abs()).sum::<f64>() / (n * n) as f64;
+        fast_rows.push((t_fast.median_ms, fast_err, fast_mean));
         let path = dir.join(format!("img{n}.npy"));
         npy::write_f64(std::fs::File::create(&path)?, n, n, &img)?;
         inputs.push(path.clone());
@@ -153,6 +160,12 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
             "| {n}×{n} | {:.2} / {:.2} | {sym:.1} | {:.2} | {nnz_nd} / {nnz_amd} | {m_med} | {ratio} | {diff} |",
             ours.min_ms, ours.median_ms, amd.median_ms
         );
+    }
+    println!("\nreduced-accuracy mode (exact map of the 2× box-downsampled image, bilinear upsampling):\n");
+    println!("| size | fast ×2 ms (median) | exact / fast | max abs error vs exact | mean abs error |");
+    println!("|---|---|---|---|---|");
+    for ((n, _, ours, ..), (ms, max, mean)) in rows.iter().zip(&fast_rows) {
+        println!("| {n}×{n} | {ms:.2} | {:.1}× | {max:.3} | {mean:.4} |", ours.median_ms / ms);
     }
     if let Some((_, _, v)) = monai.values().next() {
         println!(
