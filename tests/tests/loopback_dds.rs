@@ -103,3 +103,29 @@ fn bad_input_exits_non_zero_with_a_clear_error_and_no_panic() {
     assert!(stderr.contains("no subscriber"), "{stderr}");
     let _ = Duration::ZERO;
 }
+
+#[test]
+fn nodes_stop_cleanly_on_sigint_and_sigterm() {
+    // Domain 65 (tests/README.md). The confidence_map node exits 0 promptly on either signal.
+    for sig in ["-INT", "-TERM"] {
+        let mut child = Command::new(sononav_integration_tests::workspace_bin("confidence_map"))
+            .envs(loopback_env(65))
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1500));
+        let t = Instant::now();
+        assert!(Command::new("kill").args([sig, &child.id().to_string()]).status().unwrap().success());
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(t.elapsed() < Duration::from_secs(10), "node ignored {sig}");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let mut err = String::new();
+        std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+        assert!(status.success(), "{sig}: exit {status:?}; stderr:\n{err}");
+        assert!(err.contains("shutting down"), "{sig}: {err}");
+    }
+}

@@ -7,7 +7,7 @@ use confidence_map::node::{ConfidenceNode, DropReason, Io, Output, run};
 use serde::{Deserialize, Serialize};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::RoiConfidence;
-use sononav_runtime::{Publisher, RosArgs, RosNode, Subscription, qos, shutdown_signal};
+use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
@@ -40,13 +40,14 @@ struct DdsIo {
     images: Subscription<Image>,
     confidence: Publisher<Image>,
     roi: Publisher<RoiConfidence>,
+    shutdown: Shutdown,
 }
 
 impl Io for DdsIo {
     async fn recv(&mut self) -> Option<Image> {
         tokio::select! {
             img = self.images.recv() => Some(img),
-            _ = shutdown_signal() => None,
+            _ = self.shutdown.recv() => None,
         }
     }
 
@@ -74,6 +75,7 @@ async fn main() -> anyhow::Result<()> {
         images: node.subscription(&cfg.image_topic, qos::sensor_data())?,
         confidence: node.publisher(&cfg.confidence_topic, qos::sensor_data())?,
         roi: node.publisher(&cfg.roi_topic, qos::sensor_data())?,
+        shutdown: Shutdown::new()?,
     };
     tracing::info!("{} → {} and {}", io.images.topic(), io.confidence.topic(), io.roi.topic());
     run(&mut io, &mut core).await;

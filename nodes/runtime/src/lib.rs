@@ -19,7 +19,7 @@ pub mod qos;
 
 pub use args::RosArgs;
 pub use discovery::DiscoveryConfig;
-pub use node::{Publisher, RosNode, Subscription, shutdown_signal};
+pub use node::{Publisher, RosNode, Shutdown, Subscription, shutdown_signal};
 pub use params::ParamValue;
 /// The ROS 2 client library, for peers in tests and for services and actions.
 pub use ros2_client;

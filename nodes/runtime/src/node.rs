@@ -251,15 +251,41 @@ impl<T: RosMessage> Subscription<T> {
     }
 }
 
+/// SIGINT/SIGTERM listener. Create it once at start-up: signals that arrive while the node
+/// is busy are kept and reported by the next [`Shutdown::recv`] (a listener created later
+/// would miss them).
+pub struct Shutdown {
+    int: tokio::signal::unix::Signal,
+    term: tokio::signal::unix::Signal,
+}
+
+impl Shutdown {
+    /// Installs the handlers (needs a tokio runtime).
+    pub fn new() -> Result<Self> {
+        use tokio::signal::unix::{SignalKind, signal};
+        let err = |e: std::io::Error| RuntimeError::Dds(format!("cannot install signal handlers: {e}"));
+        Ok(Shutdown {
+            int: signal(SignalKind::interrupt()).map_err(err)?,
+            term: signal(SignalKind::terminate()).map_err(err)?,
+        })
+    }
+
+    /// Resolves at the first SIGINT or SIGTERM since creation (or since the last call).
+    pub async fn recv(&mut self) {
+        tokio::select! {
+            _ = self.int.recv() => tracing::info!("SIGINT: shutting down"),
+            _ = self.term.recv() => tracing::info!("SIGTERM: shutting down"),
+        }
+    }
+}
+
 /// Resolves when the process receives SIGINT or SIGTERM (needs a tokio runtime).
 pub async fn shutdown_signal() {
-    use tokio::signal::unix::{SignalKind, signal};
-    let (Ok(mut int), Ok(mut term)) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) else {
-        tracing::warn!("cannot install signal handlers; Ctrl-C ends the process abruptly");
-        return std::future::pending().await;
-    };
-    tokio::select! {
-        _ = int.recv() => tracing::info!("SIGINT: shutting down"),
-        _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
+    match Shutdown::new() {
+        Ok(mut s) => s.recv().await,
+        Err(e) => {
+            tracing::warn!("{e}; Ctrl-C ends the process abruptly");
+            std::future::pending().await
+        }
     }
 }
