@@ -27,8 +27,9 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
-/// Parameters of the confidence map (DESIGN.md §6).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Parameters of the confidence map (DESIGN.md §6); `Default` = the paper's values.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct Params {
     /// Beer–Lambert attenuation: row r is weighted by 1 − exp(−α·r/(H−1)).
     pub alpha: f64,

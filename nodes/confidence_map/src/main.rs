@@ -11,9 +11,9 @@ use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
-    alpha: f64,
-    beta: f64,
-    gamma: f64,
+    /// alpha, beta, gamma (the core's own configuration, as top-level parameters).
+    #[serde(flatten)]
+    params: Params,
     /// 1 = exact map; k > 1 = reduced-accuracy mode (exact map of the k× downsampled image).
     downsample: i64,
     image_topic: String,
@@ -23,11 +23,8 @@ struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        let p = Params::default();
         Config {
-            alpha: p.alpha,
-            beta: p.beta,
-            gamma: p.gamma,
+            params: Params::default(),
             downsample: 1,
             image_topic: "/us/image".into(),
             confidence_topic: "/us/confidence".into(),
@@ -68,7 +65,7 @@ impl Io for DdsIo {
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("confidence_map", RosArgs::from_env()?, &Config::default())?;
-    let params = Params { alpha: cfg.alpha, beta: cfg.beta, gamma: cfg.gamma };
+    let params = cfg.params;
     let downsample = usize::try_from(cfg.downsample).context("downsample must be ≥ 1")?;
     let mut core = ConfidenceNode::with_downsample(params, downsample).context("invalid confidence parameters")?;
     let mut io = DdsIo {
@@ -80,4 +77,21 @@ async fn main() -> anyhow::Result<()> {
     tracing::info!("{} → {} and {}", io.images.topic(), io.confidence.topic(), io.roi.topic());
     run(&mut io, &mut core).await;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parameters_are_the_core_params_at_top_level() {
+        let args =
+            RosArgs::parse(["--ros-args", "-p", "gamma:=0.03", "-p", "beta:=100", "-p", "downsample:=2"]).unwrap();
+        let r = sononav_runtime::params::resolve("/confidence_map", &args, &Config::default()).unwrap();
+        assert_eq!(r.config.params, Params { alpha: 2.0, beta: 100.0, gamma: 0.03 });
+        assert_eq!(r.config.downsample, 2);
+        assert!(r.values.contains_key("alpha") && r.values.contains_key("image_topic"));
+        let bad = RosArgs::parse(["--ros-args", "-p", "params.alpha:=1.0"]).unwrap();
+        assert!(sononav_runtime::params::resolve("/confidence_map", &bad, &Config::default()).is_err());
+    }
 }
