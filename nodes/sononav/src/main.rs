@@ -38,11 +38,22 @@ enum Command {
         #[arg(long)]
         png: Option<PathBuf>,
     },
+    /// rosbag2 MCAP bags.
+    Bag {
+        #[command(subcommand)]
+        command: BagCommand,
+    },
     /// Benchmarks, each against a baseline run in the same command.
     Bench {
         #[command(subcommand)]
         command: BenchCommand,
     },
+}
+
+#[derive(Subcommand)]
+enum BagCommand {
+    /// Topics, types, counts, frequencies and duration (like `ros2 bag info`); reports damage.
+    Info { path: PathBuf },
 }
 
 #[derive(Subcommand)]
@@ -106,6 +117,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
         }
+        Command::Bag { command } => match command {
+            BagCommand::Info { path } => bag_info(&path)?,
+        },
         Command::Bench { command } => match command {
             BenchCommand::Confidence { sizes, reps, no_monai } => {
                 if sizes.iter().any(|&n| n < 2) || reps == 0 {
@@ -114,6 +128,37 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
             }
         },
+    }
+    Ok(())
+}
+
+fn bag_info(path: &std::path::Path) -> anyhow::Result<()> {
+    let file = sononav_bag::resolve_mcap(path)?;
+    let r = sononav_bag::read(&file)?;
+    let topics = sononav_bag::summarize(&r);
+    let start = topics.iter().map(|t| t.first_ns).min().unwrap_or(0);
+    let end = topics.iter().map(|t| t.last_ns).max().unwrap_or(0);
+    let size = std::fs::metadata(&file).map(|m| m.len()).unwrap_or(0);
+    println!("Files:             {}", file.display());
+    println!("Bag size:          {:.1} KiB", size as f64 / 1024.0);
+    println!("Storage id:        mcap");
+    println!("Duration:          {:.3} s", end.saturating_sub(start) as f64 * 1e-9);
+    println!("Start:             {:.9} s", start as f64 * 1e-9);
+    println!("End:               {:.9} s", end as f64 * 1e-9);
+    println!("Messages:          {}", r.messages.len());
+    println!("Topic information:");
+    for t in &topics {
+        println!(
+            "  Topic: {} | Type: {} | Count: {} | Frequency: {:.2} Hz | Serialization Format: cdr",
+            t.topic,
+            t.type_name,
+            t.count,
+            t.frequency_hz()
+        );
+    }
+    if let Some(d) = &r.damage {
+        println!("DAMAGED: {d}");
+        anyhow::bail!("{} is damaged: {d} (the messages above are the intact ones)", file.display());
     }
     Ok(())
 }

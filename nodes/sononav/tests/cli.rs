@@ -74,3 +74,24 @@ fn msgs_schema_prints_the_rosbag2_text() {
     let list = String::from_utf8(o.stdout).unwrap();
     assert!(list.contains("lbr_fri_idl/msg/LBRWrenchCommand") && list.contains("sononav_msgs/action/AcquireView_Goal"));
 }
+
+#[test]
+fn bag_info_lists_the_third_party_bag_and_reports_damage() {
+    let Some(dir) = shared("ros2/spine_phantom_tracked_3frames_bag") else { return };
+    let o = sononav(&["bag", "info", dir.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("Topic: /us/image | Type: sensor_msgs/msg/Image | Count: 3"), "{out}");
+    assert!(out.contains("Topic: /us/probe_to_tracker | Type: geometry_msgs/msg/PoseStamped | Count: 3"), "{out}");
+    assert!(out.contains("Messages:          6"), "{out}");
+    // A truncated copy: the intact messages are listed, the damage named, exit status 1.
+    let file = sononav_bag::resolve_mcap(&dir).unwrap();
+    let bytes = std::fs::read(file).unwrap();
+    let cut = std::env::temp_dir().join(format!("sononav-cut-{}.mcap", std::process::id()));
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let o = sononav(&["bag", "info", cut.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("is damaged"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
