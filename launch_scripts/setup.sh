@@ -3,7 +3,7 @@
 #
 #   1. checks the Rust toolchain (cargo, rustc, rustfmt, clippy);
 #   2. creates a project-local Python venv (.venv) with torch==2.11.0 (libtorch for tch 0.24)
-#      and numpy (test peers);
+#      and numpy, mcap, mcap-ros2-support (independent readers the tests compare against);
 #   3. writes .cargo/config.toml (git-ignored) so every cargo command finds libtorch
 #      (LIBTORCH) and every built binary carries an rpath to torch/lib: nothing to export.
 #
@@ -45,9 +45,9 @@ if [ "${SONONAV_SKIP_TORCH:-0}" != "1" ]; then
         say "torch $have already installed"
     fi
 fi
-if ! "$VENV/bin/python" -c 'import numpy' 2>/dev/null; then
-    say "installing numpy into the venv (test peer for .npy files)"
-    "$VENV/bin/python" -m pip install --quiet numpy
+if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2' 2>/dev/null; then
+    say "installing numpy, mcap and mcap-ros2-support into the venv (independent test peers)"
+    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support
 fi
 
 # 3. Cargo configuration: LIBTORCH and the rpath.

@@ -5,9 +5,8 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 
-if [ ! -f .venv/.sononav-setup-done ] || [ ! -f .cargo/config.toml ]; then
-    bash launch_scripts/setup.sh
-fi
+# Idempotent and quick when everything is there; installs whatever is missing.
+bash launch_scripts/setup.sh
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_LOCALHOST_ONLY=1

@@ -105,3 +105,42 @@ fn truncated_and_corrupted_bags_deliver_the_intact_prefix_and_say_why() {
         read(std::path::Path::new("/nonexistent/bag.mcap")).unwrap_err().to_string().contains("/nonexistent/bag.mcap")
     );
 }
+
+#[test]
+fn a_third_party_mcap_reader_decodes_every_message_with_our_schemas() {
+    let py = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/mcap_peer_read.py");
+    let has_peer = std::process::Command::new(&py)
+        .args(["-c", "import mcap, mcap_ros2"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_peer {
+        let msg = "python packages mcap + mcap-ros2-support not in .venv (launch_scripts/setup.sh installs them)";
+        assert!(std::env::var_os("CI").is_none(), "{msg}");
+        eprintln!("SKIPPED: {msg}");
+        return;
+    }
+    let path = std::env::temp_dir().join(format!("sononav-peer-{}.mcap", std::process::id()));
+    std::fs::write(&path, sample_bag()).unwrap();
+    let out = std::process::Command::new(&py).arg(&script).arg(&path).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("profile ros2"), "{text}");
+    assert!(text.contains("metadata rosbag2 ['serialized_metadata']"), "{text}");
+    let msgs: Vec<&str> = text.lines().filter(|l| l.starts_with("msg ")).collect();
+    assert_eq!(msgs.len(), 100, "{text}");
+    let ours = read_bytes(&sample_bag()).unwrap().messages;
+    for (line, m) in msgs.iter().zip(&ours) {
+        let f: Vec<&str> = line.split(' ').collect();
+        assert_eq!(f[1], m.topic);
+        assert_eq!(f[3].parse::<u64>().unwrap(), m.log_time_ns);
+        if m.topic == "/us/image" {
+            let img: Image = m.decode().unwrap();
+            assert_eq!(f[4].parse::<i64>().unwrap(), img.header.stamp.to_nanos());
+            assert_eq!(f[6], "150x150");
+            let sum: u64 = img.data.iter().map(|&v| v as u64).sum();
+            assert_eq!(f[8].parse::<u64>().unwrap(), sum % 65536);
+        }
+    }
+    let _ = std::fs::remove_file(path);
+}
