@@ -10,6 +10,7 @@ bash launch_scripts/setup.sh
 
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_LOCALHOST_ONLY=1
+export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-60}"
 export SONONAV_SHARED_DATA="${SONONAV_SHARED_DATA:-$ROOT/../shared/data}"
 export PATH="$ROOT/.venv/bin:$PATH"
