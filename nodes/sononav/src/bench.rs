@@ -178,3 +178,67 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+/// Bag write and read throughput on 150×150 mono8 images, against writing and reading the
+/// same CDR payloads as one plain file (the I/O floor) in the same run.
+pub fn bag(frames: usize) -> anyhow::Result<()> {
+    use sononav_msgs::builtin_interfaces::Time;
+    use sononav_msgs::sensor_msgs::Image;
+    use sononav_msgs::std_msgs::Header;
+    use std::io::{Read, Write};
+    let dir = std::env::temp_dir().join(format!("sononav-bench-bag-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let payloads: Vec<(u64, Vec<u8>)> = (0..frames)
+        .map(|i| {
+            let t = 1_700_000_000_000_000_000u64 + i as u64 * 33_333_333;
+            let img = synthetic_bmode(150, 150, i as u64);
+            let px: Vec<u8> = img.iter().map(|&v| v as u8).collect();
+            let msg = Image::mono8(Header::new(Time::from_nanos(t as i64), "probe"), 150, 150, px);
+            (t, sononav_msgs::encode(&msg).expect("encodable"))
+        })
+        .collect();
+    let mb = payloads.iter().map(|(_, p)| p.len()).sum::<usize>() as f64 / 1e6;
+
+    let plain = dir.join("plain.bin");
+    let t0 = Instant::now();
+    {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&plain)?);
+        for (_, p) in &payloads {
+            f.write_all(&(p.len() as u32).to_le_bytes())?;
+            f.write_all(p)?;
+        }
+        f.into_inner()?.sync_all()?;
+    }
+    let plain_w = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let mut buf = Vec::new();
+    std::fs::File::open(&plain)?.read_to_end(&mut buf)?;
+    let plain_r = t0.elapsed().as_secs_f64();
+
+    let bagp = dir.join("bench.mcap");
+    let t0 = Instant::now();
+    {
+        let mut w = sononav_bag::BagWriter::create(&bagp)?;
+        w.add_topic_for::<Image>("/us/image", &sononav_bag::qos_yaml(false, 5))?;
+        for (t, p) in &payloads {
+            w.write_raw("/us/image", *t, *t, p)?;
+        }
+        w.finish()?;
+    }
+    let bag_w = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let r = sononav_bag::read(&bagp)?;
+    let bag_r = t0.elapsed().as_secs_f64();
+    if r.messages.len() != frames || r.damage.is_some() {
+        bail!("read back {} of {frames} messages ({:?})", r.messages.len(), r.damage);
+    }
+    let size = std::fs::metadata(&bagp)?.len() as f64 / 1e6;
+    println!("bag throughput, {frames} images of 150×150 mono8 ({mb:.1} MB of CDR), zstd chunks\n");
+    println!("| | MB/s (of CDR payload) | plain-file baseline MB/s | bag / baseline |");
+    println!("|---|---|---|---|");
+    println!("| write | {:.0} | {:.0} | {:.2} |", mb / bag_w, mb / plain_w, plain_w / bag_w);
+    println!("| read (incl. decompression) | {:.0} | {:.0} | {:.2} |", mb / bag_r, mb / plain_r, plain_r / bag_r);
+    println!("\nbag file {size:.1} MB ({:.0} % of the payload)", 100.0 * size / mb);
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(())
+}

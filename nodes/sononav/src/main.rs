@@ -68,6 +68,11 @@ enum BenchCommand {
         #[arg(long)]
         no_monai: bool,
     },
+    /// Bag write/read MB/s on 150×150 images, against a plain file of the same payloads.
+    Bag {
+        #[arg(long, default_value_t = 2000)]
+        frames: usize,
+    },
 }
 
 #[derive(Subcommand)]
@@ -126,6 +131,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bail!("sizes must be ≥ 2 and reps ≥ 1");
                 }
                 bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
+            }
+            BenchCommand::Bag { frames } => {
+                if frames == 0 {
+                    bail!("frames must be ≥ 1");
+                }
+                bench::bag(frames)?;
             }
         },
     }
