@@ -2,11 +2,10 @@
 """Times MONAI's UltrasoundConfidenceMapTransform (scipy spsolve, exact) on .npy images, one thread.
 
 Usage: monai_confidence.py ALPHA BETA GAMMA REPS IN1.npy [IN2.npy ...]
-Writes IN*.monai.npy (float64 maps) and prints one JSON object per image on stdout:
-{"input": ..., "ms_min": ..., "ms_median": ..., "monai": version}.
+Writes IN*.monai.npy (float64 maps) and prints one tab-separated line per image on stdout:
+INPUT  MS_MIN  MS_MEDIAN  MONAI_VERSION.
 Called by `sononav bench confidence`; not meant to be run by hand.
 """
-import json
 import os
 import statistics
 import sys
@@ -33,8 +32,7 @@ def main() -> None:
             transform(img)
             times.append((time.perf_counter() - t0) * 1e3)
         np.save(path.replace(".npy", ".monai.npy"), np.ascontiguousarray(np.asarray(out, dtype=np.float64).reshape(img.shape[-2:])))
-        print(json.dumps({"input": path, "ms_min": min(times), "ms_median": statistics.median(times),
-                          "monai": monai.__version__}), flush=True)
+        print(f"{path}\t{min(times)}\t{statistics.median(times)}\t{monai.__version__}", flush=True)
 
 
 if __name__ == "__main__":

@@ -52,11 +52,18 @@ static MSG_DEFINITIONS: &[(&str, &str)] = defs![
     "sononav_msgs" / "RoiConfidence",
 ];
 
-/// Names of every known definition (`pkg/Type`), including the action parts.
+/// ROS names of every known definition (`pkg/msg/Type`, and `pkg/action/Type_Part` for the
+/// action parts).
 pub fn known_types() -> Vec<String> {
-    let mut v: Vec<String> = MSG_DEFINITIONS.iter().map(|(n, _)| n.to_string()).collect();
+    let mut v: Vec<String> = MSG_DEFINITIONS
+        .iter()
+        .map(|(n, _)| {
+            let (pkg, ty) = n.split_once('/').expect("pkg/Type keys");
+            format!("{pkg}/msg/{ty}")
+        })
+        .collect();
     for part in ["Goal", "Result", "Feedback"] {
-        v.push(format!("sononav_msgs/AcquireView_{part}"));
+        v.push(format!("sononav_msgs/action/AcquireView_{part}"));
     }
     v
 }

@@ -101,7 +101,6 @@ fn bad_input_exits_non_zero_with_a_clear_error_and_no_panic() {
     let (code, stderr) = run_bad(&["--ros-args", "-p", "count:=1"]);
     assert_eq!(code, 1, "{stderr}");
     assert!(stderr.contains("no subscriber"), "{stderr}");
-    let _ = Duration::ZERO;
 }
 
 #[test]

@@ -13,6 +13,8 @@ pub struct FastConfidence {
     inner: ConfidenceSolver,
     small: Vec<f64>,
     small_map: Vec<f64>,
+    /// Pixels per small cell (fixed by the sizes, so computed once).
+    counts: Vec<u32>,
 }
 
 impl FastConfidence {
@@ -25,6 +27,12 @@ impl FastConfidence {
             return Err(Error::TooSmall { height, width });
         }
         let (sh, sw) = (height.div_ceil(factor).max(2), width.div_ceil(factor));
+        let mut counts = vec![0u32; sh * sw];
+        for r in 0..height {
+            for c in 0..width {
+                counts[(r / factor).min(sh - 1) * sw + c / factor] += 1;
+            }
+        }
         Ok(FastConfidence {
             factor,
             height,
@@ -32,6 +40,7 @@ impl FastConfidence {
             inner: ConfidenceSolver::new(sh, sw)?,
             small: vec![0.0; sh * sw],
             small_map: vec![0.0; sh * sw],
+            counts,
         })
     }
 
@@ -49,13 +58,14 @@ impl FastConfidence {
     ) -> Result<(), Error> {
         let (h, w, f) = (self.height, self.width, self.factor);
         let need = h * w;
-        if image.len() != need || out.len() != need {
-            return Err(Error::Size { len: image.len().min(out.len()), height: h, width: w, need });
+        for len in [image.len(), out.len()] {
+            if len != need {
+                return Err(Error::Size { len, height: h, width: w, need });
+            }
         }
         let (sh, sw) = (self.inner.height(), self.inner.width());
         // Box average; the last block in each direction may be partial.
         self.small.fill(0.0);
-        let mut counts = vec![0u32; sh * sw];
         for r in 0..h {
             let sr = (r / f).min(sh - 1);
             for c in 0..w {
@@ -65,10 +75,9 @@ impl FastConfidence {
                 }
                 let k = sr * sw + c / f;
                 self.small[k] += v;
-                counts[k] += 1;
             }
         }
-        for (s, n) in self.small.iter_mut().zip(&counts) {
+        for (s, n) in self.small.iter_mut().zip(&self.counts) {
             *s /= (*n).max(1) as f64;
         }
         self.inner.compute_into(&self.small, params, &mut self.small_map)?;

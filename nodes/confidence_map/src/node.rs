@@ -55,32 +55,26 @@ impl ConfidenceNode {
 
     /// Computes the map of one image; the output keeps the input's header.
     pub fn process(&mut self, img: &Image) -> Result<Output, DropReason> {
-        if !matches!(img.encoding.as_str(), "mono8" | "8UC1" | "mono16" | "16UC1") {
-            return Err(DropReason::Encoding(img.encoding.clone()));
-        }
+        // Bytes per sample; checked before the geometry so the diagnostic names the encoding.
+        let bps = match img.encoding.as_str() {
+            "mono8" | "8UC1" => 1,
+            "mono16" | "16UC1" => 2,
+            other => return Err(DropReason::Encoding(other.to_string())),
+        };
         img.validate()?;
         let (h, w, step) = (img.height as usize, img.width as usize, img.step as usize);
         self.pixels.clear();
-        match img.encoding.as_str() {
-            "mono8" | "8UC1" => {
-                for r in 0..h {
-                    self.pixels.extend(img.data[r * step..r * step + w].iter().map(|&v| v as f64));
-                }
+        for r in 0..h {
+            let row = &img.data[r * step..r * step + bps * w];
+            if bps == 1 {
+                self.pixels.extend(row.iter().map(|&v| v as f64));
+            } else {
+                let be = img.is_bigendian != 0;
+                self.pixels.extend(row.chunks_exact(2).map(|b| {
+                    let v = if be { u16::from_be_bytes([b[0], b[1]]) } else { u16::from_le_bytes([b[0], b[1]]) };
+                    v as f64
+                }));
             }
-            "mono16" | "16UC1" => {
-                for r in 0..h {
-                    let row = &img.data[r * step..r * step + 2 * w];
-                    self.pixels.extend(row.chunks_exact(2).map(|b| {
-                        let v = if img.is_bigendian != 0 {
-                            u16::from_be_bytes([b[0], b[1]])
-                        } else {
-                            u16::from_le_bytes([b[0], b[1]])
-                        };
-                        v as f64
-                    }));
-                }
-            }
-            other => return Err(DropReason::Encoding(other.to_string())),
         }
         self.map.resize(h * w, 0.0);
         if self.size != (h, w) {

@@ -10,7 +10,6 @@ use serde::{Serialize, de::DeserializeOwned};
 use sononav_msgs::RosMessage;
 use sononav_msgs::builtin_interfaces::Time;
 use std::collections::BTreeMap;
-use std::marker::PhantomData;
 use std::net::{IpAddr, Ipv4Addr};
 
 /// Creates the DDS context: loopback-only when the environment asks for it.
@@ -159,7 +158,7 @@ impl RosNode {
             .node
             .create_subscription::<T>(&t, Some(qos))
             .map_err(|e| RuntimeError::Dds(format!("cannot create subscription on {resolved}: {e:?}")))?;
-        Ok(Subscription { inner, topic: resolved, _t: PhantomData })
+        Ok(Subscription { inner, topic: resolved })
     }
 
     /// Number of matched subscribers of a resolved topic name seen by discovery.
@@ -208,7 +207,6 @@ impl<T: RosMessage> Publisher<T> {
 pub struct Subscription<T: RosMessage> {
     inner: ros2_client::Subscription<T>,
     topic: String,
-    _t: PhantomData<T>,
 }
 
 impl<T: RosMessage> Subscription<T> {

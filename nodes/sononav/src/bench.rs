@@ -126,15 +126,9 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
                     monai_note = format!("MONAI failed: {}", String::from_utf8_lossy(&out.stderr).trim());
                 }
                 for line in String::from_utf8_lossy(&out.stdout).lines() {
-                    let get = |k: &str| {
-                        line.split(&format!("\"{k}\": "))
-                            .nth(1)
-                            .map(|s| s.split([',', '}']).next().unwrap_or("").trim().trim_matches('"').to_string())
-                    };
-                    if let (Some(i), Some(m), Some(med), Some(v)) =
-                        (get("input"), get("ms_min"), get("ms_median"), get("monai"))
-                    {
-                        monai.insert(i, (m.parse().unwrap_or(f64::NAN), med.parse().unwrap_or(f64::NAN), v));
+                    if let [input, min, median, version] = line.split('\t').collect::<Vec<_>>()[..] {
+                        let ms = |s: &str| s.parse().unwrap_or(f64::NAN);
+                        monai.insert(input.to_string(), (ms(min), ms(median), version.to_string()));
                     }
                 }
             }

@@ -94,9 +94,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Msgs { command } => match command {
             MsgsCommand::List => {
                 for t in schema::known_types() {
-                    let (pkg, name) = t.split_once('/').context("type names are pkg/Type")?;
-                    let kind = if name.contains('_') && pkg == "sononav_msgs" { "action" } else { "msg" };
-                    println!("{pkg}/{kind}/{name}");
+                    println!("{t}");
                 }
             }
             MsgsCommand::Show { type_name } => match schema::definition(&type_name) {
