@@ -1,0 +1,115 @@
+//! Probe kinematics (paper III-B): probe-centric actions `world_from_probe ← world_from_probe ·
+//! T_action`, the 1-DOF z following the skin, and a tilt limit (an action that would tilt the
+//! probe beyond it is not applied). Poses in metres, angles in radians.
+
+use crate::geom::{Mat3, Pose};
+use crate::skin::SkinMap;
+use serde::{Deserialize, Serialize};
+
+/// The 10 action primitives, in the order of the policy's Q-values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Action {
+    /// Translate along probe +x (elevational).
+    TransXPos,
+    TransXNeg,
+    /// Translate along probe +y (along the array).
+    TransYPos,
+    TransYNeg,
+    /// Rotate about probe +x (tilts the image plane).
+    RotXPos,
+    RotXNeg,
+    /// Rotate about probe +y (rocks the probe in plane).
+    RotYPos,
+    RotYNeg,
+    /// Rotate about the probe axis.
+    RotZPos,
+    RotZNeg,
+}
+
+impl Action {
+    pub const ALL: [Action; 10] = [
+        Action::TransXPos,
+        Action::TransXNeg,
+        Action::TransYPos,
+        Action::TransYNeg,
+        Action::RotXPos,
+        Action::RotXNeg,
+        Action::RotYPos,
+        Action::RotYNeg,
+        Action::RotZPos,
+        Action::RotZNeg,
+    ];
+
+    pub fn index(self) -> usize {
+        Action::ALL.iter().position(|&a| a == self).expect("in ALL")
+    }
+
+    pub fn from_index(i: usize) -> Option<Action> {
+        Action::ALL.get(i).copied()
+    }
+
+    /// The probe-frame transform of this action for a step of `trans_m` / `rot_rad`.
+    pub fn transform(self, trans_m: f64, rot_rad: f64) -> Pose {
+        let t = |v: [f64; 3]| Pose::new(Mat3::IDENTITY, v);
+        let r = |axis: [f64; 3], a: f64| Pose::new(Mat3::from_axis_angle(axis, a), [0.0; 3]);
+        match self {
+            Action::TransXPos => t([trans_m, 0.0, 0.0]),
+            Action::TransXNeg => t([-trans_m, 0.0, 0.0]),
+            Action::TransYPos => t([0.0, trans_m, 0.0]),
+            Action::TransYNeg => t([0.0, -trans_m, 0.0]),
+            Action::RotXPos => r([1.0, 0.0, 0.0], rot_rad),
+            Action::RotXNeg => r([1.0, 0.0, 0.0], -rot_rad),
+            Action::RotYPos => r([0.0, 1.0, 0.0], rot_rad),
+            Action::RotYNeg => r([0.0, 1.0, 0.0], -rot_rad),
+            Action::RotZPos => r([0.0, 0.0, 1.0], rot_rad),
+            Action::RotZNeg => r([0.0, 0.0, 1.0], -rot_rad),
+        }
+    }
+}
+
+/// What an action did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    Moved,
+    /// Not applied: the result would tilt beyond the limit.
+    TiltLimited,
+}
+
+/// The probe on a patient: skin following and the tilt limit.
+#[derive(Debug, Clone)]
+pub struct ProbeKinematics {
+    pub skin: SkinMap,
+    pub max_tilt_rad: f64,
+}
+
+impl ProbeKinematics {
+    pub const DEFAULT_MAX_TILT_DEG: f64 = 30.0;
+
+    pub fn new(skin: SkinMap) -> ProbeKinematics {
+        ProbeKinematics { skin, max_tilt_rad: Self::DEFAULT_MAX_TILT_DEG.to_radians() }
+    }
+
+    /// Puts the probe face on the skin: (x, y) clamped to the patient, z = f(x, y).
+    pub fn on_skin(&self, pose: &Pose) -> Pose {
+        let (x, y) = self.skin.clamp(pose.translation[0], pose.translation[1]);
+        Pose { rotation: pose.rotation.orthonormalized(), translation: [x, y, self.skin.height(x, y)] }
+    }
+
+    /// Applies `action`; returns the new pose (on the skin) and whether it moved.
+    pub fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome) {
+        let next = self.on_skin(&pose.compose(&action.transform(trans_m, rot_rad)));
+        if next.tilt() > self.max_tilt_rad + 1e-12 {
+            return (self.on_skin(pose), Outcome::TiltLimited);
+        }
+        (next, Outcome::Moved)
+    }
+
+    /// A probe pointing straight down at (x, y) on the skin, its array (+y) at `yaw_rad` from world +y.
+    pub fn upright(&self, x: f64, y: f64, yaw_rad: f64) -> Pose {
+        let (s, c) = yaw_rad.sin_cos();
+        let py = [-s, c, 0.0];
+        let pz = [0.0, 0.0, -1.0];
+        let r = Mat3::from_columns(crate::geom::cross(py, pz), py, pz);
+        self.on_skin(&Pose::new(r, [x, y, 0.0]))
+    }
+}

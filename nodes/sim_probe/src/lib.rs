@@ -1,0 +1,35 @@
+//! sim_probe: virtual patients and the simulated ultrasound probe (DESIGN.md §3–§4).
+//!
+//! - [`io`]: volumes in and out — MetaImage (incl. PLUS `.igs.mha` sequences), NRRD, NIfTI-1.
+//!   Geometry in millimetres as the files store it.
+//! - [`phantom`]: the seeded procedural lumbar-spine phantom (subjects, sessions, L1–L5,
+//!   ground-truth PSL/PSAP/TSP poses).
+//! - [`skin`]: the skin surface z = f(x, y) of a z-up volume (metres).
+//! - [`imaging`]: a 150×150 image at 0.5 mm/px on the probe's y–z plane, trilinear, zero
+//!   outside, optional fan mask; a fast [`imaging::Slicer`] and a per-pixel reference.
+//! - [`kinematics`]: the 10 probe-centric action primitives, skin following, the 30° tilt limit.
+//! - [`ssim`]: SSIM as DESIGN.md §3 defines it.
+//! - [`node`]: the sim_probe node's logic without DDS (`/probe/target_pose` in, `/us/image_raw`
+//!   and `/probe/pose` out).
+//!
+//! Poses are `world_from_probe` in metres (REP-103, world = robot base, z up); the probe's +z is
+//! the beam, +y the array (image columns), image row = depth.
+
+pub mod geom;
+pub mod imaging;
+pub mod io;
+pub mod kinematics;
+pub mod node;
+pub mod noise;
+pub mod phantom;
+pub mod preview;
+pub mod skin;
+pub mod ssim;
+pub mod volume;
+
+pub use geom::{Mat3, Pose, Quat};
+pub use imaging::{ImagingParams, Slicer};
+pub use kinematics::{Action, Outcome, ProbeKinematics};
+pub use phantom::{Phantom, PhantomSize, PhantomSpec, StdView};
+pub use skin::SkinMap;
+pub use volume::{Volume, Voxels};
