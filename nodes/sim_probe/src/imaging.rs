@@ -68,16 +68,30 @@ impl ImagingParams {
     }
 }
 
-/// A volume prepared for fast slicing: 8-bit voxels with a one-voxel zero border, so the
-/// inner loop needs no per-neighbour bounds tests.
+/// Voxels per brick edge; bricks overlap by one voxel so a sample's 2×2×2 neighbourhood
+/// always lies inside one brick.
+const B: usize = 4;
+/// Bytes per stored brick: (B + 1)³ = 125, padded to two cache lines.
+const BRICK_BYTES: usize = 128;
+/// In-brick strides of y and z.
+const BY: usize = B + 1;
+const BZ: usize = (B + 1) * (B + 1);
+
+/// A volume prepared for fast slicing: 8-bit voxels with a one-voxel zero border, stored in
+/// overlapping 4×4×4 bricks (125 bytes each) so that an oblique plane touches few cache lines
+/// and the eight neighbours of a sample sit at fixed offsets.
 #[derive(Debug, Clone)]
 pub struct Slicer {
-    padded: Vec<u8>,
-    /// Padded dims.
+    bricks: Vec<u8>,
+    /// Padded dims (voxels).
     n: [usize; 3],
+    /// Bricks per axis.
+    nb: [usize; 3],
     /// index = rows of `index_from_world` (voxel per mm) and the offset, for the padded grid.
     index_rows: [[f64; 3]; 3],
     index_offset: [f64; 3],
+    /// AVX2 + FMA available and every index fits an i32: use the gather path.
+    simd: bool,
 }
 
 impl Slicer {
@@ -85,12 +99,29 @@ impl Slicer {
         let v8 = volume.to_u8();
         let [nx, ny, nz] = volume.dims;
         let n = [nx + 2, ny + 2, nz + 2];
-        let mut padded = vec![0u8; n[0] * n[1] * n[2]];
-        for k in 0..nz {
-            for j in 0..ny {
-                let src = &v8[nx * (j + ny * k)..][..nx];
-                let dst = 1 + n[0] * ((j + 1) + n[1] * (k + 1));
-                padded[dst..dst + nx].copy_from_slice(src);
+        // Padded voxel (i, j, k) = original (i − 1, j − 1, k − 1), zero outside.
+        let at = |i: usize, j: usize, k: usize| -> u8 {
+            if i == 0 || j == 0 || k == 0 || i > nx || j > ny || k > nz {
+                0
+            } else {
+                v8[(i - 1) + nx * ((j - 1) + ny * (k - 1))]
+            }
+        };
+        let nb = [0, 1, 2].map(|a| (n[a] - 1).div_ceil(B));
+        // 4 trailing bytes: the gather path reads 32-bit words at byte offsets.
+        let mut bricks = vec![0u8; nb[0] * nb[1] * nb[2] * BRICK_BYTES + 4];
+        for bz in 0..nb[2] {
+            for by in 0..nb[1] {
+                for bx in 0..nb[0] {
+                    let base = (bx + nb[0] * (by + nb[1] * bz)) * BRICK_BYTES;
+                    for lz in 0..=B {
+                        for ly in 0..=B {
+                            for lx in 0..=B {
+                                bricks[base + lx + BY * ly + BZ * lz] = at(B * bx + lx, B * by + ly, B * bz + lz);
+                            }
+                        }
+                    }
+                }
             }
         }
         // padded index = A·(p_mm − origin) + 1, A rows = axis / spacing.
@@ -101,7 +132,19 @@ impl Slicer {
             }
         }
         let offset = [0, 1, 2].map(|a| 1.0 - crate::geom::dot(rows[a], volume.origin));
-        Slicer { padded, n, index_rows: rows, index_offset: offset }
+        let simd = simd::available() && bricks.len() < (i32::MAX as usize);
+        Slicer { bricks, n, nb, index_rows: rows, index_offset: offset, simd }
+    }
+
+    /// Forces the portable scalar path (for comparison and tests).
+    pub fn without_simd(mut self) -> Slicer {
+        self.simd = false;
+        self
+    }
+
+    /// Whether the AVX2 path is in use.
+    pub fn uses_simd(&self) -> bool {
+        self.simd
     }
 
     /// Padded continuous index of a world point in metres.
@@ -119,8 +162,8 @@ impl Slicer {
         let along_r = self.padded_index(world_from_probe.transform_point(params.pixel_position(1, 0)));
         let dc = [0, 1, 2].map(|a| along_c[a] - origin[a]);
         let dr = [0, 1, 2].map(|a| along_r[a] - origin[a]);
-        let (sy, sz) = (self.n[0], self.n[0] * self.n[1]);
         let lim = [0, 1, 2].map(|a| (self.n[a] - 1) as f64);
+        let (nbx, nby) = (self.nb[0], self.nb[1]);
         for (r, row) in out.chunks_exact_mut(w).enumerate() {
             let s = [0, 1, 2].map(|a| origin[a] + r as f64 * dr[a]);
             let (c0, c1) = inside_range(s, dc, lim, w);
@@ -129,25 +172,28 @@ impl Slicer {
             if c0 >= c1 {
                 continue;
             }
-            let (sx, sy_, sz_) = (s[0] as f32, s[1] as f32, s[2] as f32);
+            let (sx, sy, sz) = (s[0] as f32, s[1] as f32, s[2] as f32);
             let (dx, dy, dz) = (dc[0] as f32, dc[1] as f32, dc[2] as f32);
-            let vol = &self.padded[..];
+            let vol = &self.bricks[..];
+            let mut c0 = c0;
+            if self.simd {
+                c0 = simd::row(vol, [sx, sy, sz], [dx, dy, dz], [nbx, nby], c0, c1, row);
+            }
             for (c, px) in row.iter_mut().enumerate().take(c1).skip(c0) {
                 let cf = c as f32;
-                let x = sx + cf * dx;
-                let y = sy_ + cf * dy;
-                let z = sz_ + cf * dz;
+                let (x, y, z) = (sx + cf * dx, sy + cf * dy, sz + cf * dz);
                 let (ix, iy, iz) = (x as usize, y as usize, z as usize);
                 let (fx, fy, fz) = (x - ix as f32, y - iy as f32, z - iz as f32);
-                let i = ix + iy * sy + iz * sz;
+                let brick = (ix / B) + nbx * ((iy / B) + nby * (iz / B));
+                let i = brick * BRICK_BYTES + (ix % B) + BY * (iy % B) + BZ * (iz % B);
                 let l = |o: usize| vol[i + o] as f32;
                 let c00 = l(0) + fx * (l(1) - l(0));
-                let c10 = l(sy) + fx * (l(sy + 1) - l(sy));
-                let c01 = l(sz) + fx * (l(sz + 1) - l(sz));
-                let c11 = l(sz + sy) + fx * (l(sz + sy + 1) - l(sz + sy));
-                let c0_ = c00 + fy * (c10 - c00);
-                let c1_ = c01 + fy * (c11 - c01);
-                *px = (c0_ + fz * (c1_ - c0_) + 0.5) as u8;
+                let c10 = l(BY) + fx * (l(BY + 1) - l(BY));
+                let c01 = l(BZ) + fx * (l(BZ + 1) - l(BZ));
+                let c11 = l(BZ + BY) + fx * (l(BZ + BY + 1) - l(BZ + BY));
+                let a = c00 + fy * (c10 - c00);
+                let b = c01 + fy * (c11 - c01);
+                *px = (a + fz * (b - a) + 0.5) as u8;
             }
         }
         if let Some(mask) = params.mask() {
@@ -163,6 +209,107 @@ impl Slicer {
         let mut out = vec![0; params.width * params.height];
         self.slice_into(world_from_probe, params, &mut out);
         out
+    }
+}
+
+/// The AVX2 path: 8 pixels at a time, each x-neighbour pair fetched by one 32-bit gather.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod simd {
+    use super::{B, BRICK_BYTES, BY, BZ};
+    use std::arch::x86_64::*;
+
+    pub fn available() -> bool {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+
+    /// Samples columns [c0, c1) of one row (when there are at least 8); returns where the
+    /// scalar remainder starts. Callers pass only columns that `inside_range` accepted.
+    pub fn row(vol: &[u8], s: [f32; 3], d: [f32; 3], nb: [usize; 2], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+        assert!(available() && vol.len() < i32::MAX as usize && c1 <= out.len());
+        // SAFETY: AVX2 and FMA were detected just above. Accepted samples have
+        // 0 ≤ floor(x) < n − 1 on every axis, so their brick exists and the in-brick offset
+        // plus BZ + BY + 1 stays inside it; each 4-byte gather ends at most 3 bytes past
+        // that, which the next brick or the 4 trailing bytes of `vol` cover.
+        unsafe { row_avx2(vol, s, d, [nb[0] as i32, nb[1] as i32], c0, c1, out) }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn row_avx2(vol: &[u8], s: [f32; 3], d: [f32; 3], nb: [i32; 2], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+        if c1 < c0 + 8 {
+            return c0;
+        }
+        let base = vol.as_ptr() as *const i32;
+        let lane = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+        let (vby, vbz, vbyz) = (_mm256_set1_epi32(BY as i32), _mm256_set1_epi32(BZ as i32), _mm256_set1_epi32((BY + BZ) as i32));
+        let (nbx, nby) = (_mm256_set1_epi32(nb[0]), _mm256_set1_epi32(nb[1]));
+        let mask = _mm256_set1_epi32(B as i32 - 1);
+        let ff = _mm256_set1_epi32(0xff);
+        let half = _mm256_set1_ps(0.5);
+        let (dx, dy, dz) = (_mm256_set1_ps(d[0]), _mm256_set1_ps(d[1]), _mm256_set1_ps(d[2]));
+        let (sx, sy, sz) = (_mm256_set1_ps(s[0]), _mm256_set1_ps(s[1]), _mm256_set1_ps(s[2]));
+        const SHIFT: i32 = B.trailing_zeros() as i32;
+        const BRICK_SHIFT: i32 = BRICK_BYTES.trailing_zeros() as i32;
+        let mut c = c0;
+        loop {
+            // The last block overlaps the previous one instead of leaving a scalar tail.
+            let start = c.min(c1 - 8);
+            let cf = _mm256_add_ps(_mm256_set1_ps(start as f32), lane);
+            let x = _mm256_fmadd_ps(cf, dx, sx);
+            let y = _mm256_fmadd_ps(cf, dy, sy);
+            let z = _mm256_fmadd_ps(cf, dz, sz);
+            // Coordinates are ≥ 0 here, so truncation is floor.
+            let (xi, yi, zi) = (_mm256_cvttps_epi32(x), _mm256_cvttps_epi32(y), _mm256_cvttps_epi32(z));
+            let fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(xi));
+            let fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(yi));
+            let fz = _mm256_sub_ps(z, _mm256_cvtepi32_ps(zi));
+            let (bx, by, bz) = (_mm256_srai_epi32::<SHIFT>(xi), _mm256_srai_epi32::<SHIFT>(yi), _mm256_srai_epi32::<SHIFT>(zi));
+            let brick = _mm256_add_epi32(bx, _mm256_mullo_epi32(nbx, _mm256_add_epi32(by, _mm256_mullo_epi32(nby, bz))));
+            let local = _mm256_add_epi32(
+                _mm256_and_si256(xi, mask),
+                _mm256_add_epi32(
+                    _mm256_mullo_epi32(_mm256_and_si256(yi, mask), vby),
+                    _mm256_mullo_epi32(_mm256_and_si256(zi, mask), vbz),
+                ),
+            );
+            let idx = _mm256_add_epi32(_mm256_slli_epi32::<BRICK_SHIFT>(brick), local);
+            // SAFETY: see `row`: every gathered 4-byte word lies inside `vol`.
+            let (g00, g10, g01, g11) = unsafe {
+                (
+                    _mm256_i32gather_epi32::<1>(base, idx),
+                    _mm256_i32gather_epi32::<1>(base, _mm256_add_epi32(idx, vby)),
+                    _mm256_i32gather_epi32::<1>(base, _mm256_add_epi32(idx, vbz)),
+                    _mm256_i32gather_epi32::<1>(base, _mm256_add_epi32(idx, vbyz)),
+                )
+            };
+            let lerp_x = |g: __m256i| {
+                let lo = _mm256_cvtepi32_ps(_mm256_and_si256(g, ff));
+                let hi = _mm256_cvtepi32_ps(_mm256_and_si256(_mm256_srli_epi32::<8>(g), ff));
+                _mm256_fmadd_ps(fx, _mm256_sub_ps(hi, lo), lo)
+            };
+            let (c00, c10, c01, c11) = (lerp_x(g00), lerp_x(g10), lerp_x(g01), lerp_x(g11));
+            let a = _mm256_fmadd_ps(fy, _mm256_sub_ps(c10, c00), c00);
+            let b = _mm256_fmadd_ps(fy, _mm256_sub_ps(c11, c01), c01);
+            let v = _mm256_cvttps_epi32(_mm256_add_ps(_mm256_fmadd_ps(fz, _mm256_sub_ps(b, a), a), half));
+            // 8 × i32 → 8 × u8 (saturating packs keep 0…255).
+            let w16 = _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v));
+            let b8 = _mm_packus_epi16(w16, w16);
+            out[start..start + 8].copy_from_slice(&_mm_cvtsi128_si64(b8).to_le_bytes());
+            c = start + 8;
+            if c >= c1 {
+                return c1;
+            }
+        }
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod simd {
+    pub fn available() -> bool {
+        false
+    }
+    pub fn row(_: &[u8], _: [f32; 3], _: [f32; 3], _: [usize; 2], c0: usize, _: usize, _: &mut [u8]) -> usize {
+        c0
     }
 }
 
@@ -193,7 +340,14 @@ fn inside_range(s: [f64; 3], d: [f64; 3], lim: [f64; 3], w: usize) -> (usize, us
 /// The straightforward per-pixel implementation (the benchmark's baseline and the tests'
 /// reference): each pixel transformed, located and interpolated on its own, in f64.
 pub fn slice_reference(volume: &Volume, world_from_probe: &Pose, params: &ImagingParams) -> Vec<u8> {
-    let v8 = volume.to_u8();
+    let owned;
+    let v8: &[u8] = match &volume.voxels {
+        crate::volume::Voxels::U8(v) => v,
+        _ => {
+            owned = volume.to_u8();
+            &owned
+        }
+    };
     let [nx, ny, nz] = volume.dims;
     let at = |i: i64, j: i64, k: i64| -> f64 {
         if i < 0 || j < 0 || k < 0 || i >= nx as i64 || j >= ny as i64 || k >= nz as i64 {
