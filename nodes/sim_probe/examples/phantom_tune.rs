@@ -35,6 +35,3 @@ fn main() {
         println!("{:5} near {:.3} far {:.3}", d.view.name(), d.near_median(), d.far_median());
     }
 }
-
-#[allow(dead_code)]
-fn unused() {}

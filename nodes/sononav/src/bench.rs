@@ -236,3 +236,67 @@ pub fn bag(frames: usize) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
 }
+
+/// Slices per second: the bricked (AVX2 when available) slicer, its scalar path, and the
+/// straightforward per-pixel implementation, on the same poses: a random walk of the 10
+/// actions from the PSL view (what the RL environment does) and random poses over the patient.
+pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
+    use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec, perturb};
+    use sim_probe::{Action, ImagingParams, ProbeKinematics, Slicer, imaging::slice_reference, noise::Rng};
+    let size = if small { PhantomSize::Small } else { PhantomSize::Full };
+    eprintln!("generating the {size:?} phantom …");
+    let ph = Phantom::generate(&PhantomSpec { size, ..Default::default() }).map_err(anyhow::Error::msg)?;
+    let params = ImagingParams::default();
+    let kin = ProbeKinematics::new(ph.skin.clone());
+    let fast = Slicer::new(&ph.volume);
+    let simd = fast.uses_simd();
+    let scalar = fast.clone().without_simd();
+    let mut rng = Rng::new(11);
+    let start = ph.view(sim_probe::StdView::Psl);
+    let mut p = start;
+    let walk: Vec<_> = (0..1024)
+        .map(|_| {
+            let a = Action::ALL[(rng.next_u64() % 10) as usize];
+            p = kin.apply(&p, a, 0.002, 2f64.to_radians()).0;
+            p
+        })
+        .collect();
+    let random: Vec<_> =
+        (0..1024).map(|_| perturb(&kin, &start, rng.range(0.0, 0.04), rng.range(0.0, 25f64.to_radians()), &mut rng)).collect();
+    let mut out = vec![0u8; params.width * params.height];
+    let rate = |poses: &[sim_probe::Pose], s: &Slicer, k: usize, out: &mut Vec<u8>| {
+        let t = Instant::now();
+        let mut check = 0u64;
+        for i in 0..k {
+            s.slice_into(&poses[i % poses.len()], &params, out);
+            check = check.wrapping_add(out[i % out.len()] as u64);
+        }
+        std::hint::black_box(check);
+        k as f64 / t.elapsed().as_secs_f64()
+    };
+    // The three implementations agree (±1 grey level from f32 vs f64 rounding).
+    for q in walk.iter().take(16) {
+        let (a, b) = (fast.slice(q, &params), slice_reference(&ph.volume, q, &params));
+        let worst = a.iter().zip(&b).map(|(x, y)| (*x as i32 - *y as i32).abs()).max().unwrap_or(0);
+        if worst > 1 {
+            bail!("fast slicer differs from the reference by {worst} grey levels");
+        }
+    }
+    let reference = |poses: &[sim_probe::Pose], k: usize| {
+        let t = Instant::now();
+        for q in poses.iter().cycle().take(k) {
+            std::hint::black_box(slice_reference(&ph.volume, q, &params));
+        }
+        k as f64 / t.elapsed().as_secs_f64()
+    };
+    let nref = (n / 20).clamp(50, 2000);
+    println!("150×150 slices/s, one core ({} volume {:?}, {} AVX2)", if small { "small" } else { "full" }, ph.volume.dims, if simd { "with" } else { "without" });
+    println!("{:<14} {:>12} {:>12} {:>12} {:>9}", "poses", "sononav", "scalar path", "per-pixel", "ratio");
+    for (name, poses) in [("action walk", &walk), ("random", &random)] {
+        let f = rate(poses, &fast, n, &mut out);
+        let s = rate(poses, &scalar, n / 4, &mut out);
+        let r = reference(poses, nref);
+        println!("{name:<14} {f:>12.0} {s:>12.0} {r:>12.0} {:>8.1}×", f / r);
+    }
+    Ok(())
+}

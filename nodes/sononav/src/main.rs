@@ -1,7 +1,8 @@
-//! `sononav`: the umbrella CLI for offline work (interfaces today; phantom, train, evaluate,
-//! reconstruct, bag and launch join as they land).
+//! `sononav`: the umbrella CLI for offline work: interfaces, phantoms, confidence maps, bags,
+//! benchmarks (train, evaluate, reconstruct and launch join as they land).
 
 mod bench;
+mod phantom;
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
@@ -38,6 +39,8 @@ enum Command {
         #[arg(long)]
         png: Option<PathBuf>,
     },
+    /// Generate a virtual patient (lumbar-spine phantom): volume, ground-truth views, previews.
+    Phantom(phantom::PhantomArgs),
     /// rosbag2 MCAP bags.
     Bag {
         #[command(subcommand)]
@@ -72,6 +75,14 @@ enum BenchCommand {
     Bag {
         #[arg(long, default_value_t = 2000)]
         frames: usize,
+    },
+    /// 150×150 trilinear slices per second on one core, against a per-pixel implementation.
+    Slice {
+        #[arg(long, default_value_t = 20000)]
+        slices: usize,
+        /// Use the small phantom (1 mm voxels) instead of the full one.
+        #[arg(long)]
+        small: bool,
     },
 }
 
@@ -120,6 +131,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
         }
+        Command::Phantom(args) => phantom::run(args)?,
         Command::Bag { command } => match command {
             BagCommand::Info { path } => bag_info(&path)?,
         },
@@ -135,6 +147,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bail!("frames must be ≥ 1");
                 }
                 bench::bag(frames)?;
+            }
+            BenchCommand::Slice { slices, small } => {
+                if slices == 0 {
+                    bail!("slices must be ≥ 1");
+                }
+                bench::slice(slices, small)?;
             }
         },
     }
