@@ -99,7 +99,7 @@ impl ProbeKinematics {
     pub fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome) {
         let next = self.on_skin(&pose.compose(&action.transform(trans_m, rot_rad)));
         if next.tilt() > self.max_tilt_rad + 1e-12 {
-            return (self.on_skin(pose), Outcome::TiltLimited);
+            return (*pose, Outcome::TiltLimited);
         }
         (next, Outcome::Moved)
     }

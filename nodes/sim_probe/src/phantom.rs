@@ -328,6 +328,9 @@ const SPECKLE_CONTRAST: f32 = 0.6;
 const SPECKLE_LATERAL_MM: f32 = 6.0;
 const FIBRE_MM: f32 = 5.0;
 
+/// Thickness of a bone surface echo, mm.
+const ECHO_MM: f32 = 1.8;
+
 /// The skin threshold used for phantoms (0–255).
 pub const SKIN_THRESHOLD: f64 = 40.0;
 
@@ -389,13 +392,13 @@ fn voxel(l: &Layout, c: &Column, z: f32, axial: f32) -> u8 {
     let gain = l.s.gain as f32;
     let val = if zt <= c.bone {
         let below = c.bone - zt;
-        if below < 1.6 {
-            // Bone surface echo, fading into the bone.
-            let fade = 1.0 - below / 1.6;
-            (120.0 + 135.0 * c.bone_bright) * fade * (0.8 + 0.4 * speckle) + 8.0 * sp
+        if below < ECHO_MM {
+            // Bone surface echo (the brightest reflector), fading into the bone.
+            let fade = 1.0 - 0.6 * below / ECHO_MM;
+            (170.0 + 130.0 * c.bone_bright) * fade * (0.85 + 0.3 * speckle) + 8.0 * sp
         } else {
             // Acoustic shadow: nearly anechoic.
-            3.0 * sp * (-(below - 1.6) / 6.0).exp()
+            3.0 * sp * (-(below - ECHO_MM) / 6.0).exp()
         }
     } else if depth < 1.8 {
         165.0 * sp
