@@ -23,9 +23,15 @@ fn main() {
     let gt = ph.view(sim_probe::StdView::Psl);
     let mut near: Vec<Vec<u8>> = vec![slicer.slice(&gt, &params)];
     for _ in 0..7 {
-        let p = sim_probe::phantom::perturb(&kin, &gt, rng.range(0.0, 0.005), rng.range(0.0, 5f64.to_radians()), &mut rng);
+        let p =
+            sim_probe::phantom::perturb(&kin, &gt, rng.range(0.0, 0.005), rng.range(0.0, 5f64.to_radians()), &mut rng);
         let img = slicer.slice(&p, &params);
-        println!("near ssim {:.3} d {:.1} mm θ {:.1}°", sim_probe::ssim::ssim(&near[0], &img, 150, 150), p.distance(&gt).0 * 1e3, p.distance(&gt).1.to_degrees());
+        println!(
+            "near ssim {:.3} d {:.1} mm θ {:.1}°",
+            sim_probe::ssim::ssim(&near[0], &img, 150, 150),
+            p.distance(&gt).0 * 1e3,
+            p.distance(&gt).1.to_degrees()
+        );
         near.push(img);
     }
     let imgs: Vec<&[u8]> = near.iter().map(|i| i.as_slice()).collect();

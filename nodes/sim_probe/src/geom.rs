@@ -215,7 +215,9 @@ mod tests {
 
     #[test]
     fn quaternion_round_trip_and_axis_angle() {
-        for (axis, ang) in [([1.0, 0.0, 0.0], 0.3), ([0.2, -0.5, 0.8], 2.9), ([0.0, 0.0, 1.0], -1.0), ([1.0, 1.0, 0.0], 3.1)] {
+        for (axis, ang) in
+            [([1.0, 0.0, 0.0], 0.3), ([0.2, -0.5, 0.8], 2.9), ([0.0, 0.0, 1.0], -1.0), ([1.0, 1.0, 0.0], 3.1)]
+        {
             let r = Mat3::from_axis_angle(axis, ang);
             let back = r.to_quat().to_matrix();
             for i in 0..3 {

@@ -125,12 +125,7 @@ impl Slicer {
             }
         }
         // padded index = A·(p_mm − origin) + 1, A rows = axis / spacing.
-        let mut rows = [[0.0; 3]; 3];
-        for a in 0..3 {
-            for d in 0..3 {
-                rows[a][d] = volume.axes[a][d] / volume.spacing[a];
-            }
-        }
+        let rows = [0, 1, 2].map(|a| crate::geom::scale(volume.axes[a], 1.0 / volume.spacing[a]));
         let offset = [0, 1, 2].map(|a| 1.0 - crate::geom::dot(rows[a], volume.origin));
         let simd = simd::available() && bricks.len() < (i32::MAX as usize);
         Slicer { bricks, n, nb, index_rows: rows, index_offset: offset, simd }
@@ -235,13 +230,22 @@ mod simd {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn row_avx2(vol: &[u8], s: [f32; 3], d: [f32; 3], nb: [i32; 2], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+    unsafe fn row_avx2(
+        vol: &[u8],
+        s: [f32; 3],
+        d: [f32; 3],
+        nb: [i32; 2],
+        c0: usize,
+        c1: usize,
+        out: &mut [u8],
+    ) -> usize {
         if c1 < c0 + 8 {
             return c0;
         }
         let base = vol.as_ptr() as *const i32;
         let lane = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
-        let (vby, vbz, vbyz) = (_mm256_set1_epi32(BY as i32), _mm256_set1_epi32(BZ as i32), _mm256_set1_epi32((BY + BZ) as i32));
+        let (vby, vbz, vbyz) =
+            (_mm256_set1_epi32(BY as i32), _mm256_set1_epi32(BZ as i32), _mm256_set1_epi32((BY + BZ) as i32));
         let (nbx, nby) = (_mm256_set1_epi32(nb[0]), _mm256_set1_epi32(nb[1]));
         let mask = _mm256_set1_epi32(B as i32 - 1);
         let ff = _mm256_set1_epi32(0xff);
@@ -263,8 +267,10 @@ mod simd {
             let fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(xi));
             let fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(yi));
             let fz = _mm256_sub_ps(z, _mm256_cvtepi32_ps(zi));
-            let (bx, by, bz) = (_mm256_srai_epi32::<SHIFT>(xi), _mm256_srai_epi32::<SHIFT>(yi), _mm256_srai_epi32::<SHIFT>(zi));
-            let brick = _mm256_add_epi32(bx, _mm256_mullo_epi32(nbx, _mm256_add_epi32(by, _mm256_mullo_epi32(nby, bz))));
+            let (bx, by, bz) =
+                (_mm256_srai_epi32::<SHIFT>(xi), _mm256_srai_epi32::<SHIFT>(yi), _mm256_srai_epi32::<SHIFT>(zi));
+            let brick =
+                _mm256_add_epi32(bx, _mm256_mullo_epi32(nbx, _mm256_add_epi32(by, _mm256_mullo_epi32(nby, bz))));
             let local = _mm256_add_epi32(
                 _mm256_and_si256(xi, mask),
                 _mm256_add_epi32(

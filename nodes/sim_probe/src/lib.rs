@@ -15,6 +15,9 @@
 //! Poses are `world_from_probe` in metres (REP-103, world = robot base, z up); the probe's +z is
 //! the beam, +y the array (image columns), image row = depth.
 
+// Index loops over the three axes read closer to the maths than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod geom;
 pub mod imaging;
 pub mod io;

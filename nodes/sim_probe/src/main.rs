@@ -55,21 +55,23 @@ fn build(cfg: &Config) -> anyhow::Result<SimProbe> {
         bail!("rate_hz {} must be in (0, 1000]", cfg.rate_hz);
     }
     let (volume, skin, default_pose) = if cfg.volume.is_empty() {
-        let spec = PhantomSpec { seed: cfg.phantom_seed as u64, subject: cfg.phantom_subject as u32, ..Default::default() };
+        let spec =
+            PhantomSpec { seed: cfg.phantom_seed as u64, subject: cfg.phantom_subject as u32, ..Default::default() };
         tracing::info!("generating the default phantom (seed {}, subject {})", spec.seed, spec.subject);
         let ph = Phantom::generate(&spec).map_err(anyhow::Error::msg)?;
         let start = ph.view(sim_probe::StdView::Psl);
         (ph.volume, ph.skin, Some(start))
     } else {
         let v = sim_probe::io::read_volume(std::path::Path::new(&cfg.volume))?;
-        let skin = SkinMap::extract(&v, cfg.skin_threshold, 0.002).with_context(|| format!("skin of {}", cfg.volume))?;
+        let skin =
+            SkinMap::extract(&v, cfg.skin_threshold, 0.002).with_context(|| format!("skin of {}", cfg.volume))?;
         (v, skin, None)
     };
     let initial = match cfg.initial_pose.as_slice() {
         [] => default_pose,
-        [x, y, z, qx, qy, qz, qw] => {
-            Some(Pose::from_position_quat([*x, *y, *z], Quat { w: *qw, x: *qx, y: *qy, z: *qz }).context("initial_pose")?)
-        }
+        [x, y, z, qx, qy, qz, qw] => Some(
+            Pose::from_position_quat([*x, *y, *z], Quat { w: *qw, x: *qx, y: *qy, z: *qz }).context("initial_pose")?,
+        ),
         other => bail!("initial_pose needs 7 numbers [x, y, z, qx, qy, qz, qw], got {}", other.len()),
     };
     let slicer = Slicer::new(&volume);

@@ -100,7 +100,8 @@ impl SimProbe {
             self.params.height as u32,
             self.buf.clone(),
         );
-        let pose = PoseStamped { header: Header { stamp, frame_id: self.world_frame.clone() }, pose: to_msg(&self.pose) };
+        let pose =
+            PoseStamped { header: Header { stamp, frame_id: self.world_frame.clone() }, pose: to_msg(&self.pose) };
         Output { image, pose }
     }
 }

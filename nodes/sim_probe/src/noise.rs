@@ -10,7 +10,11 @@ pub fn mix(mut z: u64) -> u64 {
 /// A uniform value in [0, 1) for a lattice point.
 #[inline]
 fn lattice(seed: u64, i: i32, j: i32, k: i32) -> f32 {
-    let h = mix(seed ^ (i as u32 as u64) ^ ((j as u32 as u64) << 21) ^ ((k as u32 as u64) << 42) ^ ((k as u32 as u64) >> 22));
+    let h = mix(seed
+        ^ (i as u32 as u64)
+        ^ ((j as u32 as u64) << 21)
+        ^ ((k as u32 as u64) << 42)
+        ^ ((k as u32 as u64) >> 22));
     (h >> 40) as f32 / (1u64 << 24) as f32
 }
 
@@ -36,7 +40,7 @@ pub struct Rng(u64);
 
 impl Rng {
     pub fn new(seed: u64) -> Rng {
-        Rng(mix(seed ^ 0x5eed_0f_50_0a_u64))
+        Rng(mix(seed ^ 0x005e_ed0f_500a_u64))
     }
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);

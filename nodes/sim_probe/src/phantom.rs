@@ -133,7 +133,7 @@ impl SessionChange {
             offset: [r.range(-3.0, 3.0), r.range(-3.0, 3.0)],
             yaw_deg: r.range(-2.0, 2.0),
             deform_mm: r.range(0.5, 1.5),
-            deform_phase: [r.range(0.0, 6.283), r.range(0.0, 6.283)],
+            deform_phase: [r.range(0.0, std::f64::consts::TAU), r.range(0.0, std::f64::consts::TAU)],
             gain: r.range(0.88, 1.12),
         }
     }
@@ -170,7 +170,7 @@ impl Layout {
         let (sn, cs) = self.yaw().sin_cos();
         (cs * dx + sn * dy - self.a.spine_x, -sn * dx + cs * dy)
     }
-    fn from_tissue(&self, u: f64, v: f64) -> (f64, f64) {
+    fn tissue_to_world(&self, u: f64, v: f64) -> (f64, f64) {
         let u = u + self.a.spine_x;
         let (sn, cs) = self.yaw().sin_cos();
         (cs * u - sn * v + self.centre[0] + self.s.offset[0], sn * u + cs * v + self.centre[1] + self.s.offset[1])
@@ -300,7 +300,7 @@ impl Phantom {
         let s = anatomy.scale;
         let vt = layout.interspace();
         let pose = |u: f64, v: f64, transverse: bool| {
-            let (x, y) = layout.from_tissue(u, v);
+            let (x, y) = layout.tissue_to_world(u, v);
             let yaw = layout.yaw() + if transverse { -std::f64::consts::FRAC_PI_2 } else { 0.0 };
             kin.upright(x / 1000.0, y / 1000.0, yaw)
         };

@@ -29,7 +29,8 @@ impl SkinMap {
     /// Extracts the skin of `volume` (threshold on 0–255 intensities; smoothing σ in metres).
     pub fn extract(volume: &Volume, threshold: f64, sigma_m: f64) -> Result<SkinMap, SkinError> {
         let ax = volume.axes;
-        let aligned = (ax[0][0] - 1.0).abs() < 1e-6 && (ax[1][1] - 1.0).abs() < 1e-6 && (ax[2][2].abs() - 1.0).abs() < 1e-6;
+        let aligned =
+            (ax[0][0] - 1.0).abs() < 1e-6 && (ax[1][1] - 1.0).abs() < 1e-6 && (ax[2][2].abs() - 1.0).abs() < 1e-6;
         if !aligned {
             return Err(SkinError::NotAxisAligned(ax));
         }

@@ -67,9 +67,8 @@ fn gel_above_the_skin_is_zero_and_views_sit_on_the_skin() {
 
 /// Depth (rows) of the first bright echo below the skin layers in column c, or None.
 fn first_echo(img: &[u8], c: usize) -> Option<usize> {
-    (12..140).find(|&r| {
-        img[r * 150 + c] > 140 && (r + 4..r + 10).map(|q| img[q * 150 + c] as u32).sum::<u32>() < 6 * 20
-    })
+    (12..140)
+        .find(|&r| img[r * 150 + c] > 140 && (r + 4..r + 10).map(|q| img[q * 150 + c] as u32).sum::<u32>() < 6 * 20)
 }
 
 fn shadow_below(img: &[u8], c: usize, r: usize) -> f64 {
@@ -112,9 +111,7 @@ fn profile(img: &[u8]) -> Vec<Option<usize>> {
             && let Some(e) = (c + 1..(c + 6).min(150)).find(|&e| p[e].is_some())
             && (p[e].unwrap() as i64 - a as i64).abs() <= 8
         {
-            for f in c..e {
-                p[f] = Some(a);
-            }
+            p[c..e].fill(Some(a));
         }
         c += 1;
     }
@@ -129,8 +126,8 @@ fn psl_shows_laminae_as_sloped_echoes_with_interlaminar_gaps() {
     // echo is far deeper (the vertebral body) or absent.
     let mut segments = vec![];
     let mut start = None;
-    for c in 0..=150 {
-        let shallow = c < 150 && prof[c].is_some_and(|r| r < 100);
+    for (c, echo) in prof.iter().chain([&None]).enumerate() {
+        let shallow = echo.is_some_and(|r| r < 100);
         match (shallow, start) {
             (true, None) => start = Some(c),
             (false, Some(a)) => {
@@ -165,7 +162,8 @@ fn psap_shows_a_continuous_line_of_articular_humps() {
     assert!(d.windows(2).all(|w| (w[0] as i64 - w[1] as i64).abs() <= 8), "line breaks: {d:?}");
     // Humps: at least two local tops (minima of depth) with valleys ≥ 4 px deeper between.
     let smooth: Vec<f64> = (2..d.len() - 2).map(|i| d[i - 2..=i + 2].iter().sum::<usize>() as f64 / 5.0).collect();
-    let tops: Vec<usize> = (1..smooth.len() - 1).filter(|&i| smooth[i] < smooth[i - 1] && smooth[i] <= smooth[i + 1]).collect();
+    let tops: Vec<usize> =
+        (1..smooth.len() - 1).filter(|&i| smooth[i] < smooth[i - 1] && smooth[i] <= smooth[i + 1]).collect();
     let max = smooth.iter().cloned().fold(0.0, f64::max);
     let min = smooth.iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(tops.len() >= 2 && max - min >= 4.0, "tops {tops:?}, relief {}", max - min);

@@ -64,7 +64,7 @@ fn rotated() -> [[f64; 3]; 3] {
 
 fn sample_volumes() -> Vec<Volume> {
     let dims = [7, 5, 3];
-    let n = 7 * 5 * 3;
+    let n: usize = 7 * 5 * 3;
     let vox = vec![
         Voxels::U8((0..n).map(|i| (i * 37 % 256) as u8).collect()),
         Voxels::I16((0..n).map(|i| (i as i16 - 50) * 311).collect()),
@@ -76,7 +76,13 @@ fn sample_volumes() -> Vec<Volume> {
         Voxels::U32((0..n).map(|i| i as u32 * 4_000_037).collect()),
     ];
     vox.into_iter()
-        .map(|voxels| Volume { dims, spacing: [0.5, 0.75, 1.25], origin: [-74.5, 165.5, 29.0], axes: rotated(), voxels })
+        .map(|voxels| Volume {
+            dims,
+            spacing: [0.5, 0.75, 1.25],
+            origin: [-74.5, 165.5, 29.0],
+            axes: rotated(),
+            voxels,
+        })
         .collect()
 }
 
@@ -125,7 +131,10 @@ fn every_format_round_trips_losslessly() {
 #[test]
 fn metaimage_fields_survive_a_round_trip() {
     let v = sample_volumes().remove(0);
-    let img = MetaImage { volume: v, fields: vec![("AnatomicalOrientation".into(), "RAI".into()), ("Kinds".into(), "domain domain list".into())] };
+    let img = MetaImage {
+        volume: v,
+        fields: vec![("AnatomicalOrientation".into(), "RAI".into()), ("Kinds".into(), "domain domain list".into())],
+    };
     let p = tmp("fields.mha");
     metaimage::write(&p, &img, true).unwrap();
     assert_eq!(metaimage::read(&p).unwrap(), img);
@@ -139,7 +148,14 @@ fn fault(p: &Path) -> (String, Fault) {
 #[test]
 fn bad_files_fail_clearly_naming_the_file_and_fault() {
     let v = sample_volumes().remove(1);
-    for (name, compress) in [("t.mha", false), ("tz.mha", true), ("t.nrrd", false), ("tz.nrrd", true), ("t.nii", false), ("t.nii.gz", false)] {
+    for (name, compress) in [
+        ("t.mha", false),
+        ("tz.mha", true),
+        ("t.nrrd", false),
+        ("tz.nrrd", true),
+        ("t.nii", false),
+        ("t.nii.gz", false),
+    ] {
         let p = tmp(name);
         write_volume(&p, &v, compress).unwrap();
         let bytes = std::fs::read(&p).unwrap();

@@ -261,8 +261,9 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
             p
         })
         .collect();
-    let random: Vec<_> =
-        (0..1024).map(|_| perturb(&kin, &start, rng.range(0.0, 0.04), rng.range(0.0, 25f64.to_radians()), &mut rng)).collect();
+    let random: Vec<_> = (0..1024)
+        .map(|_| perturb(&kin, &start, rng.range(0.0, 0.04), rng.range(0.0, 25f64.to_radians()), &mut rng))
+        .collect();
     let mut out = vec![0u8; params.width * params.height];
     let rate = |poses: &[sim_probe::Pose], s: &Slicer, k: usize, out: &mut Vec<u8>| {
         let t = Instant::now();
@@ -290,7 +291,12 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
         k as f64 / t.elapsed().as_secs_f64()
     };
     let nref = (n / 20).clamp(50, 2000);
-    println!("150×150 slices/s, one core ({} volume {:?}, {} AVX2)", if small { "small" } else { "full" }, ph.volume.dims, if simd { "with" } else { "without" });
+    println!(
+        "150×150 slices/s, one core ({} volume {:?}, {} AVX2)",
+        if small { "small" } else { "full" },
+        ph.volume.dims,
+        if simd { "with" } else { "without" }
+    );
     println!("{:<14} {:>12} {:>12} {:>12} {:>9}", "poses", "sononav", "scalar path", "per-pixel", "ratio");
     for (name, poses) in [("action walk", &walk), ("random", &random)] {
         let f = rate(poses, &fast, n, &mut out);

@@ -95,3 +95,75 @@ fn bag_info_lists_the_third_party_bag_and_reports_damage() {
     assert!(err.contains("is damaged"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn phantom_command_writes_volume_views_and_previews() {
+    let dir = std::env::temp_dir().join(format!("sononav-phantom-{}", std::process::id()));
+    let o = sononav(&[
+        "phantom",
+        "--seed",
+        "3",
+        "--subject",
+        "1",
+        "--session",
+        "2",
+        "--size",
+        "small",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["phantom.mha", "views.yaml", "PSL.png", "PSAP.png", "TSP.png", "views.png"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let vol = sim_probe::io::read_volume(&dir.join("phantom.mha")).unwrap();
+    assert_eq!(vol.dims, [175, 200, 138]);
+    let views: sim_probe::phantom::ViewsFile =
+        serde_yaml::from_str(&std::fs::read_to_string(dir.join("views.yaml")).unwrap()).unwrap();
+    assert_eq!((views.seed, views.subject, views.session, views.target_level.as_str()), (3, 1, 2, "L3-L4"));
+    // The poses are the generator's own, in metres, with unit quaternions.
+    let ph = sim_probe::Phantom::generate(&sim_probe::PhantomSpec {
+        seed: 3,
+        subject: 1,
+        session: 2,
+        size: sim_probe::PhantomSize::Small,
+        target_level: 3,
+    })
+    .unwrap();
+    assert_eq!(views.views.len(), 3);
+    for (v, e) in &views.views {
+        let p = e.to_pose().unwrap();
+        let (d, th) = p.distance(&ph.view(*v));
+        assert!(d < 1e-9 && th < 1e-6, "{v:?}");
+    }
+    // PNG previews are 150×150 8-bit grey.
+    let img = confidence_map::png_gray::read(&dir.join("TSP.png")).unwrap();
+    assert_eq!((img.width, img.height), (150, 150));
+    // Bad arguments are refused.
+    let o = sononav(&["phantom", "--size", "huge", "--out", dir.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("huge"));
+    let o = sononav(&["phantom", "--size", "small"]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--out"));
+}
+
+#[test]
+fn phantom_compare_writes_a_figure_beside_the_plus_reconstruction() {
+    let Some(recon) = shared("plus/SpinePhantomFreehandReconstructed.mha") else { return };
+    let dir = std::env::temp_dir().join(format!("sononav-compare-{}", std::process::id()));
+    let o =
+        sononav(&["phantom", "--size", "small", "--compare", recon.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fig = confidence_map::png_gray::read(&dir.join("phantom_vs_volume.png")).unwrap();
+    assert_eq!((fig.width, fig.height), (3 * 150 + 16, 3 * 150 + 16));
+    // The bottom row (PLUS's volume) holds real data.
+    let bottom = &fig.data[(2 * 154 + 4) * fig.width..];
+    assert!(bottom.iter().filter(|&&v| v > 20.0).count() > 5_000);
+}
+
+#[test]
+fn bench_slice_runs_and_reports_the_ratio() {
+    let o = sononav(&["bench", "slice", "--small", "--slices", "400"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("action walk") && out.contains("random") && out.contains('×'), "{out}");
+}

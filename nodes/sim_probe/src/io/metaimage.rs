@@ -96,7 +96,8 @@ fn parse(bytes: &[u8], path: &Path) -> Result<MetaImage, Fault> {
         if line.trim().is_empty() {
             continue;
         }
-        let (k, v) = line.split_once('=').ok_or_else(|| Fault::Header(format!("line {line:?} is not `Key = Value`")))?;
+        let (k, v) =
+            line.split_once('=').ok_or_else(|| Fault::Header(format!("line {line:?} is not `Key = Value`")))?;
         let (k, v) = (k.trim().to_string(), v.trim().to_string());
         let last = k == "ElementDataFile";
         header.push((k, v));
@@ -105,8 +106,10 @@ fn parse(bytes: &[u8], path: &Path) -> Result<MetaImage, Fault> {
         }
     }
     let get = |key: &str| header.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str());
-    let ndims: usize =
-        get("NDims").ok_or_else(|| Fault::Header("NDims missing".into()))?.parse().map_err(|_| Fault::Header("NDims".into()))?;
+    let ndims: usize = get("NDims")
+        .ok_or_else(|| Fault::Header("NDims missing".into()))?
+        .parse()
+        .map_err(|_| Fault::Header("NDims".into()))?;
     let dim_list = parse_dims(get("DimSize").ok_or_else(|| Fault::Header("DimSize missing".into()))?, "DimSize")?;
     if dim_list.len() != ndims {
         return Err(Fault::Header(format!("DimSize has {} values but NDims = {ndims}", dim_list.len())));
@@ -135,10 +138,15 @@ fn parse(bytes: &[u8], path: &Path) -> Result<MetaImage, Fault> {
             }
         }
     }
-    let big_endian = matches!(get("BinaryDataByteOrderMSB").or(get("ElementByteOrderMSB")), Some("True" | "true" | "1"));
+    let big_endian =
+        matches!(get("BinaryDataByteOrderMSB").or(get("ElementByteOrderMSB")), Some("True" | "true" | "1"));
     let compressed = matches!(get("CompressedData"), Some("True" | "true" | "1"));
     let expected = checked_bytes(dims, elem.size())?;
-    let what = format!("DimSize {} of {}", dim_list.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(" "), element_name(elem));
+    let what = format!(
+        "DimSize {} of {}",
+        dim_list.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(" "),
+        element_name(elem)
+    );
     let data_file = get("ElementDataFile").unwrap_or("LOCAL");
     let external;
     let raw: &[u8] = if data_file == "LOCAL" {
@@ -261,9 +269,11 @@ impl Sequence {
             let Some(rest) = k.strip_prefix("Seq_Frame") else { continue };
             let Some((num, name)) = rest.split_once('_') else { continue };
             let i: usize = num.parse().map_err(|_| Fault::Header(format!("{k}: bad frame number")))?;
-            let f = frames.get_mut(i).ok_or_else(|| Fault::Header(format!("{k}: frame {i} but DimSize has {n} frames")))?;
+            let f =
+                frames.get_mut(i).ok_or_else(|| Fault::Header(format!("{k}: frame {i} but DimSize has {n} frames")))?;
             if let Some(t) = name.strip_suffix("TransformStatus") {
-                f.transforms.entry(t.to_string()).or_insert(FrameTransform { matrix: [0.0; 16], ok: false }).ok = v == "OK";
+                f.transforms.entry(t.to_string()).or_insert(FrameTransform { matrix: [0.0; 16], ok: false }).ok =
+                    v == "OK";
             } else if let Some(t) = name.strip_suffix("Transform") {
                 let m = parse_floats(v, 16, k)?;
                 let e = f.transforms.entry(t.to_string()).or_insert(FrameTransform { matrix: [0.0; 16], ok: true });

@@ -101,7 +101,11 @@ pub(crate) fn inflate(data: &[u8], gzip: bool, expected: usize, what: &str) -> R
         // A stream cut short decodes what it can and reports an unexpected end.
         Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof || out.len() < expected => {
             if out.len() < expected {
-                return Err(Fault::Truncated { what: format!("{what} (after decompression)"), expected, got: out.len() });
+                return Err(Fault::Truncated {
+                    what: format!("{what} (after decompression)"),
+                    expected,
+                    got: out.len(),
+                });
             }
             return Err(Fault::Decompress(e.to_string()));
         }

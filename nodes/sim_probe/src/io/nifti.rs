@@ -67,7 +67,11 @@ fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
         let mut out = vec![];
         use std::io::Read;
         flate2::read::MultiGzDecoder::new(file).read_to_end(&mut out).map_err(|e| {
-            if out.len() >= HDR { Fault::Decompress(e.to_string()) } else { Fault::Decompress(format!("{e} (file truncated?)")) }
+            if out.len() >= HDR {
+                Fault::Decompress(e.to_string())
+            } else {
+                Fault::Decompress(format!("{e} (file truncated?)"))
+            }
         })?;
         inflated = out;
         &inflated[..]
@@ -77,17 +81,23 @@ fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
     if bytes.len() < HDR {
         return Err(Fault::Truncated { what: "the NIfTI-1 header".into(), expected: HDR, got: bytes.len() });
     }
-    let be = match (i32::from_le_bytes(bytes[0..4].try_into().expect("4")), i32::from_be_bytes(bytes[0..4].try_into().expect("4"))) {
+    let be = match (
+        i32::from_le_bytes(bytes[0..4].try_into().expect("4")),
+        i32::from_be_bytes(bytes[0..4].try_into().expect("4")),
+    ) {
         (348, _) => false,
         (_, 348) => true,
         _ => return Err(Fault::Header("sizeof_hdr is not 348 (not a NIfTI-1 file)".into())),
     };
     let r = Reader { b: bytes, be };
     if &bytes[344..347] != b"n+1" {
-        return Err(Fault::Unsupported("not a single-file NIfTI-1 (magic n+1 expected; .hdr/.img pairs are not read)".into()));
+        return Err(Fault::Unsupported(
+            "not a single-file NIfTI-1 (magic n+1 expected; .hdr/.img pairs are not read)".into(),
+        ));
     }
     let ndim = r.i16(40);
-    if !(2..=3).contains(&ndim) && !(ndim > 3 && (4..=ndim as usize).all(|d| r.i16(40 + 2 * d) == 1)) {
+    let trailing_ones = ndim > 3 && (4..=ndim as usize).all(|d| r.i16(40 + 2 * d) == 1);
+    if !((2..=3).contains(&ndim) || trailing_ones) {
         return Err(Fault::Unsupported(format!("{ndim}-dimensional data")));
     }
     let mut dims = [1usize; 3];
@@ -101,7 +111,7 @@ fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
     let elem = element_type(r.i16(70))?;
     let pixdim = [r.f32(80), r.f32(84), r.f32(88)];
     let vox_offset = r.f32(108);
-    if !(vox_offset >= HDR as f64) {
+    if vox_offset.is_nan() || vox_offset < HDR as f64 {
         return Err(Fault::Header(format!("vox_offset = {vox_offset}")));
     }
     let (slope, inter) = (r.f32(112), r.f32(116));
@@ -161,7 +171,8 @@ pub fn write(path: &Path, v: &Volume) -> Result<(), IoError> {
     h[0..4].copy_from_slice(&348i32.to_le_bytes());
     put_i16(&mut h, 40, 3);
     for a in 0..3 {
-        let d = i16::try_from(v.dims[a]).map_err(|_| IoError::new(path, Fault::Unsupported(format!("dimension {} > 32767", v.dims[a]))))?;
+        let d = i16::try_from(v.dims[a])
+            .map_err(|_| IoError::new(path, Fault::Unsupported(format!("dimension {} > 32767", v.dims[a]))))?;
         put_i16(&mut h, 42 + 2 * a, d);
     }
     for a in 3..7 {

@@ -35,8 +35,12 @@ fn element_name(t: ElementType) -> &'static str {
 fn parse_vector(s: &str) -> Result<[f64; 3], Fault> {
     let inner = s.trim().strip_prefix('(').and_then(|s| s.strip_suffix(')'));
     let bad = || Fault::Header(format!("vector {s:?}: expected (x,y,z)"));
-    let v: Vec<f64> =
-        inner.ok_or_else(bad)?.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+    let v: Vec<f64> = inner
+        .ok_or_else(bad)?
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad())?;
     if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
         return Err(bad());
     }
@@ -75,7 +79,8 @@ fn parse(bytes: &[u8], path: &Path) -> Result<Volume, Fault> {
         if line.starts_with('#') || line.contains(":=") {
             continue;
         }
-        let (k, v) = line.split_once(": ").ok_or_else(|| Fault::Header(format!("line {line:?} is not `field: value`")))?;
+        let (k, v) =
+            line.split_once(": ").ok_or_else(|| Fault::Header(format!("line {line:?} is not `field: value`")))?;
         fields.push((k.trim().to_ascii_lowercase(), v.trim().to_string()));
     }
     let get = |key: &str| fields.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str());
@@ -136,13 +141,20 @@ fn parse(bytes: &[u8], path: &Path) -> Result<Volume, Fault> {
         }
         None => &bytes[pos..],
     };
-    let skip: i64 = get("byte skip").map(|s| s.parse().map_err(|_| Fault::Header(format!("byte skip: {s}")))).transpose()?.unwrap_or(0);
+    let skip: i64 = get("byte skip")
+        .map(|s| s.parse().map_err(|_| Fault::Header(format!("byte skip: {s}"))))
+        .transpose()?
+        .unwrap_or(0);
     let raw = if skip == -1 && !gzip {
         &raw[raw.len().saturating_sub(expected)..]
     } else {
         raw.get(skip.max(0) as usize..).unwrap_or(&[])
     };
-    let what = format!("sizes {} of {}", sizes.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(" "), element_name(elem));
+    let what = format!(
+        "sizes {} of {}",
+        sizes.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(" "),
+        element_name(elem)
+    );
     let data = if gzip {
         inflate(raw, true, expected, &what)?
     } else {
