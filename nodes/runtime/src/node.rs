@@ -131,9 +131,22 @@ impl RosNode {
     }
 
     fn topic<T: RosMessage>(&self, topic: &str, qos: &QosProfile) -> Result<(rustdds::Topic, String)> {
+        self.create_named_topic(topic, MessageTypeName::new(T::PACKAGE, T::NAME), qos)
+    }
+
+    /// The DDS participant under this node (for untyped readers and writers).
+    pub(crate) fn domain_participant(&self) -> rustdds::DomainParticipant {
+        self._context.domain_participant()
+    }
+
+    pub(crate) fn create_named_topic(
+        &self,
+        topic: &str,
+        ty: MessageTypeName,
+        qos: &QosProfile,
+    ) -> Result<(rustdds::Topic, String)> {
         let resolved = self.resolve_topic(topic);
         let name = ros_name(&resolved)?;
-        let ty = MessageTypeName::new(T::PACKAGE, T::NAME);
         let t = self
             .node
             .create_topic(&name, ty, qos)

@@ -1,6 +1,7 @@
 //! `sononav`: the umbrella CLI for offline work: interfaces, phantoms, confidence maps, bags,
 //! benchmarks (train, evaluate, reconstruct and launch join as they land).
 
+mod bagcmd;
 mod bench;
 mod phantom;
 
@@ -57,6 +58,65 @@ enum Command {
 enum BagCommand {
     /// Topics, types, counts, frequencies and duration (like `ros2 bag info`); reports damage.
     Info { path: PathBuf },
+    /// Records topics from DDS into a rosbag2 MCAP file until Ctrl-C (or --duration).
+    ///
+    /// Topics are sononav's (DESIGN.md §2: /us/image_raw, /us/image, /us/confidence,
+    /// /us/confidence_roi, /nav/q_values, /view/recognition, /probe/pose, /probe/target_pose,
+    /// /scan/status, /lbr/command/wrench, /lbr/state) or any `/topic:pkg/msg/Type`.
+    Record {
+        #[arg(short = 'o', long = "output")]
+        out: PathBuf,
+        topics: Vec<String>,
+        /// Every sononav topic.
+        #[arg(long)]
+        all: bool,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Stop after this many messages.
+        #[arg(long)]
+        max_messages: Option<usize>,
+    },
+    /// Republishes a bag on DDS with its original timing; payloads (and header stamps) unchanged.
+    Play {
+        path: PathBuf,
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        /// Start again at the end.
+        #[arg(long = "loop")]
+        repeat: bool,
+        /// Only these topics.
+        #[arg(long, num_args = 1..)]
+        topics: Vec<String>,
+        /// Publish topic FROM as TO (`FROM:=TO`), repeatable.
+        #[arg(long)]
+        remap: Vec<String>,
+        /// Skip the first S seconds.
+        #[arg(long, default_value_t = 0.0)]
+        start_offset: f64,
+        /// Seconds to wait for discovery before the first message.
+        #[arg(long, default_value_t = 1.0)]
+        delay: f64,
+    },
+    /// Feeds a bag's images through a core without DDS, writing a bag of the outputs.
+    Replay {
+        path: PathBuf,
+        /// The core: `confidence` (the confidence map and its ROI means).
+        #[arg(long, default_value = "confidence")]
+        through: String,
+        #[arg(short = 'o', long = "output")]
+        out: PathBuf,
+        /// Input topic (default: /us/image, else /us/image_raw).
+        #[arg(long)]
+        topic: Option<String>,
+        /// Confidence-map parameters.
+        #[arg(long, default_value_t = 2.0)]
+        alpha: f64,
+        #[arg(long, default_value_t = 90.0)]
+        beta: f64,
+        #[arg(long, default_value_t = 0.05)]
+        gamma: f64,
+    },
 }
 
 #[derive(Subcommand)]
@@ -100,6 +160,10 @@ fn main() -> anyhow::Result<()> {
     run(Cli::parse())
 }
 
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_current_thread().enable_all().build()?)
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Msgs { command } => match command {
@@ -134,6 +198,35 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Phantom(args) => phantom::run(args)?,
         Command::Bag { command } => match command {
             BagCommand::Info { path } => bag_info(&path)?,
+            BagCommand::Record { out, topics, all, duration, max_messages } => {
+                let specs: Vec<bagcmd::TopicArg> = if all {
+                    sononav_msgs::topics::SONONAV_TOPICS
+                        .iter()
+                        .map(|t| bagcmd::TopicArg { name: t.name.into(), type_name: t.type_name.into(), qos: t.qos })
+                        .collect()
+                } else {
+                    topics.iter().map(|t| bagcmd::parse_topic(t)).collect::<anyhow::Result<_>>()?
+                };
+                runtime()?.block_on(bagcmd::record(&out, &specs, duration, max_messages))?;
+            }
+            BagCommand::Play { path, rate, repeat, topics, remap, start_offset, delay } => {
+                let remaps = remap
+                    .iter()
+                    .map(|r| r.split_once(":=").map(|(a, b)| (a.to_string(), b.to_string())))
+                    .collect::<Option<Vec<_>>>()
+                    .with_context(|| format!("--remap {remap:?}: expected FROM:=TO"))?;
+                let o =
+                    bagcmd::PlayOptions { rate, repeat, topics, remaps, start_offset_s: start_offset, delay_s: delay };
+                runtime()?.block_on(bagcmd::play(&path, &o))?;
+            }
+            BagCommand::Replay { path, through, out, topic, alpha, beta, gamma } => {
+                if through != "confidence" {
+                    bail!(
+                        "--through {through:?}: available cores: confidence (recognizer and policy arrive with their issues)"
+                    );
+                }
+                bagcmd::replay_confidence(&path, &out, topic.as_deref(), Params { alpha, beta, gamma })?;
+            }
         },
         Command::Bench { command } => match command {
             BenchCommand::Confidence { sizes, reps, no_monai } => {
