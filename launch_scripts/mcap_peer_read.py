@@ -15,6 +15,10 @@ with open(sys.argv[1], "rb") as f:
         print(f"metadata {meta.name} {sorted(meta.metadata)}")
     for schema, channel, message, msg in reader.iter_decoded_messages():
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        extra = f"{msg.width}x{msg.height} {msg.encoding} {sum(msg.data) % 65536}" if hasattr(msg, "width") \
-            else f"{msg.pose.position.x} {msg.pose.orientation.w}"
+        if hasattr(msg, "width"):
+            extra = f"{msg.width}x{msg.height} {msg.encoding} {sum(msg.data) % 65536}"
+        elif hasattr(msg, "pose"):
+            extra = f"{msg.pose.position.x} {msg.pose.orientation.w}"
+        else:
+            extra = " ".join(f"{v:.6f}" for v in getattr(msg, "means", []))
         print(f"msg {channel.topic} {schema.name} {message.log_time} {stamp} {msg.header.frame_id} {extra}")

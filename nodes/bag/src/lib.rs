@@ -218,7 +218,9 @@ pub fn resolve_mcap(path: &Path) -> Result<std::path::PathBuf, BagError> {
 
 /// Reads a bag held in memory.
 pub fn read_bytes(bytes: &[u8]) -> Result<ReadResult, String> {
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| e.to_string())?;
+    // Chunk CRCs are checked so that a damaged chunk is reported, never passed on as data.
+    let stream = mcap::MessageStream::new_with_options(bytes, mcap::read::Options::ValidateChunkCrcs.into())
+        .map_err(|e| e.to_string())?;
     let mut messages = Vec::new();
     let mut schemas = BTreeMap::new();
     let mut damage = None;

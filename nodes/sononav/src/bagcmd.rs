@@ -119,7 +119,7 @@ pub async fn play(path: &Path, o: &PlayOptions) -> anyhow::Result<()> {
     if !(o.rate > 0.0 && o.rate.is_finite()) {
         bail!("--rate {} must be positive", o.rate);
     }
-    if !(o.start_offset_s >= 0.0) {
+    if o.start_offset_s.is_nan() || o.start_offset_s < 0.0 {
         bail!("--start-offset {} must be ≥ 0", o.start_offset_s);
     }
     let bag = sononav_bag::read(path)?;

@@ -167,3 +167,127 @@ fn bench_slice_runs_and_reports_the_ratio() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("action walk") && out.contains("random") && out.contains('×'), "{out}");
 }
+
+/// A bag of `n` 64×48 mono8 frames on /us/image (stamps 1 s apart from 50 s).
+fn image_bag(path: &std::path::Path, n: usize) {
+    use sononav_msgs::builtin_interfaces::Time;
+    use sononav_msgs::sensor_msgs::Image;
+    use sononav_msgs::std_msgs::Header;
+    let mut w = sononav_bag::BagWriter::create(path).unwrap();
+    w.add_topic_for::<Image>("/us/image", &sononav_bag::qos_yaml(false, 5)).unwrap();
+    for i in 0..n {
+        // Speckle-like noise, so that zstd cannot squeeze the bag into a single chunk.
+        let px: Vec<u8> = (0..64 * 48u64)
+            .map(|k| {
+                ((k + 1)
+                    .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+                    .wrapping_add((i as u64).wrapping_mul(0xbf58_476d_1ce4_e5b9))
+                    >> 56) as u8
+            })
+            .collect();
+        let img = Image::mono8(Header::new(Time { sec: 50 + i as i32, nanosec: 0 }, "probe"), 64, 48, px);
+        w.write("/us/image", 1_000_000_000 * (50 + i as u64), &img).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+#[test]
+fn replay_runs_a_bag_through_the_confidence_map_deterministically() {
+    use sononav_msgs::sensor_msgs::Image;
+    let dir = std::env::temp_dir().join(format!("sononav-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let input = dir.join("in.mcap");
+    image_bag(&input, 400);
+    let (o1, o2) = (dir.join("out1.mcap"), dir.join("out2.mcap"));
+    for o in [&o1, &o2] {
+        let r =
+            sononav(&["bag", "replay", input.to_str().unwrap(), "--through", "confidence", "-o", o.to_str().unwrap()]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    let (a, b) = (sononav_bag::read(&o1).unwrap(), sononav_bag::read(&o2).unwrap());
+    assert_eq!(a.messages.len(), 800);
+    let data = |r: &sononav_bag::ReadResult| {
+        r.messages.iter().map(|m| (m.topic.clone(), m.log_time_ns, m.data.clone())).collect::<Vec<_>>()
+    };
+    assert_eq!(data(&a), data(&b), "deterministic");
+    // Each map is the core's map of that image, with the image's stamp.
+    let inp = sononav_bag::read(&input).unwrap();
+    let mut core = confidence_map::node::ConfidenceNode::new(confidence_map::Params::default()).unwrap();
+    let maps: Vec<Image> =
+        a.messages.iter().filter(|m| m.topic == "/us/confidence").map(|m| m.decode().unwrap()).collect();
+    for (m, want) in inp.messages.iter().zip(&maps) {
+        let got = core.process(&m.decode::<Image>().unwrap()).unwrap().confidence;
+        assert_eq!(&got, want);
+    }
+    // Bad input: an unknown core, no image topic, a truncated bag (damage reported, intact part kept).
+    let r = sononav(&["bag", "replay", input.to_str().unwrap(), "--through", "nope", "-o", o1.to_str().unwrap()]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("nope"));
+    let r = sononav(&["bag", "replay", input.to_str().unwrap(), "--topic", "/none", "-o", o1.to_str().unwrap()]);
+    assert!(r.status.success() && String::from_utf8_lossy(&r.stderr).contains("0 image(s)"));
+    let bytes = std::fs::read(&input).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let out = dir.join("cut_out.mcap");
+    let r = sononav(&["bag", "replay", cut.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && !err.contains("panicked"), "{err}");
+    let partial = sononav_bag::read(&out).unwrap();
+    let n = partial.messages.len() / 2;
+    assert!(n > 0 && n < 400, "{n} maps from the intact part");
+    assert!(err.contains(&format!("the {n} intact image(s)")), "{err}");
+    // A corrupted chunk in the middle: the same, nothing panics.
+    let mut bad = bytes.clone();
+    let mid = bad.len() / 2;
+    for b in &mut bad[mid..mid + 64] {
+        *b ^= 0xa5;
+    }
+    let corrupt = dir.join("corrupt.mcap");
+    std::fs::write(&corrupt, &bad).unwrap();
+    let r = sononav(&["bag", "replay", corrupt.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && !err.contains("panicked"), "{err}");
+    let partial = sononav_bag::read(&out).unwrap();
+    assert!(partial.messages.len() / 2 < 400 && !partial.messages.is_empty(), "{err}");
+}
+
+#[test]
+fn record_and_play_refuse_bad_arguments_clearly() {
+    let r = sononav(&["bag", "record", "-o", "/tmp/x.bag", "/us/image"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains(".mcap"));
+    let r = sononav(&["bag", "record", "-o", "/tmp/x.mcap", "/not/ours"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("pkg/msg/Type"));
+    let r = sononav(&["bag", "record", "-o", "/tmp/x.mcap", "/x:foo_msgs/msg/Nope"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("foo_msgs/msg/Nope"));
+    let r = sononav(&["bag", "record", "-o", "/tmp/x.mcap"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("--all"));
+    let r = sononav(&["bag", "play", "/nonexistent.mcap"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("/nonexistent.mcap"));
+    let r = sononav(&["bag", "play", "/tmp/whatever.mcap", "--rate", "0"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("--rate"));
+    let r = sononav(&["bag", "play", "/tmp/whatever.mcap", "--remap", "a-b"]);
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("FROM:=TO"));
+}
+
+#[test]
+fn the_sample_bag_reads_intact_and_offline_replay_reproduces_its_live_maps() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let bag = root.join("bags/sim_probe_small_phantom.mcap");
+    let r = sononav_bag::read(&bag).unwrap();
+    assert!(r.damage.is_none());
+    let info = sononav_bag::summarize(&r);
+    assert_eq!(info.len(), 4);
+    assert!(info.iter().all(|t| t.count == 29), "{info:?}");
+    let out = std::env::temp_dir().join(format!("sononav-sample-replay-{}.mcap", std::process::id()));
+    let o = sononav(&["bag", "replay", bag.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let replayed = sononav_bag::read(&out).unwrap();
+    let maps = |r: &sononav_bag::ReadResult| {
+        r.messages
+            .iter()
+            .filter(|m| m.topic == "/us/confidence")
+            .map(|m| m.decode::<sononav_msgs::sensor_msgs::Image>().unwrap())
+            .collect::<Vec<_>>()
+    };
+    // Offline through the core = what the live node published, stamp for stamp and byte for byte.
+    assert_eq!(maps(&replayed), maps(&r));
+}
