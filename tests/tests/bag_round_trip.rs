@@ -117,4 +117,41 @@ async fn record_play_record_keeps_messages_order_and_stamps() {
     }
     assert_eq!(info_counts(&a), info_counts(&b));
     assert_eq!(info_counts(&a).len(), 2);
+
+    // 3. Play options: only the poses, remapped, from 1 s in, at twice the speed.
+    let replayed = me.subscription::<PoseStamped>("/replayed", qos::reliable()).unwrap();
+    let t_play = std::time::Instant::now();
+    let play = Command::new(workspace_bin("sononav"))
+        .envs(loopback_env(DOMAIN))
+        .args([
+            "bag",
+            "play",
+            a.to_str().unwrap(),
+            "--topics",
+            "/probe/pose",
+            "--remap",
+            "/probe/pose:=/replayed",
+            "--start-offset",
+            "1.0",
+            "--rate",
+            "2",
+            "--delay",
+            "2",
+        ])
+        .output()
+        .unwrap();
+    assert!(play.status.success(), "play: {}", String::from_utf8_lossy(&play.stderr));
+    let elapsed = t_play.elapsed().as_secs_f64();
+    let mut got = vec![];
+    while let Some(p) = replayed.try_recv() {
+        got.push(p);
+    }
+    let first = pa[0].log_time_ns;
+    let want: Vec<PoseStamped> =
+        pa.iter().filter(|m| m.log_time_ns >= first + 1_000_000_000).map(|m| m.decode().unwrap()).collect();
+    assert!(!want.is_empty() && want.len() < N);
+    assert_eq!(got, want, "the poses after the offset, in order, with their stamps");
+    // Recorded span ≈ 2 s at 50 ms; from 1 s in at rate 2 it plays in about 0.5 s (+ the 2 s delay).
+    let span = (pa.last().unwrap().log_time_ns - first) as f64 / 1e9;
+    assert!(elapsed < 2.0 + (span - 1.0) / 2.0 + 1.5, "took {elapsed} s for a {span} s bag");
 }

@@ -18,7 +18,8 @@
 // Index loops over the three axes read closer to the maths than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
-pub mod geom;
+/// Rigid transforms (shared with impedance_command).
+pub use sononav_kinematics::geom;
 pub mod imaging;
 pub mod io;
 pub mod kinematics;
@@ -26,6 +27,7 @@ pub mod node;
 pub mod noise;
 pub mod phantom;
 pub mod preview;
+pub mod robot;
 pub mod skin;
 pub mod ssim;
 pub mod volume;

@@ -1,0 +1,20 @@
+//! impedance_command: the robot command path (DESIGN.md §9).
+//!
+//! Inputs: target probe poses (`/probe/target_pose`, world = `lbr_link_0`, metres) and the
+//! measured joints (`/lbr/state`, rad). Output: `/lbr/command/wrench` (lbr_fri_idl
+//! LBRWrenchCommand: joint positions in rad, wrench in N / N·m in the flange frame) at the
+//! driver's rate, and `/probe/pose` (FK of the measured joints).
+//!
+//! - [`guard`]: the safety checks; nothing that fails them is sent.
+//! - [`commander`]: guard → IK (seeded from the measured joints) → velocity-limited joint
+//!   interpolation + contact force; stale state → hold.
+
+//!   first-order lag, skin contact along the compliant axis.
+//!
+//! Kinematics (URDF, FK, IK) live in `sononav-kinematics`; the simulated robot in `sim_probe`.
+
+pub mod commander;
+pub mod guard;
+
+pub use commander::{CommandConfig, Commander, Tick};
+pub use guard::{GuardConfig, Reject};
