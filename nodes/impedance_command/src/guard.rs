@@ -121,10 +121,11 @@ pub fn check_command(
     fraction: f64,
 ) -> Result<(), Reject> {
     check_joints(chain, &cmd.joint_position)?;
-    for i in 0..7 {
-        let step = (cmd.joint_position[i] - previous[i]).abs();
-        let max = chain.joints[i].velocity * fraction * dt * (1.0 + 1e-9);
-        if !(step <= max) {
+    for (i, (j, (next, prev))) in chain.joints.iter().zip(cmd.joint_position.iter().zip(previous)).enumerate() {
+        let step = (next - prev).abs();
+        let max = j.velocity * fraction * dt * (1.0 + 1e-9);
+        // Written so that a NaN step fails too.
+        if step.is_nan() || step > max {
             return Err(Reject::JointStep(i, step, max));
         }
     }

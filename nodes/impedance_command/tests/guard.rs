@@ -2,6 +2,8 @@
 //! joint step respects the velocity limit at the command rate, stale state holds, and the
 //! lbr_fri_idl wire layouts are byte-exact.
 
+#![allow(clippy::needless_range_loop)]
+
 use impedance_command::{CommandConfig, Commander, Reject, Tick};
 use sononav_kinematics::{Chain, Joints, Mat3, Pose};
 use sononav_msgs::lbr_fri_idl::{LBRState, LBRWrenchCommand};
@@ -68,11 +70,17 @@ fn nothing_unsafe_is_ever_emitted_over_100k_random_targets_and_states() {
         let cur = chain.fk(&measured);
         let target = match n % 7 {
             0 => Pose::new(cur.rotation, [f64::NAN, 0.0, 0.0]),
-            1 => Pose::new(Mat3::from_axis_angle([1.0, 0.0, 0.0], rng.range(0.6, 3.0)).mul(&cur.rotation), cur.translation),
+            1 => Pose::new(
+                Mat3::from_axis_angle([1.0, 0.0, 0.0], rng.range(0.6, 3.0)).mul(&cur.rotation),
+                cur.translation,
+            ),
             2 => Pose::new(cur.rotation, [rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), rng.range(-1.0, 2.0)]),
             _ => {
                 let d = [rng.range(-0.02, 0.02), rng.range(-0.02, 0.02), rng.range(-0.01, 0.01)];
-                let r = Mat3::from_axis_angle([rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)], rng.range(0.0, 0.15));
+                let r = Mat3::from_axis_angle(
+                    [rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0)],
+                    rng.range(0.0, 0.15),
+                );
                 Pose::new(r.mul(&cur.rotation), sononav_kinematics::geom::add(cur.translation, d))
             }
         };
@@ -99,7 +107,10 @@ fn nothing_unsafe_is_ever_emitted_over_100k_random_targets_and_states() {
             Tick::Hold(c, why) => {
                 assert_safe(&chain, &cfg, &c, &prev.unwrap());
                 assert!(c.wrench == [0.0; 6]);
-                assert!(matches!(why, Reject::Stale(..) | Reject::NoState | Reject::JointStep(..) | Reject::JointLimit(..)));
+                assert!(matches!(
+                    why,
+                    Reject::Stale(..) | Reject::NoState | Reject::JointStep(..) | Reject::JointLimit(..)
+                ));
                 prev = Some(c.joint_position);
                 held += 1;
             }
@@ -118,7 +129,8 @@ fn stale_state_holds_within_the_timeout_and_resumes_on_fresh_state() {
     let q = probe_down(&chain);
     assert_eq!(cmdr.tick(0), Tick::Idle, "nothing is sent before the first state");
     cmdr.on_state(q, 0).unwrap();
-    let goal = Pose::new(chain.fk(&q).rotation, sononav_kinematics::geom::add(chain.fk(&q).translation, [0.01, 0.0, 0.0]));
+    let goal =
+        Pose::new(chain.fk(&q).rotation, sononav_kinematics::geom::add(chain.fk(&q).translation, [0.01, 0.0, 0.0]));
     cmdr.on_target(&goal, 1_000_000).unwrap();
     assert!(matches!(cmdr.tick(2_000_000), Tick::Command(_)));
     // 100 ms timeout: at 120 ms without state the commander holds and says why.
@@ -145,7 +157,10 @@ fn contact_force_points_along_the_probe_axis() {
 #[test]
 fn lbr_fri_idl_wire_layouts_are_byte_exact() {
     // LBRWrenchCommand: float64[7] joint_position, float64[6] wrench.
-    let cmd = LBRWrenchCommand { joint_position: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0], wrench: [0.5, -0.5, 5.0, 0.0, 0.1, -0.1] };
+    let cmd = LBRWrenchCommand {
+        joint_position: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+        wrench: [0.5, -0.5, 5.0, 0.0, 0.1, -0.1],
+    };
     let mut want = vec![0u8, 1, 0, 0];
     for v in cmd.joint_position.iter().chain(&cmd.wrench) {
         want.extend_from_slice(&v.to_le_bytes());

@@ -280,7 +280,7 @@ impl Chain {
             let j = self.jacobian(&q);
             // dq = Jᵀ (J Jᵀ + λ² I)⁻¹ e, plus the seed pull projected by (I − Jᵀ(JJᵀ+λ²I)⁻¹J).
             // Damping shrinks with the error: robust far away, fast convergence near the goal.
-            let lambda = p.damping * ((ep + 0.1 * er) / 1e-2).min(1.0).max(0.05);
+            let lambda = p.damping * ((ep + 0.1 * er) / 1e-2).clamp(0.05, 1.0);
             let mut jjt = [[0.0; 6]; 6];
             for r in 0..6 {
                 for c in 0..6 {

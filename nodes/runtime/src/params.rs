@@ -136,6 +136,8 @@ impl ParamValue {
             (BoolArray(_), v) if empty_array(v) => BoolArray(vec![]),
             (IntegerArray(_), v) if empty_array(v) => IntegerArray(vec![]),
             (DoubleArray(_), v) if empty_array(v) => DoubleArray(vec![]),
+            // An empty default array has no element type yet: any array fits it.
+            (d, v @ (BoolArray(_) | IntegerArray(_) | DoubleArray(_))) if empty_array(d) => v.clone(),
             (d, v) if std::mem::discriminant(d) == std::mem::discriminant(v) => v.clone(),
             _ => return None,
         })
@@ -366,6 +368,15 @@ mod tests {
         assert_eq!(r.values["mode"], ParamValue::String("pose".into()));
         assert_eq!(r.values["seed"], ParamValue::NotSet);
         assert_eq!(r.values["use_sim_time"], ParamValue::Bool(false));
+    }
+
+    #[test]
+    fn an_empty_default_array_takes_any_array_but_not_a_scalar() {
+        let empty = ParamValue::StringArray(vec![]);
+        assert_eq!(ParamValue::DoubleArray(vec![1.5]).coerce_to(&empty), Some(ParamValue::DoubleArray(vec![1.5])));
+        assert_eq!(ParamValue::IntegerArray(vec![2]).coerce_to(&empty), Some(ParamValue::IntegerArray(vec![2])));
+        assert_eq!(ParamValue::Double(1.0).coerce_to(&empty), None);
+        assert_eq!(ParamValue::DoubleArray(vec![1.0]).coerce_to(&ParamValue::StringArray(vec!["a".into()])), None);
     }
 
     #[test]

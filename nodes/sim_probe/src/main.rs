@@ -1,5 +1,6 @@
-//! The sim_probe node (pose mode): publishes `/us/image_raw` and `/probe/pose` at `rate_hz`,
-//! moves the probe on `/probe/target_pose`. Parameters: volume (empty = the default phantom),
+//! The sim_probe node. Pose mode: publishes `/us/image_raw` and `/probe/pose` at `rate_hz`,
+//! moves the probe on `/probe/target_pose`. Robot mode: a simulated iiwa follows
+//! `/lbr/command/wrench`, publishes `/lbr/state` and the image at the probe's contact pose. Parameters: volume (empty = the default phantom),
 //! mode, rate_hz, initial_pose ([x, y, z, qx, qy, qz, qw], empty = over the patient's middle),
 //! skin_threshold, topics, frames.
 
@@ -17,6 +18,8 @@ struct Config {
     volume: String,
     mode: String,
     rate_hz: f64,
+    /// Robot mode: `/lbr/state` rate (Hz).
+    state_rate_hz: f64,
     initial_pose: Vec<f64>,
     skin_threshold: f64,
     phantom_seed: i64,
@@ -34,6 +37,7 @@ impl Default for Config {
             volume: String::new(),
             mode: "pose".into(),
             rate_hz: 30.0,
+            state_rate_hz: 200.0,
             initial_pose: vec![],
             skin_threshold: sim_probe::phantom::SKIN_THRESHOLD,
             phantom_seed: 0,
@@ -47,12 +51,10 @@ impl Default for Config {
     }
 }
 
-fn build(cfg: &Config) -> anyhow::Result<SimProbe> {
-    if cfg.mode != "pose" {
-        bail!("mode {:?} is not available yet (only \"pose\"; robot mode comes with impedance_command)", cfg.mode);
-    }
-    if !(cfg.rate_hz > 0.0 && cfg.rate_hz <= 1000.0) {
-        bail!("rate_hz {} must be in (0, 1000]", cfg.rate_hz);
+/// The patient and the start pose.
+fn patient(cfg: &Config) -> anyhow::Result<(sim_probe::Volume, SkinMap, Option<Pose>)> {
+    if cfg.mode != "pose" && cfg.mode != "robot" {
+        bail!("mode {:?}: expected \"pose\" or \"robot\"", cfg.mode);
     }
     let (volume, skin, default_pose) = if cfg.volume.is_empty() {
         let spec =
@@ -74,9 +76,69 @@ fn build(cfg: &Config) -> anyhow::Result<SimProbe> {
         ),
         other => bail!("initial_pose needs 7 numbers [x, y, z, qx, qy, qz, qw], got {}", other.len()),
     };
+    Ok((volume, skin, initial))
+}
+
+fn build(cfg: &Config) -> anyhow::Result<SimProbe> {
+    let (volume, skin, initial) = patient(cfg)?;
     let slicer = Slicer::new(&volume);
     Ok(SimProbe::new(slicer, ProbeKinematics::new(skin), ImagingParams::default(), initial)
         .frames(&cfg.world_frame, &cfg.probe_frame))
+}
+
+/// Robot mode: `/lbr/command/wrench` → simulated iiwa → `/lbr/state` at `state_rate_hz` and
+/// the image at the probe's contact pose at `rate_hz`.
+async fn run_robot(mut node: RosNode, cfg: &Config) -> anyhow::Result<()> {
+    use sononav_msgs::lbr_fri_idl::{LBRState, LBRWrenchCommand};
+    let (volume, skin, initial) = patient(cfg)?;
+    let kin = ProbeKinematics::new(skin);
+    let start = match initial {
+        Some(p) => p,
+        None => {
+            let (bx, by) = kin.skin.bounds();
+            kin.upright((bx[0] + bx[1]) / 2.0, (by[0] + by[1]) / 2.0, 0.0)
+        }
+    };
+    let chain = sononav_kinematics::Chain::iiwa7_probe();
+    let mut robot = sim_probe::robot::SimRobot::new(chain, kin, &start)?;
+    let slicer = Slicer::new(&volume);
+    let params = ImagingParams::default();
+    let commands = node.subscription::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?;
+    let state = node.publisher::<LBRState>("/lbr/state", qos::sensor_data())?;
+    let image = node.publisher::<Image>(&cfg.image_topic, qos::sensor_data())?;
+    let mut shutdown = Shutdown::new()?;
+    let dt = 1.0 / cfg.state_rate_hz;
+    let mut state_tick = tokio::time::interval(std::time::Duration::from_secs_f64(dt));
+    state_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut image_tick = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz));
+    image_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut buf = vec![0u8; params.width * params.height];
+    tracing::info!(
+        "robot mode: {} → /lbr/state at {} Hz, images at {} Hz",
+        commands.topic(),
+        cfg.state_rate_hz,
+        cfg.rate_hz
+    );
+    loop {
+        tokio::select! {
+            c = commands.recv() => {
+                if let Err(e) = robot.command(&c) {
+                    tracing::warn!("{e}");
+                }
+            }
+            _ = state_tick.tick() => {
+                robot.step(dt);
+                let _ = state.publish(robot.state(node.now().to_nanos()));
+            }
+            _ = image_tick.tick() => {
+                slicer.slice_into(&robot.probe_pose(), &params, &mut buf);
+                let header = sononav_msgs::std_msgs::Header::new(node.now(), cfg.probe_frame.clone());
+                let _ = image.publish(Image::mono8(header, params.width as u32, params.height as u32, buf.clone()));
+            }
+            _ = shutdown.recv() => break,
+        }
+    }
+    Ok(())
 }
 
 struct DdsIo {
@@ -113,7 +175,14 @@ impl Io for DdsIo {
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
-    let (mut node, cfg) = RosNode::start("sim_probe", RosArgs::from_env()?, &Config::default())?;
+    let (node, cfg) = RosNode::start("sim_probe", RosArgs::from_env()?, &Config::default())?;
+    if !(cfg.rate_hz > 0.0 && cfg.rate_hz <= 1000.0 && cfg.state_rate_hz > 0.0 && cfg.state_rate_hz <= 2000.0) {
+        bail!("rate_hz {} must be in (0, 1000] and state_rate_hz {} in (0, 2000]", cfg.rate_hz, cfg.state_rate_hz);
+    }
+    if cfg.mode == "robot" {
+        return run_robot(node, &cfg).await;
+    }
+    let mut node = node;
     let mut sim = build(&cfg)?;
     let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -132,11 +201,9 @@ mod tests {
 
     #[test]
     fn bad_configuration_is_refused_clearly() {
-        let bad_mode = Config { mode: "robot".into(), volume: "x.mha".into(), ..Config::default() };
-        assert!(build(&bad_mode).err().expect("refused").to_string().contains("robot"));
+        let bad_mode = Config { mode: "drone".into(), volume: "x.mha".into(), ..Config::default() };
+        assert!(build(&bad_mode).err().expect("refused").to_string().contains("drone"));
         let missing = Config { volume: "/nonexistent/v.mha".into(), ..Config::default() };
         assert!(build(&missing).err().expect("refused").to_string().contains("/nonexistent/v.mha"));
-        let rate = Config { rate_hz: 0.0, ..Config::default() };
-        assert!(build(&rate).err().expect("refused").to_string().contains("rate_hz"));
     }
 }

@@ -1,0 +1,121 @@
+//! impedance_command + sim_probe in robot mode over loopback DDS: the measured probe pose
+//! converges to each target within 1 mm / 1°; when the robot's state stops, the command
+//! node holds and says so on /scan/status within the timeout.
+
+use sim_probe::node::{from_msg, to_msg};
+use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec};
+use sim_probe::{Mat3, Pose, ProbeKinematics, StdView};
+use sononav_integration_tests::{loopback_env, workspace_bin};
+use sononav_msgs::geometry_msgs::PoseStamped;
+use sononav_msgs::sononav_msgs::ScanStatus;
+use sononav_msgs::std_msgs::Header;
+use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const DOMAIN: u16 = 69;
+
+fn spawn(bin: &str, args: &[String]) -> Child {
+    Command::new(workspace_bin(bin)).envs(loopback_env(DOMAIN)).args(args).stderr(Stdio::piped()).spawn().unwrap()
+}
+
+fn stop(c: Child) -> String {
+    let _ = Command::new("kill").args(["-INT", &c.id().to_string()]).status();
+    let out = c.wait_with_output().unwrap();
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
+    let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+    let dir = std::env::temp_dir().join(format!("robot_command_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let vol = dir.join("patient.mha");
+    sim_probe::io::write_volume(&vol, &ph.volume, true).unwrap();
+    let psl = ph.view(StdView::Psl);
+    let q = psl.quat();
+    let t = psl.translation;
+    let sim = spawn(
+        "sim_probe",
+        &[
+            "--ros-args".into(),
+            "-p".into(),
+            "mode:=robot".into(),
+            "-p".into(),
+            format!("volume:={}", vol.display()),
+            "-p".into(),
+            format!("initial_pose:=[{}, {}, {}, {}, {}, {}, {}]", t[0], t[1], t[2], q.x, q.y, q.z, q.w),
+        ],
+    );
+    let cmd = spawn("impedance_command", &["--ros-args".into(), "-p".into(), "rate_hz:=250.0".into()]);
+
+    let disc = DiscoveryConfig { domain_id: DOMAIN, localhost_only: true };
+    let (mut me, _) = RosNode::start_in(&disc, "robot_check", RosArgs::default(), &()).unwrap();
+    let poses = me.subscription::<PoseStamped>("/probe/pose", qos::reliable()).unwrap();
+    let status = me.subscription::<ScanStatus>("/scan/status", qos::reliable()).unwrap();
+    let target_pub = me.publisher::<PoseStamped>("/probe/target_pose", qos::reliable()).unwrap();
+
+    let kin = ProbeKinematics::new(ph.skin.clone());
+    let shifted = kin.on_skin(&Pose::new(psl.rotation, [t[0], t[1] + 0.010, 0.0]));
+    let turned = kin.on_skin(&Pose::new(
+        Mat3::from_axis_angle([0.0, 0.0, 1.0], 5f64.to_radians()).mul(&shifted.rotation),
+        shifted.translation,
+    ));
+    let targets = [shifted, turned, ph.view(StdView::Psap), psl];
+
+    let result = tokio::time::timeout(Duration::from_secs(90), async {
+        // The command node publishes /probe/pose once it has the robot's state.
+        let first = from_msg(&poses.recv().await.pose).unwrap();
+        let (d, th) = first.distance(&psl);
+        assert!(d < 1e-3 && th < 1f64.to_radians(), "the robot starts at the initial pose: {d} m {th} rad");
+        let mut log = vec![];
+        for (k, target) in targets.iter().enumerate() {
+            let msg = PoseStamped { header: Header::new(me.now(), "lbr_link_0"), pose: to_msg(target) };
+            target_pub.publish(msg).unwrap();
+            let t0 = Instant::now();
+            loop {
+                let p = from_msg(&poses.recv().await.pose).unwrap();
+                let (d, th) = p.distance(target);
+                if d <= 1e-3 && th <= 1f64.to_radians() {
+                    log.push((k, t0.elapsed().as_secs_f64(), d, th.to_degrees()));
+                    // And it stays there.
+                    let settle = Instant::now();
+                    while settle.elapsed() < Duration::from_millis(300) {
+                        let (d, th) = from_msg(&poses.recv().await.pose).unwrap().distance(target);
+                        assert!(d <= 1e-3 && th <= 1f64.to_radians(), "target {k}: drifted to {d} m / {th} rad");
+                    }
+                    break;
+                }
+                assert!(t0.elapsed() < Duration::from_secs(15), "target {k}: still {d} m / {}° away", th.to_degrees());
+            }
+        }
+        log
+    })
+    .await;
+    let log = match result {
+        Ok(l) => l,
+        Err(_) => {
+            let (e1, e2) = (stop(sim), stop(cmd));
+            panic!("timed out\nsim_probe: {e1}\nimpedance_command: {e2}");
+        }
+    };
+    eprintln!("converged: {log:?}");
+
+    // The robot stops publishing its state: the command node holds within its timeout.
+    let stopped = Instant::now();
+    let sim_err = stop(sim);
+    let hold = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            let s = status.recv().await;
+            if s.state == ScanStatus::STATE_HOLDING {
+                return s;
+            }
+        }
+    })
+    .await;
+    let cmd_err = stop(cmd);
+    let hold = hold.unwrap_or_else(|_| panic!("no hold reported\nsim_probe: {sim_err}\nimpedance_command: {cmd_err}"));
+    assert!(hold.detail.contains("/lbr/state"), "{}", hold.detail);
+    assert!(stopped.elapsed() < Duration::from_secs(2), "reported after {:?}", stopped.elapsed());
+    assert!(!cmd_err.contains("panicked") && !sim_err.contains("panicked"));
+}
