@@ -20,6 +20,8 @@ struct Config {
     rate_hz: f64,
     /// Robot mode: `/lbr/state` rate (Hz).
     state_rate_hz: f64,
+    /// Robot mode: Cartesian stiffness x, y, z (N/m), as set on the robot controller.
+    stiffness: Vec<f64>,
     initial_pose: Vec<f64>,
     skin_threshold: f64,
     phantom_seed: i64,
@@ -38,6 +40,7 @@ impl Default for Config {
             mode: "pose".into(),
             rate_hz: 30.0,
             state_rate_hz: 200.0,
+            stiffness: vec![2000.0, 2000.0, 50.0],
             initial_pose: vec![],
             skin_threshold: sim_probe::phantom::SKIN_THRESHOLD,
             phantom_seed: 0,
@@ -101,6 +104,10 @@ async fn run_robot(mut node: RosNode, cfg: &Config) -> anyhow::Result<()> {
     };
     let chain = sononav_kinematics::Chain::iiwa7_probe();
     let mut robot = sim_probe::robot::SimRobot::new(chain, kin, &start)?;
+    match cfg.stiffness.as_slice() {
+        [x, y, z] if [x, y, z].iter().all(|k| k.is_finite() && **k > 0.0) => robot.stiffness = [*x, *y, *z],
+        other => bail!("stiffness needs 3 positive numbers [x, y, z] N/m, got {other:?}"),
+    }
     let slicer = Slicer::new(&volume);
     let params = ImagingParams::default();
     let commands = node.subscription::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?;

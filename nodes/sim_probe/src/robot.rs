@@ -1,7 +1,9 @@
 //! The simulated iiwa of sim_probe's robot mode: `/lbr/command/wrench` joint positions pass
-//! through a first-order lag (the robot's position controller); the probe at the end of the
-//! chain is kept in skin contact along world z, as the soft z axis of the Cartesian impedance
-//! (50 N/m) with the contact force would; the measured joints are those of the contact pose.
+//! through a first-order lag (the robot's position controller) and set the impedance
+//! equilibrium; the commanded wrench displaces the probe from it by f / k per world axis
+//! (Cartesian stiffness k, default 2000/2000/50 N/m), and the skin stops it: the probe rests
+//! on the skin unless the equilibrium is more than f_z / k_z above it. The measured joints
+//! are those of the resulting pose.
 
 use crate::geom::Pose;
 use crate::kinematics::ProbeKinematics;
@@ -27,6 +29,10 @@ pub struct SimRobot {
     measured: Joints,
     /// Time constant of the joint position lag (s).
     pub tau_s: f64,
+    /// Cartesian stiffness along world x, y, z (N/m).
+    pub stiffness: [f64; 3],
+    /// Commanded force in the world frame (N).
+    force: [f64; 3],
 }
 
 /// A configuration with the flange pointing down in front of the robot (IK seed).
@@ -39,7 +45,16 @@ impl SimRobot {
         let q = chain
             .ik(&start, &PROBE_DOWN_SEED, &IkParams::default())
             .map_err(|e| RobotError::Unreachable(e.to_string()))?;
-        Ok(SimRobot { chain, kin, target: q, q, measured: q, tau_s: 0.02 })
+        Ok(SimRobot {
+            chain,
+            kin,
+            target: q,
+            q,
+            measured: q,
+            tau_s: 0.02,
+            stiffness: [2000.0, 2000.0, 50.0],
+            force: [0.0; 3],
+        })
     }
 
     pub fn command(&mut self, cmd: &LBRWrenchCommand) -> Result<(), RobotError> {
@@ -51,6 +66,9 @@ impl SimRobot {
             return Err(RobotError::Command(format!("joints {q:?} outside the limits")));
         }
         self.target = q;
+        // The wrench is in the flange frame.
+        let flange = self.chain.fk_flange(&self.measured);
+        self.force = flange.rotation.apply([cmd.wrench[0], cmd.wrench[1], cmd.wrench[2]]);
         Ok(())
     }
 
@@ -68,8 +86,12 @@ impl SimRobot {
 
     fn probe_pose_of(&self, q: &Joints) -> Pose {
         let p = self.chain.fk(q);
-        let (x, y) = (p.translation[0], p.translation[1]);
-        Pose { rotation: p.rotation, translation: [x, y, self.kin.skin.height(x, y)] }
+        let k = self.stiffness;
+        let eq = [0, 1, 2].map(|i| p.translation[i] + self.force[i] / k[i]);
+        let (x, y) = self.kin.skin.clamp(eq[0], eq[1]);
+        // The skin stops the probe; above it the probe hangs at the displaced equilibrium.
+        let z = eq[2].max(self.kin.skin.height(x, y));
+        Pose { rotation: p.rotation, translation: [x, y, z] }
     }
 
     /// The probe pose in contact (where the image is taken).
@@ -99,5 +121,41 @@ impl SimRobot {
             ipo_joint_position: self.target,
             ..Default::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::phantom::{Phantom, PhantomSize, PhantomSpec, StdView};
+
+    #[test]
+    fn the_contact_force_against_the_z_stiffness_decides_contact() {
+        let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+        let kin = ProbeKinematics::new(ph.skin.clone());
+        let psl = ph.view(StdView::Psl);
+        let chain = Chain::iiwa7_probe();
+        let mut robot = SimRobot::new(chain.clone(), kin.clone(), &psl).unwrap();
+        // Equilibrium 5 cm above the skin, 5 N down at 50 N/m: 10 cm of travel, so it touches.
+        let mut above = psl;
+        above.translation[2] += 0.05;
+        let q = chain.ik(&above, &robot.measured(), &IkParams::default()).unwrap();
+        let cmd = LBRWrenchCommand { joint_position: q, wrench: [0.0, 0.0, 5.0, 0.0, 0.0, 0.0] };
+        robot.command(&cmd).unwrap();
+        for _ in 0..200 {
+            robot.step(0.005);
+        }
+        let on = robot.probe_pose();
+        assert!((on.translation[2] - kin.skin.height(on.translation[0], on.translation[1])).abs() < 1e-4);
+        // Without the force the probe hangs at the equilibrium, off the skin.
+        robot.command(&LBRWrenchCommand { joint_position: q, wrench: [0.0; 6] }).unwrap();
+        for _ in 0..200 {
+            robot.step(0.005);
+        }
+        let (d, _) = robot.probe_pose().distance(&above);
+        assert!(d < 1e-4, "{d}");
+        // NaN and out-of-limit commands are refused.
+        assert!(robot.command(&LBRWrenchCommand { joint_position: [f64::NAN; 7], wrench: [0.0; 6] }).is_err());
+        assert!(robot.command(&LBRWrenchCommand { joint_position: [4.0; 7], wrench: [0.0; 6] }).is_err());
     }
 }
