@@ -101,21 +101,28 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
     };
     eprintln!("converged: {log:?}");
 
-    // The robot stops publishing its state: the command node holds within its timeout.
-    let stopped = Instant::now();
+    // The robot stops publishing its state: the command node holds within its timeout
+    // (0.1 s), measured from the last pose it derived from a state to the hold report.
     let sim_err = stop(sim);
     let hold = tokio::time::timeout(Duration::from_secs(5), async {
+        let mut last_pose = Instant::now();
         loop {
-            let s = status.recv().await;
-            if s.state == ScanStatus::STATE_HOLDING {
-                return s;
+            tokio::select! {
+                _ = poses.recv() => last_pose = Instant::now(),
+                s = status.recv() => {
+                    if s.state == ScanStatus::STATE_HOLDING {
+                        return (s, last_pose.elapsed());
+                    }
+                }
             }
         }
     })
     .await;
     let cmd_err = stop(cmd);
-    let hold = hold.unwrap_or_else(|_| panic!("no hold reported\nsim_probe: {sim_err}\nimpedance_command: {cmd_err}"));
+    let (hold, after) =
+        hold.unwrap_or_else(|_| panic!("no hold reported\nsim_probe: {sim_err}\nimpedance_command: {cmd_err}"));
     assert!(hold.detail.contains("/lbr/state"), "{}", hold.detail);
-    assert!(stopped.elapsed() < Duration::from_secs(2), "reported after {:?}", stopped.elapsed());
+    eprintln!("hold reported {:.3} s after the last state", after.as_secs_f64());
+    assert!(after < Duration::from_millis(250), "hold reported {after:?} after the last state (timeout 100 ms)");
     assert!(!cmd_err.contains("panicked") && !sim_err.contains("panicked"));
 }
