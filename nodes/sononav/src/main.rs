@@ -30,12 +30,8 @@ enum Command {
         input: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 2.0)]
-        alpha: f64,
-        #[arg(long, default_value_t = 90.0)]
-        beta: f64,
-        #[arg(long, default_value_t = 0.05)]
-        gamma: f64,
+        #[command(flatten)]
+        params: MapParams,
         /// Also write the map as an 8-bit PNG (1 = white) at this path.
         #[arg(long)]
         png: Option<PathBuf>,
@@ -109,14 +105,26 @@ enum BagCommand {
         /// Input topic (default: /us/image, else /us/image_raw).
         #[arg(long)]
         topic: Option<String>,
-        /// Confidence-map parameters.
-        #[arg(long, default_value_t = 2.0)]
-        alpha: f64,
-        #[arg(long, default_value_t = 90.0)]
-        beta: f64,
-        #[arg(long, default_value_t = 0.05)]
-        gamma: f64,
+        #[command(flatten)]
+        params: MapParams,
     },
+}
+
+/// The confidence map's α, β, γ (DESIGN.md §6).
+#[derive(clap::Args)]
+struct MapParams {
+    #[arg(long, default_value_t = 2.0)]
+    alpha: f64,
+    #[arg(long, default_value_t = 90.0)]
+    beta: f64,
+    #[arg(long, default_value_t = 0.05)]
+    gamma: f64,
+}
+
+impl MapParams {
+    fn params(&self) -> Params {
+        Params { alpha: self.alpha, beta: self.beta, gamma: self.gamma }
+    }
 }
 
 #[derive(Subcommand)]
@@ -182,9 +190,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 print!("{text}");
             }
         },
-        Command::Confidence { input, out, alpha, beta, gamma, png } => {
+        Command::Confidence { input, out, params, png } => {
             let img = png_gray::read(&input)?;
-            let params = Params { alpha, beta, gamma };
+            let params = params.params();
             let map = confidence_map::confidence_map(&img.data, img.height, img.width, &params)
                 .with_context(|| format!("confidence map of {}", input.display()))?;
             let f = std::fs::File::create(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -219,13 +227,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bagcmd::PlayOptions { rate, repeat, topics, remaps, start_offset_s: start_offset, delay_s: delay };
                 runtime()?.block_on(bagcmd::play(&path, &o))?;
             }
-            BagCommand::Replay { path, through, out, topic, alpha, beta, gamma } => {
+            BagCommand::Replay { path, through, out, topic, params } => {
                 if through != "confidence" {
                     bail!(
                         "--through {through:?}: available cores: confidence (recognizer and policy arrive with their issues)"
                     );
                 }
-                bagcmd::replay_confidence(&path, &out, topic.as_deref(), Params { alpha, beta, gamma })?;
+                bagcmd::replay_confidence(&path, &out, topic.as_deref(), params.params())?;
             }
         },
         Command::Bench { command } => match command {
