@@ -47,13 +47,23 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
             format!("initial_pose:=[{}, {}, {}, {}, {}, {}, {}]", t[0], t[1], t[2], q.x, q.y, q.z, q.w),
         ],
     );
-    let cmd = spawn("impedance_command", &["--ros-args".into(), "-p".into(), "rate_hz:=250.0".into()]);
+    let cmd = spawn(
+        "impedance_command",
+        &[
+            "--ros-args".into(),
+            "-p".into(),
+            "rate_hz:=250.0".into(),
+            "-p".into(),
+            "cartesian_target_topic:=/lbr/command/pose".into(),
+        ],
+    );
 
     let disc = DiscoveryConfig { domain_id: DOMAIN, localhost_only: true };
     let (mut me, _) = RosNode::start_in(&disc, "robot_check", RosArgs::default(), &()).unwrap();
     let poses = me.subscription::<PoseStamped>("/probe/pose", qos::reliable()).unwrap();
     let status = me.subscription::<ScanStatus>("/scan/status", qos::reliable()).unwrap();
     let target_pub = me.publisher::<PoseStamped>("/probe/target_pose", qos::reliable()).unwrap();
+    let cartesian = me.subscription::<PoseStamped>("/lbr/command/pose", qos::reliable()).unwrap();
 
     let kin = ProbeKinematics::new(ph.skin.clone());
     let shifted = kin.on_skin(&Pose::new(psl.rotation, [t[0], t[1] + 0.010, 0.0]));
@@ -100,6 +110,15 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
         }
     };
     eprintln!("converged: {log:?}");
+    // Each accepted target was also offered to Cartesian-pose drivers.
+    let mut forwarded = vec![];
+    while let Some(p) = cartesian.try_recv() {
+        forwarded.push(from_msg(&p.pose).unwrap());
+    }
+    assert_eq!(forwarded.len(), targets.len());
+    for (f, t) in forwarded.iter().zip(&targets) {
+        assert!(f.distance(t).0 < 1e-12);
+    }
 
     // The robot stops publishing its state: the command node holds within its timeout
     // (0.1 s), measured from the last pose it derived from a state to the hold report.

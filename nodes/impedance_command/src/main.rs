@@ -1,7 +1,8 @@
 //! The impedance_command node: `/probe/target_pose` + `/lbr/state` → `/lbr/command/wrench` at
 //! `rate_hz`, `/probe/pose` (FK of the measured joints), and `/scan/status` when a target is
 //! refused or the node holds. Parameters: the CommandConfig fields (rate_hz,
-//! velocity_fraction, contact_force_n, stiffness, damping, guard.*), urdf, topics.
+//! velocity_fraction, contact_force_n, stiffness, damping, guard.*), urdf,
+//! cartesian_target_topic (accepted targets re-published for Cartesian-pose drivers).
 
 use anyhow::Context;
 use impedance_command::{CommandConfig, Commander, Reject, Tick};
@@ -21,11 +22,19 @@ struct Config {
     /// URDF with the arm and the probe link (empty = the shipped urdf/iiwa7_probe.urdf).
     urdf: String,
     world_frame: String,
+    /// Also publish each accepted target here as geometry_msgs/PoseStamped, for
+    /// Cartesian-pose drivers (empty = off).
+    cartesian_target_topic: String,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Config { command: CommandConfig::default(), urdf: String::new(), world_frame: "lbr_link_0".into() }
+        Config {
+            command: CommandConfig::default(),
+            urdf: String::new(),
+            world_frame: "lbr_link_0".into(),
+            cartesian_target_topic: String::new(),
+        }
     }
 }
 
@@ -56,6 +65,11 @@ async fn main() -> anyhow::Result<()> {
     let command = node.publisher::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?;
     let pose = node.publisher::<PoseStamped>("/probe/pose", qos::reliable())?;
     let status = node.publisher::<ScanStatus>("/scan/status", qos::reliable())?;
+    let cartesian = if cfg.cartesian_target_topic.is_empty() {
+        None
+    } else {
+        Some(node.publisher::<PoseStamped>(&cfg.cartesian_target_topic, qos::reliable())?)
+    };
     let mut shutdown = Shutdown::new()?;
     let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(core.dt()));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -92,8 +106,13 @@ async fn main() -> anyhow::Result<()> {
                     Some(_) => Err(Reject::NonFinite("frame (target not in the world frame)")),
                     None => Err(Reject::NonFinite("target pose")),
                 };
-                if let Err(why) = result {
-                    report(&why, false, &node);
+                match result {
+                    Ok(_) => {
+                        if let Some(p) = &cartesian {
+                            let _ = p.publish(PoseStamped { header: Header::new(node.now(), cfg.world_frame.clone()), pose: t.pose });
+                        }
+                    }
+                    Err(why) => report(&why, false, &node),
                 }
             }
             _ = tick.tick() => {

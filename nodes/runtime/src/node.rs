@@ -29,6 +29,18 @@ fn ros_name(absolute: &str) -> Result<Name> {
     Name::new(ns, base).map_err(|e| RuntimeError::Name { name: absolute.into(), reason: format!("{e:?}") })
 }
 
+/// `rt/us/image` + `sensor_msgs::msg::dds_::Image_` → (`/us/image`, `sensor_msgs/msg/Image`).
+pub fn ros_topic_and_type(dds_topic: &str, dds_type: &str) -> Option<(String, String)> {
+    let topic = dds_topic.strip_prefix("rt")?;
+    let parts: Vec<&str> = dds_type.split("::").collect();
+    match parts.as_slice() {
+        [pkg, kind, "dds_", name] if name.ends_with('_') => {
+            Some((topic.to_string(), format!("{pkg}/{kind}/{}", &name[..name.len() - 1])))
+        }
+        _ => None,
+    }
+}
+
 /// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph).
 pub struct RosNode {
     node: ros2_client::Node,
@@ -184,6 +196,16 @@ impl RosNode {
         self.node.publisher_count(&self.resolve_topic(topic))
     }
 
+    /// Topics seen by DDS discovery as ROS names and types (`/us/image`,
+    /// `sensor_msgs/msg/Image`); topics that are not ROS 2 topics are left out.
+    pub fn discovered_topics(&self) -> Vec<(String, String)> {
+        self.domain_participant()
+            .discovered_topics()
+            .iter()
+            .filter_map(|t| ros_topic_and_type(t.topic_name(), t.type_name()))
+            .collect()
+    }
+
     /// The underlying ros2-client node, for services and actions.
     pub fn raw(&mut self) -> &mut ros2_client::Node {
         &mut self.node
@@ -298,5 +320,23 @@ pub async fn shutdown_signal() {
             tracing::warn!("{e}; Ctrl-C ends the process abruptly");
             std::future::pending().await
         }
+    }
+}
+
+#[cfg(test)]
+mod name_tests {
+    use super::ros_topic_and_type;
+
+    #[test]
+    fn dds_names_map_to_ros_names() {
+        assert_eq!(
+            ros_topic_and_type("rt/us/image", "sensor_msgs::msg::dds_::Image_"),
+            Some(("/us/image".into(), "sensor_msgs/msg/Image".into()))
+        );
+        assert_eq!(
+            ros_topic_and_type("ros_discovery_info", "rmw_dds_common::msg::dds_::ParticipantEntitiesInfo_"),
+            None
+        );
+        assert_eq!(ros_topic_and_type("rt/x", "NotROS"), None);
     }
 }

@@ -4,6 +4,7 @@
 mod bagcmd;
 mod bench;
 mod phantom;
+mod topic;
 
 use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
@@ -42,6 +43,11 @@ enum Command {
     Bag {
         #[command(subcommand)]
         command: BagCommand,
+    },
+    /// Live topics over DDS, without a ROS 2 install (sononav's message types).
+    Topic {
+        #[command(subcommand)]
+        command: TopicCommand,
     },
     /// Benchmarks, each against a baseline run in the same command.
     Bench {
@@ -128,6 +134,42 @@ impl MapParams {
 }
 
 #[derive(Subcommand)]
+enum TopicCommand {
+    /// Topics seen by DDS discovery, with their types.
+    List {
+        /// Seconds to listen for discovery.
+        #[arg(long, default_value_t = 2.0)]
+        wait: f64,
+    },
+    /// Prints each message as YAML (long arrays as a count unless --full).
+    Echo {
+        topic: String,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<usize>,
+        #[arg(long)]
+        full: bool,
+    },
+    /// The message rate, every second.
+    Hz {
+        topic: String,
+        /// Stop after this many seconds (and print the rate over all of them).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Publishes a message given as YAML, e.g. `pub /probe/target_pose geometry_msgs/msg/PoseStamped '{...}'`.
+    Pub {
+        topic: String,
+        type_name: String,
+        yaml: String,
+        #[arg(long, default_value_t = 1.0)]
+        rate: f64,
+        #[arg(long, default_value_t = 1)]
+        count: usize,
+    },
+}
+
+#[derive(Subcommand)]
 enum BenchCommand {
     /// ms per exact confidence map at several sizes, one core, against MONAI on the same images.
     Confidence {
@@ -204,6 +246,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
         }
         Command::Phantom(args) => phantom::run(args)?,
+        Command::Topic { command } => {
+            let rt = runtime()?;
+            match command {
+                TopicCommand::List { wait } => rt.block_on(topic::list(wait))?,
+                TopicCommand::Echo { topic, count, full } => rt.block_on(topic::echo(&topic, count, full))?,
+                TopicCommand::Hz { topic, duration } => rt.block_on(topic::hz(&topic, duration))?,
+                TopicCommand::Pub { topic, type_name, yaml, rate, count } => {
+                    if !(rate > 0.0 && rate.is_finite()) || count == 0 {
+                        bail!("--rate must be positive and --count ≥ 1");
+                    }
+                    rt.block_on(topic::publish(&topic, &type_name, &yaml, rate, count))?
+                }
+            }
+        }
         Command::Bag { command } => match command {
             BagCommand::Info { path } => bag_info(&path)?,
             BagCommand::Record { out, topics, all, duration, max_messages } => {
