@@ -1,11 +1,12 @@
 //! `sononav bag record` and `sononav bag play`: rosbag2 MCAP files to and from live DDS,
 //! untyped (payloads pass through as recorded), typed by sononav's topic table.
 
+use crate::dds::{profile, until};
 use anyhow::{Context, bail};
 use futures::StreamExt;
 use sononav_bag::{BagWriter, qos_yaml};
 use sononav_msgs::topics::{QosClass, lookup};
-use sononav_runtime::{RawMessage, RawPublisher, RosArgs, RosNode, Shutdown, qos};
+use sononav_runtime::{RawMessage, RawPublisher, RosArgs, RosNode, Shutdown};
 use std::path::Path;
 use std::time::{Duration, Instant, SystemTime};
 
@@ -29,13 +30,6 @@ pub fn parse_topic(s: &str) -> anyhow::Result<TopicArg> {
         None => {
             bail!("topic {s} is not one of sononav's (`sononav bag record --help`); give its type as {s}:pkg/msg/Type")
         }
-    }
-}
-
-fn profile(q: QosClass) -> sononav_runtime::ros2_client::QosProfile {
-    match q {
-        QosClass::SensorData => qos::sensor_data(),
-        QosClass::Reliable => qos::reliable(),
     }
 }
 
@@ -76,12 +70,7 @@ pub async fn record(
     let mut shutdown = shutdown;
     let result: anyhow::Result<()> = async {
         loop {
-            let timeout = async {
-                match deadline {
-                    Some(d) => tokio::time::sleep_until(d).await,
-                    None => std::future::pending().await,
-                }
-            };
+            let timeout = until(deadline);
             tokio::select! {
                 Some((i, sample)) = streams.next() => {
                     let log = now_ns();

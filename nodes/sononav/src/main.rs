@@ -3,6 +3,7 @@
 
 mod bagcmd;
 mod bench;
+mod dds;
 mod phantom;
 mod topic;
 

@@ -1,10 +1,11 @@
 //! `sononav topic list | echo | hz | pub` over DDS, for machines without a ROS 2 install:
 //! payloads are decoded with sononav's own message types.
 
+use crate::dds::{profile, until};
 use anyhow::{Context, bail};
 use futures::StreamExt;
 use sononav_msgs::topics::{QosClass, lookup};
-use sononav_runtime::{RawMessage, RosArgs, RosNode, Shutdown, qos};
+use sononav_runtime::{RawMessage, RosArgs, RosNode, Shutdown};
 use std::time::{Duration, Instant};
 
 /// Calls `$f::<T>()` for the message type named `$name` (`pkg/msg/Type`).
@@ -73,13 +74,6 @@ pub fn to_yaml(type_name: &str, cdr: &[u8], full: bool) -> anyhow::Result<String
 
 pub fn from_yaml(type_name: &str, yaml: &str) -> anyhow::Result<Vec<u8>> {
     with_type!(type_name, from_yaml_t, yaml)
-}
-
-fn profile(q: QosClass) -> sononav_runtime::ros2_client::QosProfile {
-    match q {
-        QosClass::SensorData => qos::sensor_data(),
-        QosClass::Reliable => qos::reliable(),
-    }
 }
 
 fn start(name: &str) -> anyhow::Result<RosNode> {
@@ -166,12 +160,7 @@ pub async fn hz(topic: &str, duration: Option<f64>) -> anyhow::Result<()> {
         }
     };
     loop {
-        let stop = async {
-            match end {
-                Some(e) => tokio::time::sleep_until(e).await,
-                None => std::future::pending().await,
-            }
-        };
+        let stop = until(end);
         tokio::select! {
             Some(_) = stream.next() => times.push(Instant::now()),
             _ = report.tick() => print(&times),
