@@ -64,6 +64,10 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
     let status = me.subscription::<ScanStatus>("/scan/status", qos::reliable()).unwrap();
     let target_pub = me.publisher::<PoseStamped>("/probe/target_pose", qos::reliable()).unwrap();
     let cartesian = me.subscription::<PoseStamped>("/lbr/command/pose", qos::reliable()).unwrap();
+    let description =
+        me.subscription::<sononav_msgs::std_msgs::StringMsg>("/robot_description", qos::latched()).unwrap();
+    let joint_states =
+        me.subscription::<sononav_msgs::sensor_msgs::JointState>("/joint_states", qos::reliable()).unwrap();
 
     let kin = ProbeKinematics::new(ph.skin.clone());
     let shifted = kin.on_skin(&Pose::new(psl.rotation, [t[0], t[1] + 0.010, 0.0]));
@@ -110,6 +114,19 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
         }
     };
     eprintln!("converged: {log:?}");
+    // The latched robot description is the shipped URDF, and it parses (urdf-rs) into the chain.
+    let urdf = tokio::time::timeout(Duration::from_secs(10), description.recv()).await.expect("/robot_description");
+    let file =
+        std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../urdf/iiwa7_probe.urdf"))
+            .unwrap();
+    assert_eq!(urdf.data, file);
+    let chain = sononav_kinematics::Chain::from_urdf_str(&urdf.data, "lbr_link_0", "lbr_link_ee", "probe").unwrap();
+    assert_eq!(chain, sononav_kinematics::Chain::iiwa7_probe());
+    // Joint states name lbr_A1…lbr_A7 and put the probe where /probe/pose says.
+    let js = tokio::time::timeout(Duration::from_secs(10), joint_states.recv()).await.expect("/joint_states");
+    assert_eq!(js.name, (1..=7).map(|i| format!("lbr_A{i}")).collect::<Vec<_>>());
+    let q: [f64; 7] = js.position.clone().try_into().unwrap();
+    assert!(chain.within_limits(&q));
     // Each accepted target was also offered to Cartesian-pose drivers.
     let mut forwarded = vec![];
     while let Some(p) = cartesian.try_recv() {

@@ -1,6 +1,7 @@
 //! The impedance_command node: `/probe/target_pose` + `/lbr/state` → `/lbr/command/wrench` at
-//! `rate_hz`, `/probe/pose` (FK of the measured joints), and `/scan/status` when a target is
-//! refused or the node holds. Parameters: the CommandConfig fields (rate_hz,
+//! `rate_hz`, `/probe/pose` (FK of the measured joints), `/joint_states`, the latched
+//! `/robot_description` (the URDF), and `/scan/status` when a target is refused or the node
+//! holds. Parameters: the CommandConfig fields (rate_hz,
 //! velocity_fraction, contact_force_n, stiffness, damping, guard.*), urdf,
 //! cartesian_target_topic (accepted targets re-published for Cartesian-pose drivers).
 
@@ -10,8 +11,9 @@ use serde::{Deserialize, Serialize};
 use sononav_kinematics::{Chain, Pose, Quat};
 use sononav_msgs::geometry_msgs::{self, PoseStamped};
 use sononav_msgs::lbr_fri_idl::{LBRState, LBRWrenchCommand};
+use sononav_msgs::sensor_msgs::JointState;
 use sononav_msgs::sononav_msgs::ScanStatus;
-use sononav_msgs::std_msgs::Header;
+use sononav_msgs::std_msgs::{Header, StringMsg};
 use sononav_runtime::{RosArgs, RosNode, Shutdown, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -54,17 +56,24 @@ fn from_msg(p: &geometry_msgs::Pose) -> Option<Pose> {
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("impedance_command", RosArgs::from_env()?, &Config::default())?;
-    let chain = if cfg.urdf.is_empty() {
-        Chain::iiwa7_probe()
+    let (chain, urdf_text) = if cfg.urdf.is_empty() {
+        (Chain::iiwa7_probe(), sononav_kinematics::chain::IIWA7_PROBE_URDF.to_string())
     } else {
-        Chain::from_urdf_file(std::path::Path::new(&cfg.urdf), "lbr_link_0", "lbr_link_ee", "probe")?
+        let path = std::path::Path::new(&cfg.urdf);
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", cfg.urdf))?;
+        (Chain::from_urdf_file(path, "lbr_link_0", "lbr_link_ee", "probe")?, text)
     };
+    let joint_names: Vec<String> = chain.joints.iter().map(|j| j.name.clone()).collect();
     let mut core = Commander::new(chain, cfg.command.clone()).map_err(anyhow::Error::msg).context("configuration")?;
     let targets = node.subscription::<PoseStamped>("/probe/target_pose", qos::reliable())?;
     let states = node.subscription::<LBRState>("/lbr/state", qos::sensor_data())?;
     let command = node.publisher::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?;
     let pose = node.publisher::<PoseStamped>("/probe/pose", qos::reliable())?;
     let status = node.publisher::<ScanStatus>("/scan/status", qos::reliable())?;
+    // The robot description (latched, like robot_state_publisher's) and the joint states.
+    let description = node.publisher::<StringMsg>("/robot_description", qos::latched())?;
+    description.publish(StringMsg { data: urdf_text })?;
+    let joint_states = node.publisher::<JointState>("/joint_states", qos::reliable())?;
     let cartesian = if cfg.cartesian_target_topic.is_empty() {
         None
     } else {
@@ -93,6 +102,13 @@ async fn main() -> anyhow::Result<()> {
                 let now = node.now();
                 match core.on_state(s.measured_joint_position, now.to_nanos()) {
                     Ok(()) => {
+                        let _ = joint_states.publish(JointState {
+                            header: Header::new(now, ""),
+                            name: joint_names.clone(),
+                            position: s.measured_joint_position.to_vec(),
+                            velocity: vec![],
+                            effort: vec![],
+                        });
                         if let Some(p) = core.measured_pose() {
                             let _ = pose.publish(PoseStamped { header: Header::new(now, cfg.world_frame.clone()), pose: to_msg(&p) });
                         }

@@ -22,6 +22,9 @@ pub struct Joint {
     pub velocity: f64,
 }
 
+/// `urdf/iiwa7_probe.urdf` as shipped.
+pub const IIWA7_PROBE_URDF: &str = include_str!("../../../urdf/iiwa7_probe.urdf");
+
 /// The arm (base → flange) and the fixed tool (flange → probe).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chain {
@@ -138,8 +141,7 @@ impl Chain {
 
     /// The sononav default: `urdf/iiwa7_probe.urdf` as shipped (embedded at build time).
     pub fn iiwa7_probe() -> Chain {
-        Chain::from_urdf_str(include_str!("../../../urdf/iiwa7_probe.urdf"), "lbr_link_0", "lbr_link_ee", "probe")
-            .expect("the shipped URDF is valid")
+        Chain::from_urdf_str(IIWA7_PROBE_URDF, "lbr_link_0", "lbr_link_ee", "probe").expect("the shipped URDF is valid")
     }
 
     pub fn lower(&self) -> Joints {
