@@ -136,7 +136,7 @@ async fn record_play_record_keeps_messages_order_and_stamps() {
             "--rate",
             "2",
             "--delay",
-            "2",
+            "4",
         ])
         .output()
         .unwrap();
@@ -151,7 +151,8 @@ async fn record_play_record_keeps_messages_order_and_stamps() {
         pa.iter().filter(|m| m.log_time_ns >= first + 1_000_000_000).map(|m| m.decode().unwrap()).collect();
     assert!(!want.is_empty() && want.len() < N);
     assert_eq!(got, want, "the poses after the offset, in order, with their stamps");
-    // Recorded span ≈ 2 s at 50 ms; from 1 s in at rate 2 it plays in about 0.5 s (+ the 2 s delay).
+    // Recorded span ≈ 2 s at 50 ms; from 1 s in at rate 2 it plays in about 0.5 s (+ the 4 s
+    // delay that gives discovery time to match the new topic).
     let span = (pa.last().unwrap().log_time_ns - first) as f64 / 1e9;
-    assert!(elapsed < 2.0 + (span - 1.0) / 2.0 + 1.5, "took {elapsed} s for a {span} s bag");
+    assert!(elapsed < 4.0 + (span - 1.0) / 2.0 + 1.5, "took {elapsed} s for a {span} s bag");
 }
