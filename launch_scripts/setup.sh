@@ -45,9 +45,9 @@ if [ "${SONONAV_SKIP_TORCH:-0}" != "1" ]; then
         say "torch $have already installed"
     fi
 fi
-if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2' 2>/dev/null; then
-    say "installing numpy, mcap and mcap-ros2-support into the venv (independent test peers)"
-    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support
+if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2, skimage' 2>/dev/null; then
+    say "installing numpy, mcap, mcap-ros2-support and scikit-image into the venv (independent test peers)"
+    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support scikit-image
 fi
 
 # 3. Cargo configuration: LIBTORCH and the rpath.

@@ -9,6 +9,7 @@
 //!   outside, optional fan mask; a fast [`imaging::Slicer`] and a per-pixel reference.
 //! - [`kinematics`]: the 10 probe-centric action primitives, skin following, the 30° tilt limit.
 //! - [`ssim`]: SSIM as DESIGN.md §3 defines it.
+//! - [`benchmark`]: the seeded benchmark split (25 training, 8 intra-, 8 inter-subject volumes).
 //! - [`node`]: the sim_probe node's logic without DDS (`/probe/target_pose` in, `/us/image_raw`
 //!   and `/probe/pose` out).
 //!
@@ -20,6 +21,7 @@
 
 /// Rigid transforms (shared with impedance_command).
 pub use sononav_kinematics::geom;
+pub mod benchmark;
 pub mod imaging;
 pub mod io;
 pub mod kinematics;

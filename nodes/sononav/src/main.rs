@@ -5,6 +5,7 @@ mod bagcmd;
 mod bench;
 mod dds;
 mod phantom;
+mod recognizer;
 mod topic;
 
 use anyhow::{Context, bail};
@@ -50,6 +51,10 @@ enum Command {
         #[command(subcommand)]
         command: TopicCommand,
     },
+    /// Train the view recognizer on the benchmark volumes (DESIGN.md §7).
+    TrainRecognizer(recognizer::TrainArgs),
+    /// Precision, recall, F1 and the confusion matrix of a recognizer on a test set.
+    EvaluateRecognizer(recognizer::EvalArgs),
     /// Benchmarks, each against a baseline run in the same command.
     Bench {
         #[command(subcommand)]
@@ -182,6 +187,16 @@ enum BenchCommand {
         #[arg(long)]
         no_monai: bool,
     },
+    /// View-recognizer latency per image (MSF + forward), against VGG-16 on the same images.
+    Recognizer {
+        /// Model stem; default: the shipped cpu weights.
+        #[arg(long)]
+        weights: Option<PathBuf>,
+        #[arg(long, default_value_t = 200)]
+        reps: usize,
+        #[arg(long, default_value_t = 1)]
+        threads: i32,
+    },
     /// Bag write/read MB/s on 150×150 images, against a plain file of the same payloads.
     Bag {
         #[arg(long, default_value_t = 2000)]
@@ -247,6 +262,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
         }
         Command::Phantom(args) => phantom::run(args)?,
+        Command::TrainRecognizer(a) => recognizer::train_cmd(a)?,
+        Command::EvaluateRecognizer(a) => recognizer::evaluate_cmd(a)?,
         Command::Topic { command } => {
             let rt = runtime()?;
             match command {
@@ -299,6 +316,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bail!("sizes must be ≥ 2 and reps ≥ 1");
                 }
                 bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
+            }
+            BenchCommand::Recognizer { weights, reps, threads } => {
+                if reps == 0 || threads < 1 {
+                    bail!("reps and threads must be ≥ 1");
+                }
+                recognizer::bench(weights, reps, threads)?;
             }
             BenchCommand::Bag { frames } => {
                 if frames == 0 {

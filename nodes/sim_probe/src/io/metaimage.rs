@@ -299,6 +299,10 @@ impl Sequence {
     /// The pixels of frame `i` as 8-bit values (row-major, `width` per row).
     pub fn frame_pixels(&self, i: usize) -> Option<Vec<u8>> {
         let n = self.width() * self.height();
+        // 8-bit sequences (PLUS's usual) are sliced in place; others are converted once.
+        if let crate::volume::Voxels::U8(v) = &self.image.volume.voxels {
+            return v.get(i * n..(i + 1) * n).map(<[u8]>::to_vec);
+        }
         let all = self.image.volume.to_u8();
         all.get(i * n..(i + 1) * n).map(<[u8]>::to_vec)
     }

@@ -1,0 +1,249 @@
+//! `sononav train-recognizer`, `sononav evaluate-recognizer` and `sononav bench recognizer`.
+
+use anyhow::{Context, bail};
+use sim_probe::benchmark::Split;
+use sim_probe::{ImagingParams, PhantomSize};
+use std::path::{Path, PathBuf};
+use view_recognizer::dataset::{Dataset, Protocol, build_split};
+use view_recognizer::metrics::Confusion;
+use view_recognizer::model::Net;
+use view_recognizer::train::{self, TrainConfig};
+
+#[derive(clap::Args)]
+pub struct DataArgs {
+    /// Benchmark seed (the volumes are generated from it).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Phantom resolution: full (0.5 mm, the paper's) or small (1 mm, quick checks).
+    #[arg(long, default_value = "full")]
+    pub size: String,
+    /// Where built datasets are cached (git-ignored).
+    #[arg(long, default_value = "data/recognizer")]
+    pub cache: PathBuf,
+}
+
+impl DataArgs {
+    fn size(&self) -> anyhow::Result<PhantomSize> {
+        match self.size.as_str() {
+            "full" => Ok(PhantomSize::Full),
+            "small" => Ok(PhantomSize::Small),
+            s => bail!("--size {s:?}: full or small"),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// cpu (small backbone, minutes here) or paper (VGG-16, SGD, 50 epochs: a GPU job).
+    #[arg(long, default_value = "cpu")]
+    pub preset: String,
+    /// Without multi-scale fusion (the full image in all three channels), for the ablation.
+    #[arg(long)]
+    pub no_msf: bool,
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Continue from the checkpoint in --out.
+    #[arg(long)]
+    pub resume: bool,
+    /// ImageNet VGG-16 weights (torchvision names, safetensors) for the paper preset.
+    #[arg(long)]
+    pub imagenet: Option<PathBuf>,
+    #[command(flatten)]
+    pub data: DataArgs,
+}
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Model stem (`STEM.yaml` + `STEM.safetensors`); default: the shipped cpu weights with MSF.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Test set: inter (unseen subjects, the default) or intra (new sessions).
+    #[arg(long, default_value = "inter")]
+    pub setting: String,
+    /// Write metrics.json, confusion.md and confusion.png here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    #[command(flatten)]
+    pub data: DataArgs,
+}
+
+/// Background samples kept per test volume: the training protocol's seeded random subset of
+/// the ~8 000 candidates, so train and test sets are drawn alike.
+pub const TEST_BACKGROUND_CAP: usize = view_recognizer::dataset::BACKGROUND_CAP;
+
+fn fnv(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
+/// Builds (or loads from the cache) a split's dataset, with a progress bar.
+pub fn dataset(split: Split, data: &DataArgs, cap: Option<usize>) -> anyhow::Result<Dataset> {
+    let protocol = Protocol::default();
+    let imaging = ImagingParams::default();
+    let size = data.size()?;
+    let key = format!(
+        "{split:?}{}{size:?}{cap:?}{}{}",
+        data.seed,
+        serde_yaml::to_string(&protocol)?,
+        serde_yaml::to_string(&imaging)?
+    );
+    let file = data.cache.join(format!("{}_seed{}_{}_{:016x}.bin", split.name(), data.seed, data.size, fnv(&key)));
+    if file.exists() {
+        match Dataset::load(&file) {
+            Ok(ds) => {
+                eprintln!("{} set: {} (cached in {})", split.name(), counts(&ds), file.display());
+                return Ok(ds);
+            }
+            Err(e) => eprintln!("rebuilding the cache: {e}"),
+        }
+    }
+    let n = sim_probe::benchmark::volumes(split, data.seed, size).len();
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} volumes ({eta})")?.progress_chars("=> "),
+    );
+    bar.set_message(format!("building the {} set", split.name()));
+    let ds = build_split(split, data.seed, size, &protocol, &imaging, cap, |d, _| bar.set_position(d as u64))
+        .map_err(anyhow::Error::msg)?;
+    bar.finish_and_clear();
+    std::fs::create_dir_all(&data.cache).with_context(|| format!("creating {}", data.cache.display()))?;
+    ds.save(&file).with_context(|| format!("writing {}", file.display()))?;
+    eprintln!("{} set: {} (cached in {})", split.name(), counts(&ds), file.display());
+    Ok(ds)
+}
+
+fn counts(ds: &Dataset) -> String {
+    let c = ds.counts();
+    format!("{} images — PSL {}, PSAP {}, TSP {}, background {}", ds.len(), c[0], c[1], c[2], c[3])
+}
+
+fn preset(name: &str, msf: bool) -> anyhow::Result<TrainConfig> {
+    match name {
+        "cpu" => Ok(TrainConfig::cpu(msf)),
+        "paper" => Ok(TrainConfig::paper(msf)),
+        p => bail!("--preset {p:?}: cpu or paper"),
+    }
+}
+
+pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
+    let mut cfg = preset(&a.preset, !a.no_msf)?;
+    if let Some(e) = a.epochs {
+        cfg.epochs = e;
+    }
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    let train_set = dataset(Split::Train, &a.data, cfg.background_cap)?;
+    // Validation on new sessions of training subjects; the unseen subjects stay for the test.
+    let val = dataset(Split::Intra, &a.data, cfg.background_cap)?;
+    eprintln!(
+        "training {:?} (input {}, MSF {}) on {} images, {} epochs",
+        cfg.model.arch,
+        cfg.model.input,
+        cfg.model.msf,
+        train_set.len(),
+        cfg.epochs
+    );
+    let (net, logs) = train::train(&cfg, &train_set, &val, &a.out, a.resume, a.imagenet.as_deref(), true)
+        .map_err(anyhow::Error::msg)?;
+    std::fs::write(a.out.join("train_config.yaml"), serde_yaml::to_string(&cfg)?)?;
+    eprintln!("{} parameters; weights in {}", net.parameters(), a.out.join("model.safetensors").display());
+    if let Some(l) = logs.last() {
+        eprintln!(
+            "last epoch: loss {:.4}, train accuracy {:.3}, validation (intra) macro F1 {:.3}",
+            l.loss, l.accuracy, l.val_macro_f1
+        );
+    }
+    let test = dataset(Split::Inter, &a.data, Some(TEST_BACKGROUND_CAP))?;
+    let c = train::confusion(&net, &test);
+    report(&c, "inter-subject test set", Some(&a.out))?;
+    Ok(())
+}
+
+pub fn evaluate_cmd(a: EvalArgs) -> anyhow::Result<()> {
+    let split: Split = a.setting.parse().map_err(anyhow::Error::msg)?;
+    if split == Split::Train {
+        bail!("--setting train: evaluate on intra or inter");
+    }
+    let stem = a.weights.clone().unwrap_or_else(|| train::shipped("cpu_msf"));
+    let net = Net::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
+    let test = dataset(split, &a.data, Some(TEST_BACKGROUND_CAP))?;
+    let c = train::confusion(&net, &test);
+    report(&c, &format!("{} test set, {} (MSF {})", split.name(), stem.display(), net.config.msf), a.out.as_deref())
+}
+
+fn report(c: &Confusion, what: &str, out: Option<&Path>) -> anyhow::Result<()> {
+    let m = c.macro_scores();
+    println!("## {what}\n");
+    println!("| class | precision | recall | F1 |\n|---|---|---|---|");
+    for (k, cl) in view_recognizer::Class::ALL.iter().enumerate() {
+        let s = c.class(k);
+        println!("| {} | {:.3} | {:.3} | {:.3} |", cl.name(), s.precision, s.recall, s.f1);
+    }
+    println!("| **macro** | {:.3} | {:.3} | **{:.3}** |\n", m.precision, m.recall, m.f1);
+    println!("{}", c.markdown());
+    println!("accuracy {:.3} over {} images", c.accuracy(), c.total());
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)?;
+        let json = format!(
+            "{{\"macro\": {{\"precision\": {:.6}, \"recall\": {:.6}, \"f1\": {:.6}}}, \"accuracy\": {:.6}, \"confusion\": {:?}}}\n",
+            m.precision,
+            m.recall,
+            m.f1,
+            c.accuracy(),
+            c.m
+        );
+        std::fs::write(dir.join("metrics.json"), json)?;
+        std::fs::write(dir.join("confusion.md"), c.markdown())?;
+        c.png(&dir.join("confusion.png"), 64)?;
+        eprintln!("wrote {}/{{metrics.json, confusion.md, confusion.png}}", dir.display());
+    }
+    Ok(())
+}
+
+/// Per-image latency of the node's path (MSF + forward, one thread) for a model, against
+/// the paper's VGG-16 on the same images.
+pub fn bench(weights: Option<PathBuf>, reps: usize, threads: i32) -> anyhow::Result<()> {
+    use view_recognizer::model::{Arch, ModelConfig};
+    use view_recognizer::node::Recognizer;
+    tch::set_num_threads(threads);
+    let stem = weights.unwrap_or_else(|| train::shipped("cpu_msf"));
+    let ours = Net::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
+    let vgg = Net::new(ModelConfig { arch: Arch::Vgg16, input: 150, msf: true, width: 0 }, tch::Device::Cpu)
+        .map_err(anyhow::Error::msg)?;
+    let ph = sim_probe::Phantom::generate(&sim_probe::PhantomSpec { size: PhantomSize::Small, ..Default::default() })
+        .map_err(anyhow::Error::msg)?;
+    let imaging = ImagingParams::default();
+    let slicer = sim_probe::Slicer::new(&ph.volume);
+    let images: Vec<Vec<u8>> = ph.views.iter().map(|(_, p)| slicer.slice(p, &imaging)).collect();
+    let time = |rec: &mut Recognizer, n: usize| {
+        for img in &images {
+            rec.probabilities(img, 150, 150); // warm-up
+        }
+        let mut ms: Vec<f64> = (0..n)
+            .map(|i| {
+                let t = std::time::Instant::now();
+                std::hint::black_box(rec.probabilities(&images[i % images.len()], 150, 150));
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        (ms[ms.len() / 2], ms[(ms.len() * 99 / 100).min(ms.len() - 1)])
+    };
+    let params = (ours.parameters(), vgg.parameters());
+    let cfg = ours.config.clone();
+    let (m, p99) = time(&mut Recognizer::new(ours, 150), reps);
+    let (vm, vp99) = time(&mut Recognizer::new(vgg, 150), reps.div_ceil(10).max(3));
+    println!("view recognizer, 150×150 mono8 → 4 probabilities (MSF + forward), {threads} thread(s), CPU");
+    println!("| model | parameters | median ms | p99 ms |\n|---|---|---|---|");
+    println!(
+        "| {} ({:?}, input {}, MSF {}) | {} | {m:.2} | {p99:.2} |",
+        stem.display(),
+        cfg.arch,
+        cfg.input,
+        cfg.msf,
+        params.0,
+    );
+    println!("| baseline: VGG-16 (paper preset, input 150) | {} | {vm:.2} | {vp99:.2} |", params.1);
+    println!("ratio VGG-16 / ours: {:.1}×", vm / m);
+    Ok(())
+}

@@ -1,0 +1,56 @@
+//! view_recognizer: tells the standard views of the lumbar spine (PSL, PSAP, TSP) from
+//! background in single ultrasound images (DESIGN.md §7, the paper's second agent).
+//!
+//! - [`dataset`]: the labelling protocol over virtual patients (poses in metres/radians,
+//!   thresholds in mm/degrees, SSIM as DESIGN.md §3) and the labelled image set.
+//! - [`msf`]: multi-scale fusion — 100 %, 75 %, 50 % centre crops resized to the model input,
+//!   as 3 channels in [0, 1].
+//! - [`model`]: the networks in tch (VGG-16 `paper`, a small `cpu` backbone), safetensors.
+//! - [`train`]: presets, training with progress bar, CSV log and checkpoints; prediction.
+//! - [`metrics`]: precision, recall, F1 (macro) and the confusion matrix (markdown, PNG).
+//! - [`node`]: the node's logic without DDS: mono8 `/us/image` in, `/view/recognition`
+//!   (4 probabilities + the image stamp) out.
+
+pub mod dataset;
+pub mod metrics;
+pub mod model;
+pub mod msf;
+pub mod node;
+pub mod train;
+
+use serde::{Deserialize, Serialize};
+use sim_probe::StdView;
+
+/// The four classes, in the order of `ViewRecognition::probabilities`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Class {
+    Psl = 0,
+    Psap = 1,
+    Tsp = 2,
+    Background = 3,
+}
+
+impl Class {
+    pub const ALL: [Class; 4] = [Class::Psl, Class::Psap, Class::Tsp, Class::Background];
+    pub fn from_index(i: usize) -> Option<Class> {
+        Class::ALL.get(i).copied()
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Class::Psl => "PSL",
+            Class::Psap => "PSAP",
+            Class::Tsp => "TSP",
+            Class::Background => "background",
+        }
+    }
+}
+
+impl From<StdView> for Class {
+    fn from(v: StdView) -> Class {
+        match v {
+            StdView::Psl => Class::Psl,
+            StdView::Psap => Class::Psap,
+            StdView::Tsp => Class::Tsp,
+        }
+    }
+}

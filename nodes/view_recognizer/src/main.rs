@@ -1,0 +1,82 @@
+//! The view_recognizer node: `/us/image` (mono8 150×150) → `/view/recognition` (PSL, PSAP,
+//! TSP, background probabilities + the image stamp). Parameters: weights (model stem, default
+//! the shipped `cpu` weights with MSF), topics, image_size, threads.
+
+use anyhow::Context;
+use serde::{Deserialize, Serialize};
+use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::sononav_msgs::ViewRecognition;
+use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
+use view_recognizer::model::Net;
+use view_recognizer::node::{DropReason, Io, Recognizer, run};
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Config {
+    /// Model stem: `<weights>.yaml` + `<weights>.safetensors`; empty = the shipped weights.
+    weights: String,
+    image_topic: String,
+    recognition_topic: String,
+    /// Accepted image size (square).
+    image_size: i64,
+    /// libtorch intra-op threads.
+    threads: i64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            weights: String::new(),
+            image_topic: "/us/image".into(),
+            recognition_topic: "/view/recognition".into(),
+            image_size: 150,
+            threads: 1,
+        }
+    }
+}
+
+struct DdsIo {
+    images: Subscription<Image>,
+    out: Publisher<ViewRecognition>,
+    shutdown: Shutdown,
+}
+
+impl Io for DdsIo {
+    async fn recv(&mut self) -> Option<Image> {
+        tokio::select! {
+            img = self.images.recv() => Some(img),
+            _ = self.shutdown.recv() => None,
+        }
+    }
+
+    fn publish(&mut self, out: ViewRecognition) {
+        if let Err(e) = self.out.publish(out) {
+            tracing::warn!("{e}");
+        }
+    }
+
+    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
+        tracing::warn!("dropped image stamped {stamp_ns} ns: {reason}");
+    }
+}
+
+#[tokio::main(flavor = "current_thread")]
+async fn main() -> anyhow::Result<()> {
+    let (mut node, cfg) = RosNode::start("view_recognizer", RosArgs::from_env()?, &Config::default())?;
+    let threads = i32::try_from(cfg.threads).ok().filter(|t| *t >= 1).context("threads must be ≥ 1")?;
+    let size = usize::try_from(cfg.image_size).ok().filter(|s| *s >= 11).context("image_size must be ≥ 11")?;
+    tch::set_num_threads(threads);
+    let stem =
+        if cfg.weights.is_empty() { view_recognizer::train::shipped("cpu_msf") } else { cfg.weights.clone().into() };
+    let net = Net::load(&stem, tch::Device::cuda_if_available())
+        .map_err(anyhow::Error::msg)
+        .context("loading the recognizer weights (parameter `weights`)")?;
+    let mut rec = Recognizer::new(net, size);
+    let mut io = DdsIo {
+        images: node.subscription(&cfg.image_topic, qos::sensor_data())?,
+        out: node.publisher(&cfg.recognition_topic, qos::reliable())?,
+        shutdown: Shutdown::new()?,
+    };
+    tracing::info!("{} → {} with {}", io.images.topic(), io.out.topic(), stem.display());
+    run(&mut io, &mut rec).await;
+    Ok(())
+}

@@ -1,0 +1,266 @@
+//! Training and evaluation of the recognizer: presets, mini-batches of MSF inputs, a progress
+//! bar, a CSV log, per-epoch checkpoints with resume, and the test-set confusion matrix.
+
+use crate::dataset::Dataset;
+use crate::metrics::Confusion;
+use crate::model::{Arch, ModelConfig, Net};
+use crate::{Class, msf};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use tch::nn::OptimizerConfig;
+use tch::{Device, Kind, Tensor, nn};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Optimizer {
+    Sgd,
+    Adam,
+}
+
+/// A training run's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    pub model: ModelConfig,
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub optimizer: Optimizer,
+    /// Background samples kept per training volume (None = all).
+    pub background_cap: Option<usize>,
+    /// Random gain augmentation: intensities × U(1 − g, 1 + g).
+    pub gain_jitter: f64,
+    pub seed: u64,
+}
+
+impl TrainConfig {
+    /// The paper's setting (DESIGN.md §7): VGG-16, SGD, batch 16, 50 epochs, lr 1e-4. A GPU job.
+    pub fn paper(msf: bool) -> TrainConfig {
+        TrainConfig {
+            model: ModelConfig { arch: Arch::Vgg16, input: 150, msf, width: 0 },
+            epochs: 50,
+            batch: 16,
+            lr: 1e-4,
+            optimizer: Optimizer::Sgd,
+            background_cap: Some(crate::dataset::BACKGROUND_CAP),
+            gain_jitter: 0.0,
+            seed: 0,
+        }
+    }
+
+    /// The small backbone at 75 × 75 with Adam: trains on two CPU cores in minutes.
+    pub fn cpu(msf: bool) -> TrainConfig {
+        TrainConfig {
+            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16 },
+            epochs: 12,
+            batch: 32,
+            lr: 1e-3,
+            optimizer: Optimizer::Adam,
+            background_cap: Some(crate::dataset::BACKGROUND_CAP),
+            gain_jitter: 0.2,
+            seed: 0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.model.validate()?;
+        if self.epochs == 0 || self.batch == 0 {
+            return Err("epochs and batch must be ≥ 1".into());
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(format!("lr {} must be > 0", self.lr));
+        }
+        if !(0.0..1.0).contains(&self.gain_jitter) {
+            return Err(format!("gain_jitter {} must be in [0, 1)", self.gain_jitter));
+        }
+        Ok(())
+    }
+}
+
+/// MSF inputs and labels of `idx` as tensors (with optional gain jitter).
+pub fn batch(
+    ds: &Dataset,
+    idx: &[usize],
+    model: &ModelConfig,
+    jitter: Option<(&mut sim_probe::noise::Rng, f64)>,
+    device: Device,
+) -> (Tensor, Tensor) {
+    let s = model.input;
+    let n = 3 * s * s;
+    let mut x = vec![0f32; idx.len() * n];
+    let mut y = Vec::with_capacity(idx.len());
+    let mut jitter = jitter;
+    for (k, &i) in idx.iter().enumerate() {
+        let dst = &mut x[k * n..(k + 1) * n];
+        msf::input(ds.image(i), ds.size, ds.size, s, model.msf, dst);
+        if let Some((rng, g)) = jitter.as_mut() {
+            let f = rng.range(1.0 - *g, 1.0 + *g) as f32;
+            dst.iter_mut().for_each(|v| *v = (*v * f).min(1.0));
+        }
+        y.push(ds.labels[i] as i64);
+    }
+    let xs = Tensor::from_slice(&x).view([idx.len() as i64, 3, s as i64, s as i64]).to_device(device);
+    (xs, Tensor::from_slice(&y).to_device(device))
+}
+
+/// Predicted classes of every sample (eval mode), batch by batch.
+pub fn predict(net: &Net, ds: &Dataset, batch_size: usize) -> Vec<Class> {
+    let device = net.vs.device();
+    let mut out = Vec::with_capacity(ds.len());
+    let all: Vec<usize> = (0..ds.len()).collect();
+    for chunk in all.chunks(batch_size.max(1)) {
+        let (xs, _) = batch(ds, chunk, &net.config, None, device);
+        let p = net.probabilities(&xs).argmax(-1, false).to_device(Device::Cpu);
+        let v = Vec::<i64>::try_from(p).expect("argmax is a 1-D int64 tensor");
+        out.extend(v.into_iter().map(|k| Class::from_index(k as usize).expect("4 classes")));
+    }
+    out
+}
+
+pub fn confusion(net: &Net, ds: &Dataset) -> Confusion {
+    let mut c = Confusion::default();
+    for (t, p) in ds.labels.iter().zip(predict(net, ds, 64)) {
+        c.add(*t, p);
+    }
+    c
+}
+
+/// One row of the training log.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpochLog {
+    pub epoch: usize,
+    pub loss: f64,
+    pub accuracy: f64,
+    pub val_macro_f1: f64,
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Checkpoint {
+    epoch: usize,
+    config: TrainConfig,
+}
+
+/// Trains on `train`, validating on `val` after each epoch. Writes into `out`: `train.csv`,
+/// `checkpoint.{safetensors,yaml}` + `checkpoint_state.yaml` each epoch (resumed from when
+/// `resume`), and the final `model.{safetensors,yaml}`. Adam's moments are not checkpointed:
+/// a resumed run restarts them.
+pub fn train(
+    cfg: &TrainConfig,
+    train: &Dataset,
+    val: &Dataset,
+    out: &Path,
+    resume: bool,
+    imagenet: Option<&Path>,
+    progress: bool,
+) -> Result<(Net, Vec<EpochLog>), String> {
+    cfg.validate()?;
+    if train.is_empty() {
+        return Err("the training set is empty".into());
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let device = Device::cuda_if_available();
+    tch::manual_seed(cfg.seed as i64);
+    let mut net = Net::new(cfg.model.clone(), device)?;
+    let ckpt = out.join("checkpoint");
+    let state_path = out.join("checkpoint_state.yaml");
+    let mut first_epoch = 0;
+    let csv_path = out.join("train.csv");
+    if resume && state_path.exists() {
+        let st: Checkpoint = serde_yaml::from_str(&std::fs::read_to_string(&state_path).map_err(|e| e.to_string())?)
+            .map_err(|e| format!("{}: {e}", state_path.display()))?;
+        if st.config != *cfg {
+            return Err(format!(
+                "{}: the checkpoint was made with other settings; use a new --out or drop --resume",
+                state_path.display()
+            ));
+        }
+        net.vs.load(ckpt.with_extension("safetensors")).map_err(|e| format!("{}: {e}", ckpt.display()))?;
+        first_epoch = st.epoch + 1;
+    } else {
+        if let Some(p) = imagenet {
+            let missing = net.load_imagenet(p)?;
+            tracing::info!("ImageNet weights from {} ({missing} tensors not in the file)", p.display());
+        }
+        std::fs::write(&csv_path, "epoch,loss,accuracy,val_macro_f1,seconds\n").map_err(|e| e.to_string())?;
+    }
+    let mut opt = match cfg.optimizer {
+        Optimizer::Sgd => nn::Sgd { momentum: 0.9, ..Default::default() }.build(&net.vs, cfg.lr),
+        Optimizer::Adam => nn::Adam::default().build(&net.vs, cfg.lr),
+    }
+    .map_err(|e| e.to_string())?;
+    // Inverse-frequency class weights: the classes are far from balanced.
+    let counts = train.counts();
+    let weights: Vec<f32> =
+        counts.iter().map(|&c| if c == 0 { 0.0 } else { train.len() as f32 / (4.0 * c as f32) }).collect();
+    let class_w = Tensor::from_slice(&weights).to_device(device);
+    let mut rng = sim_probe::noise::Rng::new(cfg.seed ^ 0x7a11);
+    let steps = train.len().div_ceil(cfg.batch);
+    let mut logs = vec![];
+    for epoch in first_epoch..cfg.epochs {
+        let t0 = std::time::Instant::now();
+        // Cosine decay to 10 % over the run (constant for the paper's SGD preset).
+        if cfg.optimizer == Optimizer::Adam {
+            let f = 0.55 + 0.45 * (std::f64::consts::PI * epoch as f64 / cfg.epochs as f64).cos();
+            opt.set_lr(cfg.lr * f);
+        }
+        let mut order: Vec<usize> = (0..train.len()).collect();
+        for i in (1..order.len()).rev() {
+            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+        }
+        let bar = if progress { indicatif::ProgressBar::new(steps as u64) } else { indicatif::ProgressBar::hidden() };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(format!("{}/{}", epoch + 1, cfg.epochs));
+        let (mut loss_sum, mut right, mut seen) = (0.0, 0usize, 0usize);
+        for chunk in order.chunks(cfg.batch) {
+            let jitter = (cfg.gain_jitter > 0.0).then_some((&mut rng, cfg.gain_jitter));
+            let (xs, ys) = batch(train, chunk, &cfg.model, jitter, device);
+            let logits = net.forward_t(&xs, true);
+            let loss = logits.cross_entropy_loss(&ys, Some(&class_w), tch::Reduction::Mean, -100, 0.0);
+            opt.backward_step(&loss);
+            let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+            if !l.is_finite() {
+                return Err(format!("the loss diverged (NaN/inf) at epoch {}", epoch + 1));
+            }
+            loss_sum += l * chunk.len() as f64;
+            right += i64::try_from(logits.argmax(-1, false).eq_tensor(&ys).sum(Kind::Int64))
+                .map_err(|e| e.to_string())? as usize;
+            seen += chunk.len();
+            bar.inc(1);
+            bar.set_message(format!("loss {:.4} acc {:.3}", loss_sum / seen as f64, right as f64 / seen as f64));
+        }
+        bar.finish_and_clear();
+        let val_f1 = if val.is_empty() { f64::NAN } else { confusion(&net, val).macro_scores().f1 };
+        let log = EpochLog {
+            epoch: epoch + 1,
+            loss: loss_sum / seen as f64,
+            accuracy: right as f64 / seen as f64,
+            val_macro_f1: val_f1,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+        eprintln!(
+            "epoch {}/{}: loss {:.4}  train acc {:.3}  val macro F1 {:.3}  ({:.0} s)",
+            log.epoch, cfg.epochs, log.loss, log.accuracy, log.val_macro_f1, log.seconds
+        );
+        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
+        writeln!(f, "{},{:.6},{:.6},{:.6},{:.2}", log.epoch, log.loss, log.accuracy, log.val_macro_f1, log.seconds)
+            .map_err(|e| e.to_string())?;
+        net.save(&ckpt)?;
+        let st = Checkpoint { epoch, config: cfg.clone() };
+        std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
+            .map_err(|e| e.to_string())?;
+        logs.push(log);
+    }
+    net.save(&out.join("model"))?;
+    Ok((net, logs))
+}
+
+/// Where the shipped weights live: `<workspace>/models/view_recognizer/<name>`.
+pub fn shipped(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/view_recognizer").join(name)
+}
