@@ -5,6 +5,7 @@ mod bagcmd;
 mod bench;
 mod dds;
 mod phantom;
+mod policy;
 mod recognizer;
 mod topic;
 
@@ -55,6 +56,10 @@ enum Command {
     TrainRecognizer(recognizer::TrainArgs),
     /// Precision, recall, F1 and the confusion matrix of a recognizer on a test set.
     EvaluateRecognizer(recognizer::EvalArgs),
+    /// Train a navigation policy (DQN, SonoQNet) for one view (DESIGN.md §5).
+    TrainPolicy(policy::TrainArgs),
+    /// The Table III protocol on the intra- or inter-subject test volumes.
+    Evaluate(policy::EvalArgs),
     /// Benchmarks, each against a baseline run in the same command.
     Bench {
         #[command(subcommand)]
@@ -187,6 +192,18 @@ enum BenchCommand {
         #[arg(long)]
         no_monai: bool,
     },
+    /// Navigation-environment steps/s including the confidence map, against no map.
+    Env {
+        #[arg(long, default_value_t = 500)]
+        steps: usize,
+    },
+    /// SonoQNet forward latency (batch 1, CPU), paper net against the cpu-preset net.
+    Policy {
+        #[arg(long, default_value_t = 100)]
+        reps: usize,
+        #[arg(long, default_value_t = 1)]
+        threads: i32,
+    },
     /// View-recognizer latency per image (MSF + forward), against VGG-16 on the same images.
     Recognizer {
         /// Model stem; default: the shipped cpu weights.
@@ -263,6 +280,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Phantom(args) => phantom::run(args)?,
         Command::TrainRecognizer(a) => recognizer::train_cmd(a)?,
+        Command::TrainPolicy(a) => policy::train(a)?,
+        Command::Evaluate(a) => policy::evaluate(a)?,
         Command::EvaluateRecognizer(a) => recognizer::evaluate_cmd(a)?,
         Command::Topic { command } => {
             let rt = runtime()?;
@@ -316,6 +335,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bail!("sizes must be ≥ 2 and reps ≥ 1");
                 }
                 bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
+            }
+            BenchCommand::Env { steps } => {
+                if steps == 0 {
+                    bail!("steps must be ≥ 1");
+                }
+                policy::bench_env(steps)?;
+            }
+            BenchCommand::Policy { reps, threads } => {
+                if reps == 0 || threads < 1 {
+                    bail!("reps and threads must be ≥ 1");
+                }
+                policy::bench_policy(reps, threads)?;
             }
             BenchCommand::Recognizer { weights, reps, threads } => {
                 if reps == 0 || threads < 1 {

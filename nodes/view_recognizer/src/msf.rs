@@ -11,19 +11,25 @@ pub const SCALES: [f64; 3] = [1.0, 0.75, 0.5];
 
 /// Bilinear sample of a crop at `scale` around the centre, resized to `out × out` (values 0–1).
 pub fn crop_resize(img: &[u8], w: usize, h: usize, scale: f64, out: usize, dst: &mut [f32]) {
+    crop_resize_at(img, w, h, [0.0, 0.0], scale, out, dst)
+}
+
+/// Like [`crop_resize`] around the centre moved by `shift` = (rows, columns) source pixels.
+pub fn crop_resize_at(img: &[u8], w: usize, h: usize, shift: [f64; 2], scale: f64, out: usize, dst: &mut [f32]) {
     assert_eq!(img.len(), w * h, "image must be w × h");
     assert_eq!(dst.len(), out * out, "destination must be out × out");
     let (sy, sx) = (scale * h as f64 / out as f64, scale * w as f64 / out as f64);
+    let (cy, cx) = (h as f64 / 2.0 + shift[0], w as f64 / 2.0 + shift[1]);
     // Per-column source positions are the same for every row.
     let cols: Vec<(usize, usize, f32)> = (0..out)
         .map(|c| {
-            let x = (w as f64 / 2.0 + (c as f64 + 0.5 - out as f64 / 2.0) * sx - 0.5).clamp(0.0, (w - 1) as f64);
+            let x = (cx + (c as f64 + 0.5 - out as f64 / 2.0) * sx - 0.5).clamp(0.0, (w - 1) as f64);
             let x0 = x.floor() as usize;
             (x0, (x0 + 1).min(w - 1), (x - x0 as f64) as f32)
         })
         .collect();
     for r in 0..out {
-        let y = (h as f64 / 2.0 + (r as f64 + 0.5 - out as f64 / 2.0) * sy - 0.5).clamp(0.0, (h - 1) as f64);
+        let y = (cy + (r as f64 + 0.5 - out as f64 / 2.0) * sy - 0.5).clamp(0.0, (h - 1) as f64);
         let y0 = y.floor() as usize;
         let (y1, ty) = ((y0 + 1).min(h - 1), (y - y0 as f64) as f32);
         let (a, b) = (&img[y0 * w..(y0 + 1) * w], &img[y1 * w..(y1 + 1) * w]);
@@ -38,14 +44,30 @@ pub fn crop_resize(img: &[u8], w: usize, h: usize, scale: f64, out: usize, dst: 
 /// The model input of one image: 3 × out × out. With `msf` the channels are the three scales,
 /// without it the full image thrice (same network, for the ablation).
 pub fn input(img: &[u8], w: usize, h: usize, out: usize, msf: bool, dst: &mut [f32]) {
+    input_jittered(img, w, h, out, msf, [0.0, 0.0], 1.0, dst)
+}
+
+/// [`input`] with the crop centre moved by `shift` (source pixels) and every crop scaled by
+/// `zoom`: the training augmentation for probe offsets and anatomy size across subjects.
+#[allow(clippy::too_many_arguments)]
+pub fn input_jittered(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    out: usize,
+    msf: bool,
+    shift: [f64; 2],
+    zoom: f64,
+    dst: &mut [f32],
+) {
     assert_eq!(dst.len(), 3 * out * out, "destination must be 3 × out × out");
     let n = out * out;
     if msf {
         for (k, s) in SCALES.iter().enumerate() {
-            crop_resize(img, w, h, *s, out, &mut dst[k * n..(k + 1) * n]);
+            crop_resize_at(img, w, h, shift, s * zoom, out, &mut dst[k * n..(k + 1) * n]);
         }
     } else {
-        crop_resize(img, w, h, 1.0, out, &mut dst[..n]);
+        crop_resize_at(img, w, h, shift, zoom, out, &mut dst[..n]);
         let (first, rest) = dst.split_at_mut(n);
         rest[..n].copy_from_slice(first);
         rest[n..].copy_from_slice(first);

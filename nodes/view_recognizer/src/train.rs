@@ -31,6 +31,12 @@ pub struct TrainConfig {
     pub background_cap: Option<usize>,
     /// Random gain augmentation: intensities × U(1 − g, 1 + g).
     pub gain_jitter: f64,
+    /// Random crop-centre shift, ± pixels (rows and columns of the 150×150 image).
+    pub shift_jitter: f64,
+    /// Random zoom of the crops, × U(1 − z, 1 + z).
+    pub zoom_jitter: f64,
+    /// Adam weight decay.
+    pub weight_decay: f64,
     pub seed: u64,
 }
 
@@ -45,6 +51,9 @@ impl TrainConfig {
             optimizer: Optimizer::Sgd,
             background_cap: Some(crate::dataset::BACKGROUND_CAP),
             gain_jitter: 0.0,
+            shift_jitter: 0.0,
+            zoom_jitter: 0.0,
+            weight_decay: 0.0,
             seed: 0,
         }
     }
@@ -58,7 +67,10 @@ impl TrainConfig {
             lr: 1e-3,
             optimizer: Optimizer::Adam,
             background_cap: Some(crate::dataset::BACKGROUND_CAP),
-            gain_jitter: 0.2,
+            gain_jitter: 0.3,
+            shift_jitter: 12.0,
+            zoom_jitter: 0.12,
+            weight_decay: 1e-4,
             seed: 0,
         }
     }
@@ -71,19 +83,33 @@ impl TrainConfig {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(format!("lr {} must be > 0", self.lr));
         }
-        if !(0.0..1.0).contains(&self.gain_jitter) {
-            return Err(format!("gain_jitter {} must be in [0, 1)", self.gain_jitter));
+        if !(0.0..1.0).contains(&self.gain_jitter) || !(0.0..0.5).contains(&self.zoom_jitter) {
+            return Err(format!(
+                "gain_jitter {} must be in [0, 1) and zoom_jitter {} in [0, 0.5)",
+                self.gain_jitter, self.zoom_jitter
+            ));
+        }
+        if !(0.0..=75.0).contains(&self.shift_jitter) || self.weight_decay.is_nan() || self.weight_decay < 0.0 {
+            return Err("shift_jitter must be 0…75 px and weight_decay ≥ 0".into());
         }
         Ok(())
     }
 }
 
 /// MSF inputs and labels of `idx` as tensors (with optional gain jitter).
+/// Augmentation ranges for [`batch`]: gain, shift (px), zoom.
+#[derive(Debug, Clone, Copy)]
+pub struct Jitter {
+    pub gain: f64,
+    pub shift: f64,
+    pub zoom: f64,
+}
+
 pub fn batch(
     ds: &Dataset,
     idx: &[usize],
     model: &ModelConfig,
-    jitter: Option<(&mut sim_probe::noise::Rng, f64)>,
+    jitter: Option<(&mut sim_probe::noise::Rng, Jitter)>,
     device: Device,
 ) -> (Tensor, Tensor) {
     let s = model.input;
@@ -93,10 +119,15 @@ pub fn batch(
     let mut jitter = jitter;
     for (k, &i) in idx.iter().enumerate() {
         let dst = &mut x[k * n..(k + 1) * n];
-        msf::input(ds.image(i), ds.size, ds.size, s, model.msf, dst);
-        if let Some((rng, g)) = jitter.as_mut() {
-            let f = rng.range(1.0 - *g, 1.0 + *g) as f32;
-            dst.iter_mut().for_each(|v| *v = (*v * f).min(1.0));
+        match jitter.as_mut() {
+            None => msf::input(ds.image(i), ds.size, ds.size, s, model.msf, dst),
+            Some((rng, j)) => {
+                let shift = [rng.range(-j.shift, j.shift), rng.range(-j.shift, j.shift)];
+                let zoom = rng.range(1.0 - j.zoom, 1.0 + j.zoom);
+                msf::input_jittered(ds.image(i), ds.size, ds.size, s, model.msf, shift, zoom, dst);
+                let f = rng.range(1.0 - j.gain, 1.0 + j.gain) as f32;
+                dst.iter_mut().for_each(|v| *v = (*v * f).min(1.0));
+            }
         }
         y.push(ds.labels[i] as i64);
     }
@@ -187,7 +218,7 @@ pub fn train(
     }
     let mut opt = match cfg.optimizer {
         Optimizer::Sgd => nn::Sgd { momentum: 0.9, ..Default::default() }.build(&net.vs, cfg.lr),
-        Optimizer::Adam => nn::Adam::default().build(&net.vs, cfg.lr),
+        Optimizer::Adam => nn::Adam { wd: cfg.weight_decay, ..Default::default() }.build(&net.vs, cfg.lr),
     }
     .map_err(|e| e.to_string())?;
     // Inverse-frequency class weights: the classes are far from balanced.
@@ -218,7 +249,8 @@ pub fn train(
         bar.set_prefix(format!("{}/{}", epoch + 1, cfg.epochs));
         let (mut loss_sum, mut right, mut seen) = (0.0, 0usize, 0usize);
         for chunk in order.chunks(cfg.batch) {
-            let jitter = (cfg.gain_jitter > 0.0).then_some((&mut rng, cfg.gain_jitter));
+            let j = Jitter { gain: cfg.gain_jitter, shift: cfg.shift_jitter, zoom: cfg.zoom_jitter };
+            let jitter = (j.gain > 0.0 || j.shift > 0.0 || j.zoom > 0.0).then_some((&mut rng, j));
             let (xs, ys) = batch(train, chunk, &cfg.model, jitter, device);
             let logits = net.forward_t(&xs, true);
             let loss = logits.cross_entropy_loss(&ys, Some(&class_w), tch::Reduction::Mean, -100, 0.0);

@@ -1,0 +1,461 @@
+//! DQN training of SonoQNet (DESIGN.md §5, paper III-B.2): experience replay, a target
+//! network, a supervised pre-training phase on experience of the supervised policy, ε-greedy
+//! self-play, a stepped learning-rate schedule, checkpoints with resume, a progress bar, a CSV
+//! log and PNG curves.
+
+use crate::env::{EnvConfig, FRAMES, NavEnv};
+use crate::replay::Replay;
+use crate::sonoqnet::{NetConfig, SonoQNet, to_input};
+use serde::{Deserialize, Serialize};
+use sim_probe::noise::Rng;
+use sim_probe::{Action, Phantom, StdView};
+use std::io::Write;
+use std::path::Path;
+use tch::nn::OptimizerConfig;
+use tch::{Device, Tensor, nn};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DqnConfig {
+    pub net: NetConfig,
+    pub env: EnvConfig,
+    pub replay: usize,
+    pub batch: usize,
+    /// One update every this many interaction steps.
+    pub update_every: usize,
+    /// Target network refresh, in updates.
+    pub target_every: usize,
+    pub gamma: f64,
+    /// Updates on experience of the supervised policy, at `supervised_lr`.
+    pub supervised_updates: usize,
+    pub supervised_lr: f64,
+    /// Updates on self-generated experience.
+    pub updates: usize,
+    pub eps_start: f64,
+    pub eps_end: f64,
+    /// Interaction steps of the self-generated phase over which ε falls linearly.
+    pub eps_steps: usize,
+    /// Self-generated phase: (first update, lr) pieces.
+    pub lr_schedule: Vec<(usize, f64)>,
+    /// Training volumes used (of the benchmark's 25).
+    pub volumes: usize,
+    pub seed: u64,
+    /// Log and checkpoint period, in updates.
+    pub log_every: usize,
+}
+
+impl DqnConfig {
+    /// The paper's numbers (a GPU job: 2.1 M interaction steps at 150 × 150).
+    pub fn paper(asr: bool) -> DqnConfig {
+        DqnConfig {
+            net: NetConfig::paper(),
+            env: EnvConfig { asr, ..Default::default() },
+            replay: 100_000,
+            batch: 32,
+            update_every: 10,
+            target_every: 1000,
+            gamma: 0.9,
+            supervised_updates: 10_000,
+            supervised_lr: 0.01,
+            updates: 200_000,
+            eps_start: 0.5,
+            eps_end: 0.1,
+            eps_steps: 100_000,
+            lr_schedule: vec![(0, 0.01), (40_000, 1e-3), (80_000, 5e-4), (110_000, 1e-4)],
+            volumes: 25,
+            seed: 0,
+            log_every: 1000,
+        }
+    }
+
+    /// Smaller images (75 × 75), a net of half the width, the reduced-accuracy confidence map
+    /// and fewer updates: trains on two CPU cores.
+    pub fn cpu(asr: bool) -> DqnConfig {
+        DqnConfig {
+            net: NetConfig { input: 75, width: 8 },
+            env: EnvConfig { asr, obs_size: 75, confidence_downsample: 2, ..Default::default() },
+            replay: 30_000,
+            batch: 32,
+            update_every: 4,
+            target_every: 500,
+            gamma: 0.9,
+            supervised_updates: 2_000,
+            supervised_lr: 1e-3,
+            updates: 6_000,
+            eps_start: 0.5,
+            eps_end: 0.1,
+            eps_steps: 12_000,
+            lr_schedule: vec![(0, 1e-3), (3_000, 5e-4), (5_000, 1e-4)],
+            volumes: 10,
+            seed: 0,
+            log_every: 250,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.net.validate()?;
+        self.env.validate()?;
+        if self.net.input != self.env.obs_size {
+            return Err(format!("net input {} ≠ observation size {}", self.net.input, self.env.obs_size));
+        }
+        if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
+            return Err("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into());
+        }
+        if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
+        {
+            return Err("gamma in [0, 1), a non-empty lr schedule, volumes ≥ 1, log_every ≥ 1".into());
+        }
+        Ok(())
+    }
+
+    pub fn lr_at(&self, update: usize) -> f64 {
+        if update < self.supervised_updates {
+            return self.supervised_lr;
+        }
+        let u = update - self.supervised_updates;
+        self.lr_schedule.iter().rev().find(|(from, _)| u >= *from).map_or(self.lr_schedule[0].1, |p| p.1)
+    }
+
+    /// ε at interaction step `k` of the self-generated phase.
+    pub fn eps_at(&self, k: usize) -> f64 {
+        let f = (k as f64 / self.eps_steps.max(1) as f64).min(1.0);
+        self.eps_start + f * (self.eps_end - self.eps_start)
+    }
+}
+
+/// One row of the training log.
+#[derive(Debug, Clone, Serialize)]
+pub struct LogRow {
+    pub update: usize,
+    pub steps: usize,
+    pub episodes: usize,
+    pub loss: f64,
+    pub mean_return: f64,
+    pub final_mm: f64,
+    pub eps: f64,
+    pub lr: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct State {
+    update: usize,
+    steps: usize,
+    self_steps: usize,
+    episodes: usize,
+    config: DqnConfig,
+}
+
+/// Greedy action of one observation.
+pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
+    let s = net.config.input;
+    let q = tch::no_grad(|| net.forward_t(&to_input(obs, 1, s, device), false)).to_device(Device::Cpu).view([-1]);
+    let q = Vec::<f32>::try_from(q).expect("10 Q-values");
+    let a = (0..q.len()).max_by(|&i, &j| q[i].total_cmp(&q[j])).expect("10 actions");
+    (a, q)
+}
+
+/// Trains a policy for `view` on `phantoms`; writes into `out`: `train.csv`, `curves.png`,
+/// `checkpoint.safetensors` + `checkpoint.yaml` every `log_every` updates, and
+/// `policy.safetensors` + `policy.yaml`. The replay memory is not checkpointed: a resumed run
+/// refills it before updating again.
+pub fn train(
+    cfg: &DqnConfig,
+    view: StdView,
+    phantoms: &[Phantom],
+    out: &Path,
+    resume: bool,
+    progress: bool,
+) -> Result<Vec<LogRow>, String> {
+    cfg.validate()?;
+    if phantoms.is_empty() {
+        return Err("no training volumes".into());
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let device = Device::cuda_if_available();
+    tch::manual_seed(cfg.seed as i64);
+    let vs = nn::VarStore::new(device);
+    let net = SonoQNet::new(&vs.root(), cfg.net)?;
+    let mut target_vs = nn::VarStore::new(device);
+    let target = SonoQNet::new(&target_vs.root(), cfg.net)?;
+    let mut st = State { update: 0, steps: 0, self_steps: 0, episodes: 0, config: cfg.clone() };
+    let state_path = out.join("checkpoint.yaml");
+    let csv_path = out.join("train.csv");
+    let mut vs = vs;
+    if resume && state_path.exists() {
+        let text = std::fs::read_to_string(&state_path).map_err(|e| e.to_string())?;
+        let s: State = serde_yaml::from_str(&text).map_err(|e| format!("{}: {e}", state_path.display()))?;
+        if s.config != *cfg {
+            return Err(format!(
+                "{}: made with other settings; use a new --out or drop --resume",
+                state_path.display()
+            ));
+        }
+        vs.load(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
+        st = s;
+    } else {
+        std::fs::write(&csv_path, "update,steps,episodes,loss,mean_return,final_mm,eps,lr\n")
+            .map_err(|e| e.to_string())?;
+    }
+    target_vs.copy(&vs).map_err(|e| e.to_string())?;
+    let mut opt = nn::Adam::default().build(&vs, cfg.lr_at(st.update)).map_err(|e| e.to_string())?;
+    let mut envs: Vec<NavEnv> = phantoms.iter().map(|p| NavEnv::new(p, view, cfg.env)).collect::<Result<_, _>>()?;
+    let s = cfg.env.obs_size;
+    let frame_len = s * s;
+    let mut replay = Replay::new(cfg.replay, frame_len);
+    let mut rng = Rng::new(cfg.seed ^ 0xd0_0d ^ st.update as u64);
+    let total = cfg.supervised_updates + cfg.updates;
+    let bar = if progress { indicatif::ProgressBar::new(total as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} updates {msg} ({eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(view.name());
+    bar.set_position(st.update as u64);
+    let mut rows = vec![];
+    let (mut loss_sum, mut loss_n) = (0.0, 0usize);
+    let mut returns: std::collections::VecDeque<(f64, f64)> = Default::default();
+    // Episode state.
+    let mut e = (rng.next_u64() % envs.len() as u64) as usize;
+    let first = envs[e].reset(&mut rng);
+    let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..]);
+    let mut ids = [id; FRAMES];
+    let mut obs = first;
+    let mut ep_return = 0.0;
+    let mut since_update = 0usize;
+    while st.update < total {
+        let supervised = st.update < cfg.supervised_updates;
+        let eps = if supervised { 0.0 } else { cfg.eps_at(st.self_steps) };
+        let a = if supervised {
+            envs[e].supervised_action().index()
+        } else if rng.uniform() < eps {
+            (rng.next_u64() % 10) as usize
+        } else {
+            greedy(&net, &obs, device).0
+        };
+        let (next, info) = envs[e].step(Action::from_index(a).expect("0…9"));
+        let nid = replay.add_frame(&next[(FRAMES - 1) * frame_len..]);
+        let done = info.end.is_some();
+        // Bootstrapping stops only where the episode really ends (not at the step limit).
+        let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
+        replay.push(ids, a, info.reward, nid, terminal);
+        ep_return += info.reward;
+        st.steps += 1;
+        if !supervised {
+            st.self_steps += 1;
+        }
+        ids = [ids[1], ids[2], ids[3], nid];
+        obs = next;
+        if done {
+            returns.push_back((ep_return, info.d * 1000.0));
+            if returns.len() > 50 {
+                returns.pop_front();
+            }
+            st.episodes += 1;
+            e = (rng.next_u64() % envs.len() as u64) as usize;
+            let first = envs[e].reset(&mut rng);
+            let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..]);
+            ids = [id; FRAMES];
+            obs = first;
+            ep_return = 0.0;
+        }
+        since_update += 1;
+        if since_update < cfg.update_every || replay.len() < cfg.batch.max(cfg.replay / 50) {
+            continue;
+        }
+        since_update = 0;
+        // One update.
+        let lr = cfg.lr_at(st.update);
+        opt.set_lr(lr);
+        let b = replay.sample(cfg.batch, &mut rng);
+        let n = cfg.batch;
+        let x = to_input(&b.obs, n, s, device);
+        let x2 = to_input(&b.next, n, s, device);
+        let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
+        let r = Tensor::from_slice(&b.rewards).to_device(device);
+        let d = Tensor::from_slice(&b.done).to_device(device);
+        let q_next = tch::no_grad(|| target.forward_t(&x2, false).max_dim(1, false).0);
+        let y = r + (1.0 - d) * cfg.gamma * q_next;
+        let q = net.forward_t(&x, true).gather(1, &acts, false).squeeze_dim(1);
+        let loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
+        opt.backward_step(&loss);
+        let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+        if !l.is_finite() {
+            return Err(format!("the loss diverged at update {}", st.update));
+        }
+        loss_sum += l;
+        loss_n += 1;
+        st.update += 1;
+        bar.inc(1);
+        if st.update.is_multiple_of(cfg.target_every) {
+            target_vs.copy(&vs).map_err(|e| e.to_string())?;
+        }
+        let mean = |f: fn(&(f64, f64)) -> f64| {
+            if returns.is_empty() { f64::NAN } else { returns.iter().map(f).sum::<f64>() / returns.len() as f64 }
+        };
+        bar.set_message(format!("loss {:.4} return {:.2} ε {:.2}", loss_sum / loss_n as f64, mean(|r| r.0), eps));
+        if st.update.is_multiple_of(cfg.log_every) || st.update == total {
+            let row = LogRow {
+                update: st.update,
+                steps: st.steps,
+                episodes: st.episodes,
+                loss: loss_sum / loss_n as f64,
+                mean_return: mean(|r| r.0),
+                final_mm: mean(|r| r.1),
+                eps,
+                lr,
+            };
+            let mut f =
+                std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
+            writeln!(
+                f,
+                "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e}",
+                row.update, row.steps, row.episodes, row.loss, row.mean_return, row.final_mm, row.eps, row.lr
+            )
+            .map_err(|e| e.to_string())?;
+            if !progress {
+                eprintln!(
+                    "{} update {}/{}: loss {:.4} return {:.2} final {:.1} mm ε {:.2}",
+                    view.name(),
+                    row.update,
+                    total,
+                    row.loss,
+                    row.mean_return,
+                    row.final_mm,
+                    row.eps
+                );
+            }
+            rows.push(row);
+            (loss_sum, loss_n) = (0.0, 0);
+            vs.save(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
+            std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
+                .map_err(|e| e.to_string())?;
+            crate::plot::curves(&out.join("curves.png"), &csv_path).map_err(|e| e.to_string())?;
+        }
+    }
+    bar.finish_and_clear();
+    save_policy(&vs, cfg.net, view, &out.join("policy"))?;
+    Ok(rows)
+}
+
+/// What a policy file says about itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyMeta {
+    pub net: NetConfig,
+    pub view: StdView,
+}
+
+pub fn save_policy(vs: &nn::VarStore, net: NetConfig, view: StdView, stem: &Path) -> Result<(), String> {
+    vs.save(stem.with_extension("safetensors")).map_err(|e| e.to_string())?;
+    let meta = PolicyMeta { net, view };
+    std::fs::write(stem.with_extension("yaml"), serde_yaml::to_string(&meta).map_err(|e| e.to_string())?)
+        .map_err(|e| e.to_string())
+}
+
+/// A trained policy: its variables, net and metadata.
+pub struct Policy {
+    pub vs: nn::VarStore,
+    pub net: SonoQNet,
+    pub meta: PolicyMeta,
+}
+
+impl Policy {
+    pub fn load(stem: &Path, device: Device) -> Result<Policy, String> {
+        let y = stem.with_extension("yaml");
+        let text = std::fs::read_to_string(&y).map_err(|e| format!("{}: {e}", y.display()))?;
+        let meta: PolicyMeta = serde_yaml::from_str(&text).map_err(|e| format!("{}: {e}", y.display()))?;
+        let mut vs = nn::VarStore::new(device);
+        let net = SonoQNet::new(&vs.root(), meta.net).map_err(|e| format!("{}: {e}", y.display()))?;
+        let w = stem.with_extension("safetensors");
+        vs.load(&w).map_err(|e| format!("{}: {e}", w.display()))?;
+        Ok(Policy { vs, net, meta })
+    }
+
+    pub fn act(&self, obs: &[u8]) -> (usize, Vec<f32>) {
+        greedy(&self.net, obs, self.vs.device())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> DqnConfig {
+        DqnConfig {
+            net: NetConfig { input: 30, width: 2 },
+            env: EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, max_steps: 20, ..Default::default() },
+            replay: 64,
+            batch: 4,
+            update_every: 2,
+            target_every: 3,
+            gamma: 0.9,
+            supervised_updates: 4,
+            supervised_lr: 1e-3,
+            updates: 4,
+            eps_start: 0.5,
+            eps_end: 0.1,
+            eps_steps: 10,
+            lr_schedule: vec![(0, 1e-3), (2, 5e-4)],
+            volumes: 1,
+            seed: 3,
+            log_every: 4,
+        }
+    }
+
+    #[test]
+    fn schedules_follow_the_preset() {
+        let p = DqnConfig::paper(true);
+        assert_eq!(p.lr_at(0), 0.01);
+        assert_eq!(p.lr_at(10_000 + 39_999), 0.01);
+        assert_eq!(p.lr_at(10_000 + 40_000), 1e-3);
+        assert_eq!(p.lr_at(10_000 + 80_000), 5e-4);
+        assert_eq!(p.lr_at(10_000 + 110_000), 1e-4);
+        assert_eq!(p.lr_at(10_000 + 199_999), 1e-4);
+        assert!((p.eps_at(0) - 0.5).abs() < 1e-12 && (p.eps_at(50_000) - 0.3).abs() < 1e-12);
+        assert!((p.eps_at(100_000) - 0.1).abs() < 1e-12 && (p.eps_at(500_000) - 0.1).abs() < 1e-12);
+        p.validate().unwrap();
+        DqnConfig::cpu(false).validate().unwrap();
+        let mut bad = tiny();
+        bad.net.input = 75;
+        assert!(bad.validate().unwrap_err().contains("observation size"));
+    }
+
+    #[test]
+    fn a_tiny_run_writes_its_files_resumes_and_its_policy_loads() {
+        let ph =
+            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
+                .unwrap();
+        let dir = std::env::temp_dir().join(format!("dqn_tiny_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = tiny();
+        let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false).unwrap();
+        assert_eq!(rows.last().unwrap().update, 8);
+        assert!(rows.iter().all(|r| r.loss.is_finite()));
+        for f in [
+            "train.csv",
+            "curves.png",
+            "checkpoint.safetensors",
+            "checkpoint.yaml",
+            "policy.safetensors",
+            "policy.yaml",
+        ] {
+            assert!(dir.join(f).exists(), "{f}");
+        }
+        // Resuming a finished run does no more updates and keeps the log.
+        let again = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false).unwrap();
+        assert!(again.is_empty());
+        let mut other = cfg.clone();
+        other.gamma = 0.5;
+        assert!(
+            train(&other, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false)
+                .unwrap_err()
+                .contains("other settings")
+        );
+        let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
+        assert_eq!(p.meta.view, StdView::Psl);
+        let (a, q) = p.act(&vec![100u8; 4 * 30 * 30]);
+        assert!(a < 10 && q.len() == 10 && q.iter().all(|v| v.is_finite()));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

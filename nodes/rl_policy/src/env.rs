@@ -1,0 +1,602 @@
+//! The navigation environment of DESIGN.md §5, in process: a virtual patient, the probe
+//! kinematics of sim_probe, the hierarchical step, the reward with and without the
+//! acoustic-shadow term, the termination rules and the random episode start.
+//!
+//! Units: poses in metres (world_from_probe), angles in radians inside, steps and thresholds
+//! in mm and degrees in [`EnvConfig`]. Observations are the last 4 images (mono8, `obs_size`
+//! square, box-downsampled from the imaging model's 150×150 when smaller).
+
+use confidence_map::fast::FastConfidence;
+use confidence_map::{ConfidenceSolver, Params as ConfParams, roi};
+use serde::{Deserialize, Serialize};
+use sim_probe::geom::Pose;
+use sim_probe::noise::Rng;
+use sim_probe::phantom::{Phantom, StdView};
+use sim_probe::{Action, ImagingParams, Outcome, ProbeKinematics, Slicer};
+use std::collections::VecDeque;
+
+/// Frames in an observation.
+pub const FRAMES: usize = 4;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnvConfig {
+    /// Use the acoustic-shadow reward term λ·Δc.
+    pub asr: bool,
+    /// ROI of the shadow term; None = the view's (0 for PSL, 1 for PSAP and TSP).
+    pub roi: Option<usize>,
+    pub max_steps: usize,
+    pub start_step_mm: f64,
+    pub start_step_deg: f64,
+    /// Poses kept for the convergence rule.
+    pub history: usize,
+    /// Converged when at least this many pairs of kept poses are closer than `close`.
+    pub close_pairs: usize,
+    /// Pose-vector distance (position in mm, unit quaternion) below which two poses coincide.
+    pub close: f64,
+    pub goal_mm: f64,
+    pub goal_deg: f64,
+    /// Out of the patient below this fraction of non-zero pixels.
+    pub min_nonzero: f64,
+    /// End the episode at the goal (training) or let the step rule end it (evaluation).
+    pub stop_at_goal: bool,
+    /// Observation image size (150 = the imaging model's; 75 = 2× box-downsampled).
+    pub obs_size: usize,
+    /// Confidence maps: 1 = exact; k > 1 = confidence_map's reduced-accuracy mode.
+    pub confidence_downsample: usize,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            asr: true,
+            roi: None,
+            max_steps: 120,
+            start_step_mm: 5.0,
+            start_step_deg: 5.0,
+            history: 30,
+            close_pairs: 3,
+            close: 0.01,
+            goal_mm: 1.0,
+            goal_deg: 1.0,
+            min_nonzero: 0.3,
+            stop_at_goal: true,
+            obs_size: 150,
+            confidence_downsample: 1,
+        }
+    }
+}
+
+impl EnvConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.obs_size == 0 || 150 % self.obs_size != 0 {
+            return Err(format!("obs_size {} must divide 150", self.obs_size));
+        }
+        if self.roi.is_some_and(|r| r >= roi::ROI_COUNT) {
+            return Err(format!("roi must be 0…{}", roi::ROI_COUNT - 1));
+        }
+        if !(self.start_step_mm >= 1.0 && self.start_step_deg >= 1.0) {
+            return Err("start steps must be ≥ 1 mm / 1°".into());
+        }
+        if self.max_steps == 0 || self.history < 2 || self.confidence_downsample == 0 {
+            return Err("max_steps ≥ 1, history ≥ 2 and confidence_downsample ≥ 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// The view's ROI and the sign λ of its shadow term (+1 PSL/PSAP: more confidence is better;
+/// −1 TSP: the spinous process's shadow should be in the ROI).
+pub fn view_roi(view: StdView) -> (usize, f64) {
+    match view {
+        StdView::Psl => (0, 1.0),
+        StdView::Psap => (1, 1.0),
+        StdView::Tsp => (1, -1.0),
+    }
+}
+
+/// r_nav: progress in distance and angle, each normalised by its step, clipped to [−1, 1].
+pub fn nav_reward(d_prev: f64, d: f64, th_prev: f64, th: f64, d_step: f64, th_step: f64) -> f64 {
+    ((d_prev - d) / d_step + (th_prev - th) / th_step).clamp(-1.0, 1.0)
+}
+
+/// The kept poses and the convergence rule (DESIGN.md §5).
+#[derive(Debug, Clone)]
+pub struct Convergence {
+    poses: VecDeque<[f64; 7]>,
+    keep: usize,
+    pairs: usize,
+    close: f64,
+}
+
+impl Convergence {
+    pub fn new(keep: usize, pairs: usize, close: f64) -> Self {
+        Convergence { poses: VecDeque::new(), keep, pairs, close }
+    }
+    pub fn clear(&mut self) {
+        self.poses.clear();
+    }
+    /// Pose vector: position in mm and the unit quaternion with w ≥ 0.
+    pub fn vector(p: &Pose) -> [f64; 7] {
+        let q = p.quat();
+        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+        let t = p.translation;
+        [t[0] * 1000.0, t[1] * 1000.0, t[2] * 1000.0, s * q.w, s * q.x, s * q.y, s * q.z]
+    }
+    /// Adds a pose; true when at least `pairs` pairs of kept poses are closer than `close`.
+    pub fn push(&mut self, p: &Pose) -> bool {
+        if self.poses.len() == self.keep {
+            self.poses.pop_front();
+        }
+        self.poses.push_back(Self::vector(p));
+        let mut n = 0;
+        let v: Vec<&[f64; 7]> = self.poses.iter().collect();
+        for i in 0..v.len() {
+            for j in i + 1..v.len() {
+                let d2: f64 = (0..7).map(|k| (v[i][k] - v[j][k]).powi(2)).sum();
+                if d2.sqrt() < self.close {
+                    n += 1;
+                }
+            }
+        }
+        n >= self.pairs
+    }
+}
+
+/// Why an episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum End {
+    Goal,
+    StepLimit,
+    StepZero,
+    OutOfPatient,
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    pub reward: f64,
+    pub end: Option<End>,
+    pub tilt_limited: bool,
+    /// Distance to the goal after the step (m, rad).
+    pub d: f64,
+    pub theta: f64,
+    /// Current step sizes (m, rad) after the step's convergence check.
+    pub d_step: f64,
+    pub theta_step: f64,
+    /// ROI mean confidence after the step (NaN without the shadow term).
+    pub confidence: f64,
+}
+
+/// One virtual patient and the probe on it.
+pub struct NavEnv {
+    pub cfg: EnvConfig,
+    pub view: StdView,
+    pub goal: Pose,
+    pub kin: ProbeKinematics,
+    slicer: Slicer,
+    imaging: ImagingParams,
+    conf: Option<ConfidenceState>,
+    conf_params: ConfParams,
+    pose: Pose,
+    frames: VecDeque<Vec<u8>>,
+    image: Vec<u8>,
+    steps: usize,
+    d_step_mm: f64,
+    th_step_deg: f64,
+    conv: Convergence,
+    c_prev: f64,
+    /// x, y ranges of the volume (m).
+    bounds: ([f64; 2], [f64; 2]),
+}
+
+enum ConfidenceState {
+    Exact(ConfidenceSolver),
+    Fast(FastConfidence),
+}
+
+impl NavEnv {
+    pub fn new(ph: &Phantom, view: StdView, cfg: EnvConfig) -> Result<NavEnv, String> {
+        cfg.validate()?;
+        let imaging = ImagingParams::default();
+        let conf = if cfg.asr {
+            Some(if cfg.confidence_downsample > 1 {
+                ConfidenceState::Fast(
+                    FastConfidence::new(150, 150, cfg.confidence_downsample).map_err(|e| e.to_string())?,
+                )
+            } else {
+                ConfidenceState::Exact(ConfidenceSolver::new(150, 150).map_err(|e| e.to_string())?)
+            })
+        } else {
+            None
+        };
+        let o = ph.volume.world_from_index([0.0; 3]);
+        let e = ph.volume.world_from_index([0, 1, 2].map(|a| (ph.volume.dims[a] - 1) as f64));
+        let bounds = ([o[0] / 1000.0, e[0] / 1000.0], [o[1] / 1000.0, e[1] / 1000.0]);
+        let kin = ProbeKinematics::new(ph.skin.clone());
+        let goal = ph.view(view);
+        Ok(NavEnv {
+            cfg,
+            view,
+            goal,
+            kin,
+            slicer: Slicer::new(&ph.volume),
+            imaging,
+            conf,
+            conf_params: ConfParams::default(),
+            pose: goal,
+            frames: VecDeque::new(),
+            image: vec![0; 150 * 150],
+            steps: 0,
+            d_step_mm: cfg.start_step_mm,
+            th_step_deg: cfg.start_step_deg,
+            conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
+            c_prev: f64::NAN,
+            bounds,
+        })
+    }
+
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+    /// The current 150×150 image.
+    pub fn image(&self) -> &[u8] {
+        &self.image
+    }
+    pub fn step_sizes(&self) -> (f64, f64) {
+        (self.d_step_mm, self.th_step_deg)
+    }
+
+    /// A random start (DESIGN.md §5): x ~ U(0.3, 0.7)·W, y ~ U(0.2, 0.8)·L, on the skin, probe
+    /// z down, rotated about it uniformly in [0, 360°).
+    pub fn random_start(&self, rng: &mut Rng) -> Pose {
+        let (bx, by) = self.bounds;
+        let x = bx[0] + rng.range(0.3, 0.7) * (bx[1] - bx[0]);
+        let y = by[0] + rng.range(0.2, 0.8) * (by[1] - by[0]);
+        self.kin.upright(x, y, rng.range(0.0, std::f64::consts::TAU))
+    }
+
+    /// Starts an episode at `start`; returns the first observation.
+    pub fn reset_at(&mut self, start: Pose) -> Vec<u8> {
+        self.pose = self.kin.on_skin(&start);
+        self.steps = 0;
+        self.d_step_mm = self.cfg.start_step_mm;
+        self.th_step_deg = self.cfg.start_step_deg;
+        self.conv.clear();
+        self.conv.push(&self.pose);
+        self.render();
+        self.c_prev = self.confidence();
+        let f = self.obs_frame();
+        self.frames = std::iter::repeat_n(f, FRAMES).collect();
+        self.observation()
+    }
+
+    pub fn reset(&mut self, rng: &mut Rng) -> Vec<u8> {
+        let s = self.random_start(rng);
+        self.reset_at(s)
+    }
+
+    fn render(&mut self) {
+        self.slicer.slice_into(&self.pose, &self.imaging, &mut self.image);
+    }
+
+    /// ROI mean confidence of the current image (NaN without the shadow term).
+    fn confidence(&mut self) -> f64 {
+        let (roi_idx, _) = view_roi(self.view);
+        let roi_idx = self.cfg.roi.unwrap_or(roi_idx);
+        let mut map = vec![0.0; 150 * 150];
+        let ok = match &mut self.conf {
+            None => return f64::NAN,
+            Some(ConfidenceState::Exact(s)) => s.compute_into(&self.image, &self.conf_params, &mut map).is_ok(),
+            Some(ConfidenceState::Fast(s)) => s.compute_into(&self.image, &self.conf_params, &mut map).is_ok(),
+        };
+        if !ok {
+            // A blank image (probe off the patient) has no map: no confidence.
+            return 0.0;
+        }
+        roi::roi_mean(&map, 150, 150, &roi::candidate_rois(150)[roi_idx])
+    }
+
+    /// The current image at the observation size (box filter).
+    fn obs_frame(&self) -> Vec<u8> {
+        let s = self.cfg.obs_size;
+        let k = 150 / s;
+        if k == 1 {
+            return self.image.clone();
+        }
+        let mut out = vec![0u8; s * s];
+        for r in 0..s {
+            for c in 0..s {
+                let mut sum = 0u32;
+                for dr in 0..k {
+                    for dc in 0..k {
+                        sum += self.image[(r * k + dr) * 150 + c * k + dc] as u32;
+                    }
+                }
+                out[r * s + c] = ((sum + (k * k / 2) as u32) / (k * k) as u32) as u8;
+            }
+        }
+        out
+    }
+
+    /// The stacked observation, FRAMES × obs_size × obs_size, oldest first.
+    pub fn observation(&self) -> Vec<u8> {
+        self.frames.iter().flatten().copied().collect()
+    }
+
+    /// The pose an action would lead to, and whether the tilt limit stops it.
+    pub fn preview(&self, a: Action) -> (Pose, Outcome) {
+        self.kin.apply(&self.pose, a, self.d_step_mm / 1000.0, self.th_step_deg.to_radians())
+    }
+
+    /// The supervised policy: the action whose move most reduces the distance to the goal
+    /// (largest r_nav; tilt-limited actions count as no move).
+    pub fn supervised_action(&self) -> Action {
+        let (d0, t0) = self.pose.distance(&self.goal);
+        let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
+        let mut best = (f64::NEG_INFINITY, Action::ALL[0]);
+        for a in Action::ALL {
+            let (p, o) = self.preview(a);
+            let r = if o == Outcome::TiltLimited {
+                -0.5
+            } else {
+                let (d, t) = p.distance(&self.goal);
+                nav_reward(d0, d, t0, t, ds, ts)
+            };
+            if r > best.0 {
+                best = (r, a);
+            }
+        }
+        best.1
+    }
+
+    /// Applies an action: reward, hierarchical step, termination.
+    pub fn step(&mut self, a: Action) -> (Vec<u8>, StepInfo) {
+        let (d0, t0) = self.pose.distance(&self.goal);
+        let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
+        let (next, outcome) = self.preview(a);
+        self.steps += 1;
+        let tilt_limited = outcome == Outcome::TiltLimited;
+        self.pose = next;
+        self.render();
+        let (d, t) = self.pose.distance(&self.goal);
+        let nonzero = sim_probe::imaging::nonzero_fraction(&self.image);
+        // c_t of this image (the shadow term compares consecutive images, whatever the branch).
+        let confidence = self.confidence();
+        let c_prev = std::mem::replace(&mut self.c_prev, confidence);
+        let mut end = None;
+        let reward = if nonzero < self.cfg.min_nonzero {
+            end = Some(End::OutOfPatient);
+            -1.0
+        } else if tilt_limited {
+            -0.5
+        } else if d * 1000.0 <= self.cfg.goal_mm && t.to_degrees() <= self.cfg.goal_deg {
+            if self.cfg.stop_at_goal {
+                end = Some(End::Goal);
+            }
+            10.0
+        } else {
+            let r = nav_reward(d0, d, t0, t, ds, ts);
+            if self.cfg.asr { r + view_roi(self.view).1 * (confidence - c_prev) } else { r }
+        };
+        if self.conv.push(&self.pose) {
+            // Converged: shrink the step and start a new history at this size.
+            self.d_step_mm = (self.d_step_mm - 1.0).max(0.0);
+            self.th_step_deg = (self.th_step_deg - 1.0).max(0.0);
+            self.conv.clear();
+            self.conv.push(&self.pose);
+            if end.is_none() && (self.d_step_mm <= 0.0 || self.th_step_deg <= 0.0) {
+                end = Some(End::StepZero);
+            }
+        }
+        if end.is_none() && self.steps >= self.cfg.max_steps {
+            end = Some(End::StepLimit);
+        }
+        self.frames.pop_front();
+        self.frames.push_back(self.obs_frame());
+        let info = StepInfo {
+            reward,
+            end,
+            tilt_limited,
+            d,
+            theta: t,
+            d_step: self.d_step_mm / 1000.0,
+            theta_step: self.th_step_deg.to_radians(),
+            confidence,
+        };
+        (self.observation(), info)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim_probe::geom::Mat3;
+    use sim_probe::{PhantomSize, PhantomSpec};
+    use std::sync::OnceLock;
+
+    fn phantom() -> &'static Phantom {
+        static P: OnceLock<Phantom> = OnceLock::new();
+        P.get_or_init(|| Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap())
+    }
+
+    fn upright(x_mm: f64, y_mm: f64, deg: f64) -> Pose {
+        let r = Mat3::from_axis_angle([0.0, 0.0, 1.0], deg.to_radians());
+        let down = Mat3::from_columns([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
+        Pose::new(r.mul(&down), [x_mm / 1000.0, y_mm / 1000.0, 0.0])
+    }
+
+    #[test]
+    fn nav_reward_is_progress_over_the_step_clipped_to_one() {
+        let (ds, ts) = (0.005, 5f64.to_radians());
+        // A full step straight at the goal: +1; straight away: −1.
+        assert!((nav_reward(0.020, 0.015, 0.1, 0.1, ds, ts) - 1.0).abs() < 1e-12);
+        assert!((nav_reward(0.015, 0.020, 0.1, 0.1, ds, ts) + 1.0).abs() < 1e-12);
+        // Half a step closer and 1° worse: 0.5 − 0.2 = 0.3.
+        let r = nav_reward(0.020, 0.0175, 0.1, 0.1 + 1f64.to_radians(), ds, ts);
+        assert!((r - 0.3).abs() < 1e-12, "{r}");
+        // Both full steps better would be 2: clipped.
+        assert_eq!(nav_reward(0.02, 0.015, 0.2, 0.2 - ts, ds, ts), 1.0);
+        assert_eq!(nav_reward(0.015, 0.02, 0.2 - ts, 0.2, ds, ts), -1.0);
+    }
+
+    #[test]
+    fn convergence_needs_three_close_pairs_among_the_last_30() {
+        let mut c = Convergence::new(30, 3, 0.01);
+        let (a, b) = (upright(400.0, 0.0, 0.0), upright(405.0, 0.0, 0.0));
+        // A → B → A → B: pairs (A,A) and (B,B) = 2, not yet; the next A makes (A,A)×3 = 4.
+        assert!(!c.push(&a));
+        assert!(!c.push(&b));
+        assert!(!c.push(&a));
+        assert!(!c.push(&b));
+        assert!(c.push(&a));
+        // A walk that never returns does not converge, however long.
+        let mut c = Convergence::new(30, 3, 0.01);
+        assert!((0..100).all(|k| !c.push(&upright(400.0 + k as f64, 0.0, 0.0))));
+        // Only the last 30 count: two old revisits pushed out of the window.
+        let mut c = Convergence::new(30, 3, 0.01);
+        c.push(&a);
+        c.push(&a);
+        c.push(&a); // 3 pairs already → converged at this push
+        let mut c = Convergence::new(3, 3, 0.01);
+        c.push(&a);
+        c.push(&a);
+        assert!(!c.push(&b), "window of 3: only one close pair");
+        // 0.01 mm apart is the same pose; 0.02 mm is not.
+        let mut c = Convergence::new(30, 1, 0.01);
+        c.push(&upright(400.0, 0.0, 0.0));
+        assert!(!c.push(&upright(400.02, 0.0, 0.0)));
+        assert!(c.push(&upright(400.005, 0.0, 0.0)));
+    }
+
+    fn env(asr: bool, view: StdView) -> NavEnv {
+        NavEnv::new(phantom(), view, EnvConfig { asr, ..Default::default() }).unwrap()
+    }
+
+    #[test]
+    fn each_reward_branch_and_termination() {
+        let mut e = env(false, StdView::Psl);
+        let goal = e.goal;
+        // Goal: one step of 5 mm from 5 mm away along the probe's +x (action index 0 = +x).
+        let a = Action::ALL[0];
+        let start = goal.compose(&a.transform(-0.005, 0.0));
+        e.reset_at(start);
+        let (_, i) = e.step(a);
+        assert!(i.d * 1000.0 <= 1.0, "{}", i.d * 1000.0);
+        assert_eq!((i.reward, i.end), (10.0, Some(End::Goal)));
+        // r_nav: from 15 mm away, one step towards the goal gives exactly +1 (pure translation).
+        let start = goal.compose(&a.transform(-0.015, 0.0));
+        e.reset_at(start);
+        let (_, i) = e.step(a);
+        assert!((i.reward - 1.0).abs() < 0.05, "{}", i.reward);
+        assert_eq!(i.end, None);
+        // Tilt limit: a probe tilted by 28° that rotates 5° further stays put and gets −0.5.
+        let rx = Action::RotXPos;
+        let tilted = goal.compose(&rx.transform(0.0, 28f64.to_radians()));
+        e.reset_at(tilted);
+        let before = e.pose();
+        let (_, i) = e.step(rx);
+        assert!(i.tilt_limited && i.reward == -0.5 && e.pose() == before, "{i:?}");
+        // Out of the patient: at the volume's far corner most of the image is outside it.
+        let (bx, by) = e.bounds;
+        let edge = e.kin.upright(bx[1], by[1], 45f64.to_radians());
+        e.reset_at(edge);
+        let (_, i) = e.step(Action::ALL[0]);
+        assert_eq!(
+            (i.reward, i.end),
+            (-1.0, Some(End::OutOfPatient)),
+            "nonzero {}",
+            sim_probe::imaging::nonzero_fraction(e.image())
+        );
+        // Step limit: 120 steps without other ends.
+        let mut e = NavEnv::new(
+            phantom(),
+            StdView::Psl,
+            EnvConfig { asr: false, max_steps: 3, history: 2, ..Default::default() },
+        )
+        .unwrap();
+        e.reset_at(goal.compose(&a.transform(-0.04, 0.0)));
+        let ends: Vec<_> = (0..3).map(|_| e.step(a).1.end).collect();
+        assert_eq!(ends, [None, None, Some(End::StepLimit)]);
+    }
+
+    #[test]
+    fn oscillation_shrinks_the_step_to_zero_and_ends_the_episode() {
+        let mut e = NavEnv::new(phantom(), StdView::Tsp, EnvConfig { asr: false, ..Default::default() }).unwrap();
+        let (plus, minus) = (Action::ALL[0], Action::ALL[1]);
+        e.reset_at(e.goal.compose(&plus.transform(-0.03, 0.0)));
+        let mut sizes = vec![];
+        let mut end = None;
+        for k in 0..200 {
+            let (_, i) = e.step(if k % 2 == 0 { plus } else { minus });
+            sizes.push((i.d_step * 1000.0).round() as i64);
+            if i.end.is_some() {
+                end = i.end;
+                break;
+            }
+        }
+        assert_eq!(end, Some(End::StepZero));
+        sizes.dedup();
+        assert_eq!(sizes, [5, 4, 3, 2, 1, 0], "the step shrinks by 1 mm each time it converges");
+    }
+
+    #[test]
+    fn shadow_term_adds_lambda_times_the_confidence_change() {
+        let mut with = env(true, StdView::Tsp);
+        let mut without = env(false, StdView::Tsp);
+        let a = Action::ALL[2];
+        let start = with.goal.compose(&Action::ALL[0].transform(-0.012, 0.0));
+        with.reset_at(start);
+        without.reset_at(start);
+        let c0 = with.c_prev;
+        let (_, i) = with.step(a);
+        let (_, j) = without.step(a);
+        assert!(c0.is_finite() && i.confidence.is_finite());
+        // TSP: λ = −1.
+        let want = j.reward - (i.confidence - c0);
+        assert!((i.reward - want).abs() < 1e-9, "{} vs {}", i.reward, want);
+        assert_eq!(view_roi(StdView::Psl), (0, 1.0));
+        assert_eq!(view_roi(StdView::Psap), (1, 1.0));
+    }
+
+    #[test]
+    fn the_supervised_policy_walks_to_the_goal() {
+        let mut e = env(false, StdView::Psap);
+        let mut rng = Rng::new(3);
+        let mut finals = vec![];
+        for _ in 0..5 {
+            e.reset(&mut rng);
+            let mut last = None;
+            for _ in 0..120 {
+                let (_, i) = e.step(e.supervised_action());
+                last = Some(i);
+                if i.end.is_some() {
+                    break;
+                }
+            }
+            finals.push(last.unwrap());
+        }
+        for f in &finals {
+            assert!(f.end == Some(End::Goal) || f.d < 0.005, "{f:?}");
+        }
+    }
+
+    #[test]
+    fn random_starts_are_upright_inside_the_central_region() {
+        let e = env(false, StdView::Psl);
+        let mut rng = Rng::new(5);
+        let (bx, by) = e.bounds;
+        for _ in 0..200 {
+            let p = e.random_start(&mut rng);
+            let fx = (p.translation[0] - bx[0]) / (bx[1] - bx[0]);
+            let fy = (p.translation[1] - by[0]) / (by[1] - by[0]);
+            assert!((0.3..=0.7).contains(&fx) && (0.2..=0.8).contains(&fy), "{fx} {fy}");
+            assert!(p.tilt() < 1e-9);
+            assert!((p.translation[2] - e.kin.skin.height(p.translation[0], p.translation[1])).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! The Table III protocol (paper IV-B): for each test volume and view, episodes from 3 random
+//! starts; final position error (mm), orientation error (°) and SSIM of the final image with
+//! the reference view; mean ± std per view and over the views.
+
+use crate::env::{EnvConfig, NavEnv};
+use serde::Serialize;
+use sim_probe::noise::Rng;
+use sim_probe::{Action, Phantom, StdView};
+
+/// Who moves the probe.
+pub enum Mover<'a> {
+    /// Uniformly random actions.
+    Random,
+    /// The supervised policy (knows the goal).
+    Supervised,
+    /// A policy: observation (4 × S × S) → action index.
+    Policy(&'a mut dyn FnMut(&[u8]) -> usize),
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Case {
+    pub volume: usize,
+    pub view: StdView,
+    pub d_mm: f64,
+    pub theta_deg: f64,
+    pub ssim: f64,
+    pub steps: usize,
+}
+
+/// Runs one episode from `start` (stop at goal off: the step rule or the limit ends it).
+pub fn run_episode(env: &mut NavEnv, start: sim_probe::Pose, mover: &mut Mover, rng: &mut Rng) -> (f64, f64, usize) {
+    let mut obs = env.reset_at(start);
+    loop {
+        let a = match mover {
+            Mover::Random => (rng.next_u64() % 10) as usize,
+            Mover::Supervised => env.supervised_action().index(),
+            Mover::Policy(f) => f(&obs),
+        };
+        let (next, info) = env.step(Action::from_index(a).expect("0…9"));
+        obs = next;
+        if info.end.is_some() {
+            return (info.d * 1000.0, info.theta.to_degrees(), env.steps());
+        }
+    }
+}
+
+/// Evaluates a mover on `phantoms` for `view`: `starts` random starts per volume (seeded by
+/// volume, so every method sees the same starts).
+pub fn evaluate_view(
+    phantoms: &[Phantom],
+    view: StdView,
+    cfg: EnvConfig,
+    starts: usize,
+    seed: u64,
+    mover: &mut Mover,
+) -> Result<Vec<Case>, String> {
+    let cfg = EnvConfig { stop_at_goal: false, ..cfg };
+    let imaging = sim_probe::ImagingParams::default();
+    let mut out = vec![];
+    for (v, ph) in phantoms.iter().enumerate() {
+        let mut env = NavEnv::new(ph, view, cfg)?;
+        let slicer = sim_probe::Slicer::new(&ph.volume);
+        let reference = slicer.slice(&ph.view(view), &imaging);
+        let mut starts_rng = Rng::new(seed ^ (v as u64 * 7919) ^ view as u64);
+        let mut act_rng = Rng::new(seed ^ 0xac7 ^ v as u64);
+        for _ in 0..starts {
+            let start = env.random_start(&mut starts_rng);
+            let (d_mm, theta_deg, steps) = run_episode(&mut env, start, mover, &mut act_rng);
+            let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
+            out.push(Case { volume: v, view, d_mm, theta_deg, ssim, steps });
+        }
+    }
+    Ok(out)
+}
+
+/// Mean and (population) standard deviation.
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
+}
+
+/// One method's Table III row group: per view and averaged.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub method: String,
+    pub view: String,
+    pub d_mm: (f64, f64),
+    pub theta_deg: (f64, f64),
+    pub ssim: (f64, f64),
+    pub cases: usize,
+}
+
+pub fn summarize(method: &str, cases: &[Case]) -> Vec<Summary> {
+    let mut out = vec![];
+    let row = |name: &str, c: Vec<&Case>| Summary {
+        method: method.into(),
+        view: name.into(),
+        d_mm: mean_std(&c.iter().map(|c| c.d_mm).collect::<Vec<_>>()),
+        theta_deg: mean_std(&c.iter().map(|c| c.theta_deg).collect::<Vec<_>>()),
+        ssim: mean_std(&c.iter().map(|c| c.ssim).collect::<Vec<_>>()),
+        cases: c.len(),
+    };
+    for v in StdView::ALL {
+        let c: Vec<&Case> = cases.iter().filter(|c| c.view == v).collect();
+        if !c.is_empty() {
+            out.push(row(v.name(), c));
+        }
+    }
+    out.push(row("average", cases.iter().collect()));
+    out
+}
+
+pub fn markdown(rows: &[Summary]) -> String {
+    let mut t = String::from(
+        "| method | view | position error (mm) | orientation error (°) | SSIM | cases |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        t += &format!(
+            "| {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.3} ± {:.3} | {} |\n",
+            r.method, r.view, r.d_mm.0, r.d_mm.1, r.theta_deg.0, r.theta_deg.1, r.ssim.0, r.ssim.1, r.cases
+        );
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_std_closed_form() {
+        let (m, s) = mean_std(&[1.0, 2.0, 3.0, 4.0]);
+        assert!((m - 2.5).abs() < 1e-12 && (s - 1.25f64.sqrt()).abs() < 1e-12);
+        assert!(mean_std(&[]).0.is_nan());
+    }
+
+    #[test]
+    fn the_supervised_reference_beats_random_on_a_small_phantom() {
+        let ph =
+            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
+                .unwrap();
+        let cfg = EnvConfig { asr: false, ..Default::default() };
+        let phs = [ph];
+        let sup = evaluate_view(&phs, StdView::Psl, cfg, 3, 1, &mut Mover::Supervised).unwrap();
+        let rnd = evaluate_view(&phs, StdView::Psl, cfg, 3, 1, &mut Mover::Random).unwrap();
+        let s = summarize("supervised", &sup);
+        let r = summarize("random", &rnd);
+        assert_eq!(s.len(), 2);
+        assert!(s[0].d_mm.0 < 2.0, "{:?}", s[0]);
+        assert!(r[0].d_mm.0 > s[0].d_mm.0 + 5.0, "{:?} vs {:?}", r[0], s[0]);
+        assert!(s[0].ssim.0 > r[0].ssim.0);
+        assert!(markdown(&s).contains("| supervised | PSL |"));
+    }
+}

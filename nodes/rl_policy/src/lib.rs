@@ -1,0 +1,21 @@
+//! rl_policy: the first agent — a DQN policy (SonoQNet) that moves the probe towards a
+//! standard view (DESIGN.md §5, Li et al. 2022 III-B).
+//!
+//! - [`env`]: the navigation environment in process (no DDS): 4-frame observations, the 10
+//!   actions through sim_probe's kinematics, the hierarchical step (5 mm / 5° down to 0), the
+//!   reward with and without the acoustic-shadow term, termination, random starts, the
+//!   supervised policy. Poses in metres, thresholds in mm and degrees.
+//! - [`sonoqnet`]: the network in tch (N × 4 × S × S images in [0, 1] → N × 10 Q-values).
+//! - [`replay`]: experience replay storing each frame once.
+//! - [`dqn`]: DQN training (`paper` and `cpu` presets), checkpoints, policy files.
+//! - [`evaluate`]: the Table III protocol (3 random starts per test volume and view).
+//! - [`node`]: the node logic without DDS (`/us/image` → `/nav/q_values`).
+//! - [`plot`]: training curves as PNG.
+
+pub mod dqn;
+pub mod env;
+pub mod evaluate;
+pub mod node;
+pub mod plot;
+pub mod replay;
+pub mod sonoqnet;

@@ -1,0 +1,302 @@
+//! `sononav train-policy`, `sononav evaluate` and `sononav bench env|policy`.
+
+use anyhow::{Context, bail};
+use rl_policy::dqn::{DqnConfig, Policy};
+use rl_policy::env::{EnvConfig, NavEnv};
+use rl_policy::evaluate::{Mover, evaluate_view, markdown, summarize};
+use sim_probe::benchmark::{Split, volumes};
+use sim_probe::{Phantom, PhantomSize, StdView};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub fn parse_view(s: &str) -> anyhow::Result<StdView> {
+    match s.to_ascii_lowercase().as_str() {
+        "psl" => Ok(StdView::Psl),
+        "psap" => Ok(StdView::Psap),
+        "tsp" => Ok(StdView::Tsp),
+        _ => bail!("view {s:?}: psl, psap or tsp"),
+    }
+}
+
+fn size(s: &str) -> anyhow::Result<PhantomSize> {
+    match s {
+        "full" => Ok(PhantomSize::Full),
+        "small" => Ok(PhantomSize::Small),
+        _ => bail!("--size {s:?}: full or small"),
+    }
+}
+
+/// Generates the first `n` volumes of a split, with a progress bar.
+pub fn phantoms(split: Split, seed: u64, size: PhantomSize, n: usize) -> anyhow::Result<Vec<Phantom>> {
+    let specs: Vec<_> = volumes(split, seed, size).into_iter().take(n).collect();
+    let bar = indicatif::ProgressBar::new(specs.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("generating {msg} volumes [{bar:30}] {pos}/{len} ({eta})")?
+            .progress_chars("=> "),
+    );
+    bar.set_message(split.name());
+    let mut out = vec![];
+    for s in specs {
+        out.push(Phantom::generate(&s).map_err(anyhow::Error::msg)?);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(out)
+}
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    #[arg(long)]
+    pub view: String,
+    /// cpu (75 × 75, narrow net, minutes here) or paper (the paper's numbers: a GPU job).
+    #[arg(long, default_value = "cpu")]
+    pub preset: String,
+    /// Without the acoustic-shadow reward.
+    #[arg(long)]
+    pub no_asr: bool,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the number of self-generated updates.
+    #[arg(long)]
+    pub updates: Option<usize>,
+    #[arg(long)]
+    pub resume: bool,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "full")]
+    pub size: String,
+}
+
+pub fn train(a: TrainArgs) -> anyhow::Result<()> {
+    let view = parse_view(&a.view)?;
+    let mut cfg = match a.preset.as_str() {
+        "cpu" => DqnConfig::cpu(!a.no_asr),
+        "paper" => DqnConfig::paper(!a.no_asr),
+        p => bail!("--preset {p:?}: cpu or paper"),
+    };
+    if let Some(u) = a.updates {
+        cfg.updates = u;
+    }
+    cfg.seed = a.seed;
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    let phs = phantoms(Split::Train, a.seed, size(&a.size)?, cfg.volumes)?;
+    std::fs::create_dir_all(&a.out)?;
+    std::fs::write(a.out.join("train_config.yaml"), serde_yaml::to_string(&cfg)?)?;
+    eprintln!(
+        "training {} ({}, shadow reward {}) on {} volumes: {} supervised + {} self-generated updates",
+        view.name(),
+        a.preset,
+        !a.no_asr,
+        phs.len(),
+        cfg.supervised_updates,
+        cfg.updates
+    );
+    let t = Instant::now();
+    let rows = rl_policy::dqn::train(&cfg, view, &phs, &a.out, a.resume, true).map_err(anyhow::Error::msg)?;
+    if let Some(r) = rows.last() {
+        eprintln!(
+            "done in {:.0} s: last loss {:.4}, mean return {:.2}, final distance {:.1} mm; policy in {}",
+            t.elapsed().as_secs_f64(),
+            r.loss,
+            r.mean_return,
+            r.final_mm,
+            a.out.join("policy.safetensors").display()
+        );
+    }
+    Ok(())
+}
+
+/// Where shipped policies live: `models/rl_policy/<view>_<asr|noasr>`.
+pub fn shipped_policy(view: StdView, asr: bool) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy").join(format!(
+        "{}_{}",
+        view.name().to_ascii_lowercase(),
+        if asr { "asr" } else { "noasr" }
+    ))
+}
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// rl, rl+asr, random or supervised (random and supervised are always added as references).
+    #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
+    pub method: Vec<String>,
+    /// intra (new sessions of training subjects) or inter (unseen subjects).
+    #[arg(long, default_value = "inter")]
+    pub setting: String,
+    /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
+    #[arg(long)]
+    pub policies: Option<PathBuf>,
+    #[arg(long, value_delimiter = ',', default_value = "psl,psap,tsp")]
+    pub views: Vec<String>,
+    #[arg(long, default_value_t = 3)]
+    pub starts: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "full")]
+    pub size: String,
+    /// Write results.md and results.json here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
+    let split: Split = a.setting.parse().map_err(anyhow::Error::msg)?;
+    if split == Split::Train {
+        bail!("--setting: intra or inter");
+    }
+    let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    let mut methods: Vec<String> = a.method.clone();
+    for m in ["supervised", "random"] {
+        if !methods.iter().any(|x| x == m) {
+            methods.push(m.into());
+        }
+    }
+    let phs = phantoms(split, a.seed, size(&a.size)?, usize::MAX)?;
+    let mut rows = vec![];
+    let mut all_cases = vec![];
+    for m in &methods {
+        let mut cases = vec![];
+        for &view in &views {
+            let t = Instant::now();
+            let mut c = match m.as_str() {
+                "random" => evaluate_view(
+                    &phs,
+                    view,
+                    EnvConfig { asr: false, ..Default::default() },
+                    a.starts,
+                    a.seed,
+                    &mut Mover::Random,
+                ),
+                "supervised" => evaluate_view(
+                    &phs,
+                    view,
+                    EnvConfig { asr: false, ..Default::default() },
+                    a.starts,
+                    a.seed,
+                    &mut Mover::Supervised,
+                ),
+                "rl" | "rl+asr" => {
+                    let asr = m == "rl+asr";
+                    let stem = match &a.policies {
+                        Some(d) => d.join(format!(
+                            "{}_{}",
+                            view.name().to_ascii_lowercase(),
+                            if asr { "asr" } else { "noasr" }
+                        )),
+                        None => shipped_policy(view, asr),
+                    };
+                    let policy = Policy::load(&stem, tch::Device::cuda_if_available())
+                        .map_err(anyhow::Error::msg)
+                        .with_context(|| {
+                            format!("policy for {} ({m}); train one with `sononav train-policy`", view.name())
+                        })?;
+                    if policy.meta.view != view {
+                        bail!("{} is a {} policy, not {}", stem.display(), policy.meta.view.name(), view.name());
+                    }
+                    let cfg = DqnConfig::cpu(asr);
+                    let env = EnvConfig { obs_size: policy.meta.net.input, asr: false, ..cfg.env };
+                    let mut f = |obs: &[u8]| policy.act(obs).0;
+                    evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f))
+                }
+                other => bail!("--method {other:?}: rl, rl+asr, random or supervised"),
+            }
+            .map_err(anyhow::Error::msg)?;
+            eprintln!("{m} {}: {} cases in {:.0} s", view.name(), c.len(), t.elapsed().as_secs_f64());
+            cases.append(&mut c);
+        }
+        rows.extend(summarize(m, &cases));
+        all_cases.push((m.clone(), cases));
+    }
+    let table = markdown(&rows);
+    println!(
+        "## Table III protocol, {} setting ({} volumes × {} starts per view)\n",
+        split.name(),
+        phs.len(),
+        a.starts
+    );
+    println!("{table}");
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join("results.md"), &table)?;
+        let json = serde_json_like(&rows);
+        std::fs::write(dir.join("results.json"), json)?;
+        eprintln!("wrote {}/results.{{md,json}}", dir.display());
+    }
+    Ok(())
+}
+
+/// The summary rows as JSON (serde_yaml's JSON-compatible flow output is not JSON; write it by hand).
+fn serde_json_like(rows: &[rl_policy::evaluate::Summary]) -> String {
+    let items: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            format!(
+                "{{\"method\": \"{}\", \"view\": \"{}\", \"position_mm\": [{:.4}, {:.4}], \"orientation_deg\": [{:.4}, {:.4}], \"ssim\": [{:.5}, {:.5}], \"cases\": {}}}",
+                r.method, r.view, r.d_mm.0, r.d_mm.1, r.theta_deg.0, r.theta_deg.1, r.ssim.0, r.ssim.1, r.cases
+            )
+        })
+        .collect();
+    format!("[\n  {}\n]\n", items.join(",\n  "))
+}
+
+/// Environment steps per second including the confidence map, against the same steps
+/// without it, on one core.
+pub fn bench_env(steps: usize) -> anyhow::Result<()> {
+    let ph = Phantom::generate(&sim_probe::PhantomSpec::default()).map_err(anyhow::Error::msg)?;
+    let mut rng = sim_probe::noise::Rng::new(1);
+    let mut rate = |cfg: EnvConfig| -> anyhow::Result<f64> {
+        let mut env = NavEnv::new(&ph, StdView::Psl, cfg).map_err(anyhow::Error::msg)?;
+        env.reset(&mut rng);
+        let t = Instant::now();
+        for _ in 0..steps {
+            let a = sim_probe::Action::ALL[(rng.next_u64() % 10) as usize];
+            if env.step(a).1.end.is_some() {
+                env.reset(&mut rng);
+            }
+        }
+        Ok(steps as f64 / t.elapsed().as_secs_f64())
+    };
+    let exact = rate(EnvConfig { asr: true, ..Default::default() })?;
+    let fast = rate(EnvConfig { asr: true, confidence_downsample: 2, obs_size: 75, ..Default::default() })?;
+    let none = rate(EnvConfig { asr: false, ..Default::default() })?;
+    println!("navigation environment steps/s, one core, full phantom, random actions");
+    println!("| environment | steps/s | vs without the shadow term |\n|---|---|---|");
+    println!("| exact confidence map (paper) | {exact:.0} | {:.2} |", exact / none);
+    println!("| reduced-accuracy ×2 map, 75 × 75 obs (cpu preset) | {fast:.0} | {:.2} |", fast / none);
+    println!("| baseline: no confidence map | {none:.0} | 1.00 |");
+    Ok(())
+}
+
+/// SonoQNet forward latency, 1 × 4 × S × S on the CPU, for the paper and cpu nets.
+pub fn bench_policy(reps: usize, threads: i32) -> anyhow::Result<()> {
+    use rl_policy::sonoqnet::{NetConfig, SonoQNet, to_input};
+    tch::set_num_threads(threads);
+    let mut res = vec![];
+    for (name, cfg) in
+        [("paper (150 × 150, width 16)", NetConfig::paper()), ("cpu (75 × 75, width 8)", DqnConfig::cpu(true).net)]
+    {
+        let vs = tch::nn::VarStore::new(tch::Device::Cpu);
+        let net = SonoQNet::new(&vs.root(), cfg).map_err(anyhow::Error::msg)?;
+        let obs = vec![128u8; 4 * cfg.input * cfg.input];
+        for _ in 0..5 {
+            let _ = tch::no_grad(|| net.forward_t(&to_input(&obs, 1, cfg.input, tch::Device::Cpu), false));
+        }
+        let mut ms: Vec<f64> = (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                let q = tch::no_grad(|| net.forward_t(&to_input(&obs, 1, cfg.input, tch::Device::Cpu), false));
+                std::hint::black_box(f64::try_from(q.sum(tch::Kind::Float)).unwrap_or(0.0));
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        res.push((name, ms[ms.len() / 2], ms[(ms.len() * 99 / 100).min(ms.len() - 1)]));
+    }
+    println!("SonoQNet forward, batch 1, CPU, {threads} thread(s)");
+    println!("| net | median ms | p99 ms |\n|---|---|---|");
+    for (n, m, p) in &res {
+        println!("| {n} | {m:.2} | {p:.2} |");
+    }
+    println!("ratio paper / cpu: {:.1}×", res[0].1 / res[1].1);
+    Ok(())
+}
