@@ -5,6 +5,9 @@ use crate::dds::{profile, until};
 use anyhow::{Context, bail};
 use futures::StreamExt;
 use sononav_bag::{BagWriter, qos_yaml};
+
+/// A bag written to a file.
+type FileBag = BagWriter<std::io::BufWriter<std::fs::File>>;
 use sononav_msgs::topics::{QosClass, lookup};
 use sononav_runtime::{RawMessage, RawPublisher, RosArgs, RosNode, Shutdown};
 use std::path::Path;
@@ -182,6 +185,54 @@ pub fn replay_confidence(
     use confidence_map::node::ConfidenceNode;
     use sononav_msgs::sensor_msgs::Image;
     use sononav_msgs::sononav_msgs::RoiConfidence;
+    let mut core = ConfidenceNode::new(params)?;
+    let topics = |w: &mut FileBag| -> anyhow::Result<()> {
+        w.add_topic_for::<Image>("/us/confidence", &qos_yaml(false, 5))?;
+        w.add_topic_for::<RoiConfidence>("/us/confidence_roi", &qos_yaml(false, 5))?;
+        Ok(())
+    };
+    replay_images(path, out, topic, topics, |img, w, t| match core.process(img) {
+        Ok(o) => {
+            w.write("/us/confidence", t, &o.confidence)?;
+            w.write("/us/confidence_roi", t, &o.roi)?;
+            Ok(None)
+        }
+        Err(e) => Ok(Some(e.to_string())),
+    })
+}
+
+/// Offline `/view/recognition` of a bag's images through the view-recognizer core.
+pub fn replay_recognizer(path: &Path, out: &Path, topic: Option<&str>, weights: Option<&Path>) -> anyhow::Result<()> {
+    use sononav_msgs::sononav_msgs::ViewRecognition;
+    use view_recognizer::node::Recognizer;
+    let stem = weights.map(Path::to_path_buf).unwrap_or_else(|| view_recognizer::train::shipped("cpu_msf"));
+    // One thread and the CPU: the same numbers on every machine.
+    tch::set_num_threads(1);
+    let net = view_recognizer::model::Net::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
+    let mut core = Recognizer::new(net, 150);
+    let topics = |w: &mut FileBag| -> anyhow::Result<()> {
+        w.add_topic_for::<ViewRecognition>("/view/recognition", &qos_yaml(true, 10))?;
+        Ok(())
+    };
+    replay_images(path, out, topic, topics, |img, w, t| match core.process(img) {
+        Ok(r) => {
+            w.write("/view/recognition", t, &r)?;
+            Ok(None)
+        }
+        Err(e) => Ok(Some(e.to_string())),
+    })
+}
+
+/// Runs every image of a bag's image topic through `f` (which writes its outputs and returns
+/// a drop reason or None) into a new bag; damage is reported after the intact part.
+fn replay_images(
+    path: &Path,
+    out: &Path,
+    topic: Option<&str>,
+    add_topics: impl FnOnce(&mut FileBag) -> anyhow::Result<()>,
+    mut f: impl FnMut(&sononav_msgs::sensor_msgs::Image, &mut FileBag, u64) -> anyhow::Result<Option<String>>,
+) -> anyhow::Result<()> {
+    use sononav_msgs::sensor_msgs::Image;
     let bag = sononav_bag::read(path)?;
     let has = |t: &str| bag.messages.iter().any(|m| m.topic == t);
     let input = match topic {
@@ -190,10 +241,8 @@ pub fn replay_confidence(
         None if has("/us/image_raw") => "/us/image_raw".into(),
         None => bail!("{} has neither /us/image nor /us/image_raw; choose one with --topic", path.display()),
     };
-    let mut core = ConfidenceNode::new(params)?;
     let mut w = BagWriter::create(out)?;
-    w.add_topic_for::<Image>("/us/confidence", &qos_yaml(false, 5))?;
-    w.add_topic_for::<RoiConfidence>("/us/confidence_roi", &qos_yaml(false, 5))?;
+    add_topics(&mut w)?;
     let (mut done, mut dropped) = (0usize, 0usize);
     for m in bag.messages.iter().filter(|m| m.topic == input) {
         let img: Image = match m.decode() {
@@ -204,13 +253,9 @@ pub fn replay_confidence(
                 continue;
             }
         };
-        match core.process(&img) {
-            Ok(o) => {
-                w.write("/us/confidence", m.log_time_ns, &o.confidence)?;
-                w.write("/us/confidence_roi", m.log_time_ns, &o.roi)?;
-                done += 1;
-            }
-            Err(e) => {
+        match f(&img, &mut w, m.log_time_ns)? {
+            None => done += 1,
+            Some(e) => {
                 eprintln!("warning: image at {} ns dropped: {e}", m.log_time_ns);
                 dropped += 1;
             }

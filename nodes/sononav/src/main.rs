@@ -114,9 +114,13 @@ enum BagCommand {
     /// Feeds a bag's images through a core without DDS, writing a bag of the outputs.
     Replay {
         path: PathBuf,
-        /// The core: `confidence` (the confidence map and its ROI means).
+        /// The core: `confidence` (the confidence map and its ROI means) or `recognizer`
+        /// (`/view/recognition` from the view recognizer).
         #[arg(long, default_value = "confidence")]
         through: String,
+        /// Recognizer weights (model stem); default: the shipped cpu weights.
+        #[arg(long)]
+        weights: Option<PathBuf>,
         #[arg(short = 'o', long = "output")]
         out: PathBuf,
         /// Input topic (default: /us/image, else /us/image_raw).
@@ -320,14 +324,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bagcmd::PlayOptions { rate, repeat, topics, remaps, start_offset_s: start_offset, delay_s: delay };
                 runtime()?.block_on(bagcmd::play(&path, &o))?;
             }
-            BagCommand::Replay { path, through, out, topic, params } => {
-                if through != "confidence" {
-                    bail!(
-                        "--through {through:?}: available cores: confidence (recognizer and policy arrive with their issues)"
-                    );
-                }
-                bagcmd::replay_confidence(&path, &out, topic.as_deref(), params.params())?;
-            }
+            BagCommand::Replay { path, through, out, topic, params, weights } => match through.as_str() {
+                "confidence" => bagcmd::replay_confidence(&path, &out, topic.as_deref(), params.params())?,
+                "recognizer" => bagcmd::replay_recognizer(&path, &out, topic.as_deref(), weights.as_deref())?,
+                other => bail!("--through {other:?}: confidence or recognizer (the policy joins with the coordinator)"),
+            },
         },
         Command::Bench { command } => match command {
             BenchCommand::Confidence { sizes, reps, no_monai } => {

@@ -47,6 +47,9 @@ pub struct TrainArgs {
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<i32>,
     /// ImageNet VGG-16 weights (torchvision names, safetensors) for the paper preset.
     #[arg(long)]
     pub imagenet: Option<PathBuf>,
@@ -127,6 +130,12 @@ fn preset(name: &str, msf: bool) -> anyhow::Result<TrainConfig> {
 }
 
 pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
+    if let Some(t) = a.threads {
+        if t < 1 {
+            bail!("--threads must be ≥ 1");
+        }
+        tch::set_num_threads(t);
+    }
     let mut cfg = preset(&a.preset, !a.no_msf)?;
     if let Some(e) = a.epochs {
         cfg.epochs = e;

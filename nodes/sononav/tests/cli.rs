@@ -291,3 +291,45 @@ fn the_sample_bag_reads_intact_and_offline_replay_reproduces_its_live_maps() {
     // Offline through the core = what the live node published, stamp for stamp and byte for byte.
     assert_eq!(maps(&replayed), maps(&r));
 }
+
+#[test]
+fn replay_through_the_recognizer_answers_every_image_with_its_stamp_deterministically() {
+    use sononav_msgs::sensor_msgs::Image;
+    use sononav_msgs::sononav_msgs::ViewRecognition;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let bag = root.join("bags/sim_probe_small_phantom.mcap");
+    let dir = std::env::temp_dir().join(format!("sononav-rec-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (o1, o2) = (dir.join("a.mcap"), dir.join("b.mcap"));
+    for o in [&o1, &o2] {
+        let r =
+            sononav(&["bag", "replay", bag.to_str().unwrap(), "--through", "recognizer", "-o", o.to_str().unwrap()]);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    let (a, b) = (sononav_bag::read(&o1).unwrap(), sononav_bag::read(&o2).unwrap());
+    let payloads = |r: &sononav_bag::ReadResult| r.messages.iter().map(|m| m.data.clone()).collect::<Vec<_>>();
+    assert_eq!(payloads(&a), payloads(&b), "deterministic");
+    let input = sononav_bag::read(&bag).unwrap();
+    let images: Vec<Image> =
+        input.messages.iter().filter(|m| m.topic == "/us/image_raw").map(|m| m.decode().unwrap()).collect();
+    let recs: Vec<ViewRecognition> = a.messages.iter().map(|m| m.decode().unwrap()).collect();
+    assert_eq!(recs.len(), images.len());
+    for (r, img) in recs.iter().zip(&images) {
+        assert_eq!(r.header, img.header);
+        assert!((r.probabilities.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+    let r = sononav(&[
+        "bag",
+        "replay",
+        bag.to_str().unwrap(),
+        "--through",
+        "recognizer",
+        "--weights",
+        "/nonexistent/w",
+        "-o",
+        o1.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("/nonexistent/w.yaml") && !err.contains("panicked"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

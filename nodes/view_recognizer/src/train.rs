@@ -62,14 +62,14 @@ impl TrainConfig {
     pub fn cpu(msf: bool) -> TrainConfig {
         TrainConfig {
             model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16 },
-            epochs: 12,
+            epochs: 16,
             batch: 32,
             lr: 1e-3,
             optimizer: Optimizer::Adam,
             background_cap: Some(crate::dataset::BACKGROUND_CAP),
             gain_jitter: 0.3,
-            shift_jitter: 12.0,
-            zoom_jitter: 0.12,
+            shift_jitter: 8.0,
+            zoom_jitter: 0.1,
             weight_decay: 1e-4,
             seed: 0,
         }
@@ -221,10 +221,11 @@ pub fn train(
         Optimizer::Adam => nn::Adam { wd: cfg.weight_decay, ..Default::default() }.build(&net.vs, cfg.lr),
     }
     .map_err(|e| e.to_string())?;
-    // Inverse-frequency class weights: the classes are far from balanced.
+    // Class weights: the classes are far from balanced.
     let counts = train.counts();
+    // Square root of the inverse frequency: full inverse weights overcall the rare views.
     let weights: Vec<f32> =
-        counts.iter().map(|&c| if c == 0 { 0.0 } else { train.len() as f32 / (4.0 * c as f32) }).collect();
+        counts.iter().map(|&c| if c == 0 { 0.0 } else { (train.len() as f32 / (4.0 * c as f32)).sqrt() }).collect();
     let class_w = Tensor::from_slice(&weights).to_device(device);
     let mut rng = sim_probe::noise::Rng::new(cfg.seed ^ 0x7a11);
     let steps = train.len().div_ceil(cfg.batch);

@@ -1,0 +1,4 @@
+arch: small
+input: 75
+msf: true
+width: 16

@@ -1,0 +1,4 @@
+arch: small
+input: 75
+msf: false
+width: 16
