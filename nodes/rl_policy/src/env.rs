@@ -85,6 +85,25 @@ impl EnvConfig {
     }
 }
 
+/// A `size × size` box-filtered (rounded mean) copy of a square `src` image of `side` pixels
+/// whose rows are `step` bytes apart; `side` must be a multiple of `size`.
+pub fn box_downsample(src: &[u8], side: usize, step: usize, size: usize) -> Vec<u8> {
+    let k = side / size;
+    let mut out = vec![0u8; size * size];
+    for r in 0..size {
+        for c in 0..size {
+            let mut sum = 0u32;
+            for dr in 0..k {
+                for dc in 0..k {
+                    sum += src[(r * k + dr) * step + c * k + dc] as u32;
+                }
+            }
+            out[r * size + c] = ((sum + (k * k / 2) as u32) / (k * k) as u32) as u8;
+        }
+    }
+    out
+}
+
 /// The view's ROI and the sign λ of its shadow term (+1 PSL/PSAP: more confidence is better;
 /// −1 TSP: the spinous process's shadow should be in the ROI).
 pub fn view_roi(view: StdView) -> (usize, f64) {
@@ -182,6 +201,8 @@ pub struct NavEnv {
     pose: Pose,
     frames: VecDeque<Vec<u8>>,
     image: Vec<u8>,
+    /// Confidence-map buffer, reused every step.
+    map: Vec<f64>,
     steps: usize,
     d_step_mm: f64,
     th_step_deg: f64,
@@ -228,6 +249,7 @@ impl NavEnv {
             pose: goal,
             frames: VecDeque::new(),
             image: vec![0; 150 * 150],
+            map: vec![0.0; 150 * 150],
             steps: 0,
             d_step_mm: cfg.start_step_mm,
             th_step_deg: cfg.start_step_deg,
@@ -288,39 +310,22 @@ impl NavEnv {
     fn confidence(&mut self) -> f64 {
         let (roi_idx, _) = view_roi(self.view);
         let roi_idx = self.cfg.roi.unwrap_or(roi_idx);
-        let mut map = vec![0.0; 150 * 150];
+        let map = &mut self.map;
         let ok = match &mut self.conf {
             None => return f64::NAN,
-            Some(ConfidenceState::Exact(s)) => s.compute_into(&self.image, &self.conf_params, &mut map).is_ok(),
-            Some(ConfidenceState::Fast(s)) => s.compute_into(&self.image, &self.conf_params, &mut map).is_ok(),
+            Some(ConfidenceState::Exact(s)) => s.compute_into(&self.image, &self.conf_params, map).is_ok(),
+            Some(ConfidenceState::Fast(s)) => s.compute_into(&self.image, &self.conf_params, map).is_ok(),
         };
         if !ok {
             // A blank image (probe off the patient) has no map: no confidence.
             return 0.0;
         }
-        roi::roi_mean(&map, 150, 150, &roi::candidate_rois(150)[roi_idx])
+        roi::roi_mean(&self.map, 150, 150, &roi::candidate_rois(150)[roi_idx])
     }
 
     /// The current image at the observation size (box filter).
     fn obs_frame(&self) -> Vec<u8> {
-        let s = self.cfg.obs_size;
-        let k = 150 / s;
-        if k == 1 {
-            return self.image.clone();
-        }
-        let mut out = vec![0u8; s * s];
-        for r in 0..s {
-            for c in 0..s {
-                let mut sum = 0u32;
-                for dr in 0..k {
-                    for dc in 0..k {
-                        sum += self.image[(r * k + dr) * 150 + c * k + dc] as u32;
-                    }
-                }
-                out[r * s + c] = ((sum + (k * k / 2) as u32) / (k * k) as u32) as u8;
-            }
-        }
-        out
+        box_downsample(&self.image, 150, 150, self.cfg.obs_size)
     }
 
     /// The stacked observation, FRAMES × obs_size × obs_size, oldest first.

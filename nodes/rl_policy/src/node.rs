@@ -52,19 +52,7 @@ impl<F: FnMut(&[u8]) -> Vec<f32>> PolicyNode<F> {
             return Err(DropReason::OutOfOrder(stamp));
         }
         self.last_stamp = Some(stamp);
-        let (s, k, step) = (self.size, 150 / self.size, img.step as usize);
-        let mut f = vec![0u8; s * s];
-        for r in 0..s {
-            for c in 0..s {
-                let mut sum = 0u32;
-                for dr in 0..k {
-                    for dc in 0..k {
-                        sum += img.data[(r * k + dr) * step + c * k + dc] as u32;
-                    }
-                }
-                f[r * s + c] = ((sum + (k * k / 2) as u32) / (k * k) as u32) as u8;
-            }
-        }
+        let f = crate::env::box_downsample(&img.data, 150, img.step as usize, self.size);
         if self.frames.is_empty() {
             // The first image fills the stack, as at an episode start.
             self.frames.extend(std::iter::repeat_n(f.clone(), crate::env::FRAMES - 1));
