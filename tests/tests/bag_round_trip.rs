@@ -57,10 +57,6 @@ fn info_counts(path: &Path) -> Vec<String> {
         .collect()
 }
 
-// Step 3 (remapped play from 1 s at rate 2 into an in-test subscriber) started receiving
-// nothing on 2026-12-13 once `sononav` linked libtorch; parked until that is understood (see
-// the session note), so the rest of the suite can land.
-#[ignore = "step 3 receives nothing since sononav links libtorch; under investigation"]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn record_play_record_keeps_messages_order_and_stamps() {
     let dir = std::env::temp_dir().join(format!("bag_round_trip_{}", std::process::id()));
@@ -122,42 +118,58 @@ async fn record_play_record_keeps_messages_order_and_stamps() {
     assert_eq!(info_counts(&a), info_counts(&b));
     assert_eq!(info_counts(&a).len(), 2);
 
-    // 3. Play options: only the poses, remapped, from 1 s in, at twice the speed.
-    let replayed = me.subscription::<PoseStamped>("/replayed", qos::reliable()).unwrap();
+    // 3. Play options: only the poses, remapped, from 1 s in, at twice the speed. The
+    // subscriber takes samples as they arrive while play runs (a reader drained only after
+    // the writer's process has gone saw nothing here), so play runs on a blocking thread.
+    let replayed = me.subscription::<PoseStamped>("/replayed", qos::reliable_depth(N)).unwrap();
     let t_play = std::time::Instant::now();
-    let play = Command::new(workspace_bin("sononav"))
-        .envs(loopback_env(DOMAIN))
-        .args([
-            "bag",
-            "play",
-            a.to_str().unwrap(),
-            "--topics",
-            "/probe/pose",
-            "--remap",
-            "/probe/pose:=/replayed",
-            "--start-offset",
-            "1.0",
-            "--rate",
-            "2",
-            "--delay",
-            "10",
-        ])
-        .output()
-        .unwrap();
-    assert!(play.status.success(), "play: {}", String::from_utf8_lossy(&play.stderr));
-    let elapsed = t_play.elapsed().as_secs_f64();
+    let bag_a = a.to_str().unwrap().to_string();
+    let play = tokio::task::spawn_blocking(move || {
+        Command::new(workspace_bin("sononav"))
+            .envs(loopback_env(DOMAIN))
+            .args([
+                "bag",
+                "play",
+                &bag_a,
+                "--topics",
+                "/probe/pose",
+                "--remap",
+                "/probe/pose:=/replayed",
+                "--start-offset",
+                "1.0",
+                "--rate",
+                "2",
+                "--delay",
+                "6",
+            ])
+            .output()
+            .unwrap()
+    });
+    tokio::pin!(play);
     let mut got = vec![];
-    while let Some(p) = replayed.try_recv() {
-        got.push(p);
+    let mut elapsed = None;
+    let linger = tokio::time::sleep(Duration::from_secs(3600));
+    tokio::pin!(linger);
+    loop {
+        tokio::select! {
+            p = replayed.recv() => got.push(p),
+            out = &mut play, if elapsed.is_none() => {
+                let out = out.unwrap();
+                assert!(out.status.success(), "play: {}", String::from_utf8_lossy(&out.stderr));
+                elapsed = Some(t_play.elapsed().as_secs_f64());
+                linger.as_mut().reset(tokio::time::Instant::now() + Duration::from_millis(500));
+            }
+            _ = &mut linger => break,
+        }
     }
+    let elapsed = elapsed.unwrap();
     let first = pa[0].log_time_ns;
     let want: Vec<PoseStamped> =
         pa.iter().filter(|m| m.log_time_ns >= first + 1_000_000_000).map(|m| m.decode().unwrap()).collect();
     assert!(!want.is_empty() && want.len() < N);
     assert_eq!(got, want, "the poses after the offset, in order, with their stamps");
-    // Recorded span ≈ 2 s at 50 ms; from 1 s in at rate 2 it plays in about 0.5 s (+ the 10 s
-    // delay that gives discovery time to match the new topic; 4 s was not always enough on the
-    // loaded 2-core VM).
+    // Recorded span ≈ 2 s at 50 ms; from 1 s in at rate 2 it plays in about 0.5 s (+ the 6 s
+    // delay that gives discovery time to match the new topic, + process start-up).
     let span = (pa.last().unwrap().log_time_ns - first) as f64 / 1e9;
-    assert!(elapsed < 10.0 + (span - 1.0) / 2.0 + 1.5, "took {elapsed} s for a {span} s bag");
+    assert!(elapsed < 6.0 + (span - 1.0) / 2.0 + 3.0, "took {elapsed} s for a {span} s bag");
 }
