@@ -37,6 +37,13 @@ pub struct DqnConfig {
     pub eps_steps: usize,
     /// Self-generated phase: (first update, lr) pieces.
     pub lr_schedule: Vec<(usize, f64)>,
+    /// Weight of the large-margin term (DQfD, Hester et al. 2018) that pulls the greedy action
+    /// towards the supervised policy's: w · (max_a [Q(s,a) + m·1(a ≠ a_E)] − Q(s,a_E)).
+    /// 0 = plain DQN (the paper).
+    #[serde(default)]
+    pub margin_weight: f64,
+    #[serde(default)]
+    pub margin: f64,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
     pub seed: u64,
@@ -62,6 +69,8 @@ impl DqnConfig {
             eps_end: 0.1,
             eps_steps: 100_000,
             lr_schedule: vec![(0, 0.01), (40_000, 1e-3), (80_000, 5e-4), (110_000, 1e-4)],
+            margin_weight: 0.0,
+            margin: 0.0,
             volumes: 25,
             seed: 0,
             log_every: 1000,
@@ -86,6 +95,10 @@ impl DqnConfig {
             eps_end: 0.1,
             eps_steps: 12_000,
             lr_schedule: vec![(0, 1e-3), (3_000, 5e-4), (5_000, 1e-4)],
+            // Plain DQN forgot the pre-training here: after 1500 self-generated updates the
+            // ε-greedy final distance had grown from 0.7 to 45 mm. The margin term keeps it.
+            margin_weight: 1.0,
+            margin: 0.8,
             volumes: 10,
             seed: 0,
             log_every: 250,
@@ -100,6 +113,9 @@ impl DqnConfig {
         }
         if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
             return Err("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into());
+        }
+        if !(self.margin_weight >= 0.0 && self.margin >= 0.0) {
+            return Err("margin_weight and margin must be ≥ 0".into());
         }
         if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
         {
@@ -226,8 +242,9 @@ pub fn train(
     while st.update < total {
         let supervised = st.update < cfg.supervised_updates;
         let eps = if supervised { 0.0 } else { cfg.eps_at(st.self_steps) };
+        let expert = envs[e].supervised_action().index();
         let a = if supervised {
-            envs[e].supervised_action().index()
+            expert
         } else if rng.uniform() < eps {
             (rng.next_u64() % 10) as usize
         } else {
@@ -238,7 +255,7 @@ pub fn train(
         let done = info.end.is_some();
         // Bootstrapping stops only where the episode really ends (not at the step limit).
         let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
-        replay.push(ids, a, info.reward, nid, terminal);
+        replay.push(ids, a, expert, info.reward, nid, terminal);
         ep_return += info.reward;
         st.steps += 1;
         if !supervised {
@@ -276,8 +293,17 @@ pub fn train(
         let d = Tensor::from_slice(&b.done).to_device(device);
         let q_next = tch::no_grad(|| target.forward_t(&x2, false).max_dim(1, false).0);
         let y = r + (1.0 - d) * cfg.gamma * q_next;
-        let q = net.forward_t(&x, true).gather(1, &acts, false).squeeze_dim(1);
-        let loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
+        let q_all = net.forward_t(&x, true);
+        let q = q_all.gather(1, &acts, false).squeeze_dim(1);
+        let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
+        if cfg.margin_weight > 0.0 {
+            let experts = Tensor::from_slice(&b.experts).to_device(device).unsqueeze(1);
+            let margins =
+                Tensor::full([n as i64, 10], cfg.margin, (tch::Kind::Float, device)).scatter_value(1, &experts, 0.0);
+            let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
+            let jm = (&q_all + margins).max_dim(1, false).0 - q_e;
+            loss = loss + cfg.margin_weight * jm.mean(tch::Kind::Float);
+        }
         opt.backward_step(&loss);
         let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
         if !l.is_finite() {
@@ -397,6 +423,8 @@ mod tests {
             eps_end: 0.1,
             eps_steps: 10,
             lr_schedule: vec![(0, 1e-3), (2, 5e-4)],
+            margin_weight: 1.0,
+            margin: 0.8,
             volumes: 1,
             seed: 3,
             log_every: 4,

@@ -318,9 +318,16 @@ impl NavEnv {
         };
         if !ok {
             // A blank image (probe off the patient) has no map: no confidence.
+            self.map.fill(0.0);
             return 0.0;
         }
         roi::roi_mean(&self.map, 150, 150, &roi::candidate_rois(150)[roi_idx])
+    }
+
+    /// The confidence map of the current image (150 × 150, row-major; zeros without ASR or
+    /// off the patient).
+    pub fn confidence_map(&self) -> &[f64] {
+        &self.map
     }
 
     /// The current image at the observation size (box filter).

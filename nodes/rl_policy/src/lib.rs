@@ -11,6 +11,7 @@
 //! - [`evaluate`]: the Table III protocol (3 random starts per test volume and view).
 //! - [`node`]: the node logic without DDS (`/us/image` → `/nav/q_values`).
 //! - [`plot`]: training curves as PNG.
+//! - [`roi_study`]: the ROI-selection study (correlation of Δc per ROI with progress).
 
 pub mod dqn;
 pub mod env;
@@ -18,4 +19,5 @@ pub mod evaluate;
 pub mod node;
 pub mod plot;
 pub mod replay;
+pub mod roi_study;
 pub mod sonoqnet;

@@ -8,6 +8,8 @@ struct Transition {
     /// Frame ids of s (oldest first) and the new frame of s'.
     frames: [u64; 5],
     action: u8,
+    /// The supervised policy's action in s (for the large-margin term).
+    expert: u8,
     reward: f32,
     done: bool,
 }
@@ -57,10 +59,11 @@ impl Replay {
         id
     }
 
-    pub fn push(&mut self, obs: [u64; 4], action: usize, reward: f64, next_frame: u64, done: bool) {
+    pub fn push(&mut self, obs: [u64; 4], action: usize, expert: usize, reward: f64, next_frame: u64, done: bool) {
         let t = Transition {
             frames: [obs[0], obs[1], obs[2], obs[3], next_frame],
             action: action as u8,
+            expert: expert as u8,
             reward: reward as f32,
             done,
         };
@@ -84,6 +87,7 @@ impl Replay {
             obs: Vec::with_capacity(n * 4 * self.frame_len),
             next: Vec::with_capacity(n * 4 * self.frame_len),
             actions: vec![],
+            experts: vec![],
             rewards: vec![],
             done: vec![],
         };
@@ -96,6 +100,7 @@ impl Replay {
                 b.next.extend_from_slice(self.frame(id));
             }
             b.actions.push(t.action as i64);
+            b.experts.push(t.expert as i64);
             b.rewards.push(t.reward);
             b.done.push(if t.done { 1.0 } else { 0.0 });
         }
@@ -107,6 +112,7 @@ pub struct Batch {
     pub obs: Vec<u8>,
     pub next: Vec<u8>,
     pub actions: Vec<i64>,
+    pub experts: Vec<i64>,
     pub rewards: Vec<f32>,
     pub done: Vec<f32>,
 }
@@ -122,7 +128,7 @@ mod tests {
         let mut obs = [ids[0], ids[1], ids[2], ids[3]];
         for k in 4..10u8 {
             let f = r.add_frame(&[k, 100 + k]);
-            r.push(obs, k as usize, k as f64, f, k == 9);
+            r.push(obs, k as usize, (k as usize + 1) % 10, k as f64, f, k == 9);
             obs = [obs[1], obs[2], obs[3], f];
         }
         assert_eq!(r.len(), 3);
@@ -136,6 +142,7 @@ mod tests {
             assert_eq!(&b.next[..6], &b.obs[2..]);
             assert_eq!(&b.next[6..], &[a, 100 + a]);
             assert_eq!(b.rewards[0], a as f32);
+            assert_eq!(b.experts[0], (a as i64 + 1) % 10);
             assert_eq!(b.done[0], if a == 9 { 1.0 } else { 0.0 });
         }
     }

@@ -60,6 +60,8 @@ enum Command {
     TrainPolicy(policy::TrainArgs),
     /// The Table III protocol on the intra- or inter-subject test volumes.
     Evaluate(policy::EvalArgs),
+    /// The ROI-selection study of the acoustic-shadow reward (DESIGN.md §5): ρ per ROI and view.
+    RoiAnalysis(policy::RoiArgs),
     /// Benchmarks, each against a baseline run in the same command.
     Bench {
         #[command(subcommand)]
@@ -286,6 +288,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainRecognizer(a) => recognizer::train_cmd(a)?,
         Command::TrainPolicy(a) => policy::train(a)?,
         Command::Evaluate(a) => policy::evaluate(a)?,
+        Command::RoiAnalysis(a) => policy::roi_analysis(a)?,
         Command::EvaluateRecognizer(a) => recognizer::evaluate_cmd(a)?,
         Command::Topic { command } => {
             let rt = runtime()?;

@@ -1,4 +1,4 @@
-//! `sononav train-policy`, `sononav evaluate` and `sononav bench env|policy`.
+//! `sononav train-policy`, `sononav evaluate`, `sononav roi-analysis` and `sononav bench env|policy`.
 
 use anyhow::{Context, bail};
 use rl_policy::dqn::{DqnConfig, Policy};
@@ -221,6 +221,66 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         let json = serde_json_like(&rows);
         std::fs::write(dir.join("results.json"), json)?;
         eprintln!("wrote {}/results.{{md,json}}", dir.display());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct RoiArgs {
+    /// Training volumes to run episodes on (the study uses training data only).
+    #[arg(long, default_value_t = 4)]
+    pub volumes: usize,
+    /// Episodes per volume and view.
+    #[arg(long, default_value_t = 6)]
+    pub episodes: usize,
+    /// Probability of a random action instead of the supervised one.
+    #[arg(long, default_value_t = 0.5)]
+    pub explore: f64,
+    /// 1 = the exact confidence map; 2 or more = the reduced-accuracy mode.
+    #[arg(long, default_value_t = 1)]
+    pub downsample: usize,
+    #[arg(long, value_delimiter = ',', default_value = "psl,psap,tsp")]
+    pub views: Vec<String>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "full")]
+    pub size: String,
+    /// Write roi_analysis.{md,yaml,png} here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
+    use rl_policy::roi_study;
+    if !(0.0..=1.0).contains(&a.explore) {
+        bail!("--explore {} must be in [0, 1]", a.explore);
+    }
+    let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    let phs = phantoms(Split::Train, a.seed, size(&a.size)?, a.volumes)?;
+    let bar = indicatif::ProgressBar::new_spinner();
+    bar.set_style(indicatif::ProgressStyle::with_template("{spinner} {msg}: {pos} steps ({per_sec})")?);
+    let mut rows = vec![];
+    for &view in &views {
+        bar.set_message(view.name());
+        let s = roi_study::collect(&phs, view, a.episodes, a.explore, a.downsample, a.seed, || bar.inc(1))
+            .map_err(anyhow::Error::msg)?;
+        rows.push(roi_study::analyse(view, &s));
+    }
+    bar.finish_and_clear();
+    let table = roi_study::markdown(&rows);
+    println!(
+        "## ROI selection: ρ = 0.5ρ(R_nav, Δc) + 0.25ρ(−d, Δc) + 0.25ρ(−θ, Δc) ({} training volumes × {} episodes, explore {})\n",
+        phs.len(),
+        a.episodes,
+        a.explore
+    );
+    println!("{table}");
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir)?;
+        std::fs::write(dir.join("roi_analysis.md"), &table)?;
+        std::fs::write(dir.join("roi_analysis.yaml"), serde_yaml::to_string(&rows)?)?;
+        roi_study::plot(&dir.join("roi_analysis.png"), &rows)?;
+        eprintln!("wrote {}/roi_analysis.{{md,yaml,png}}", dir.display());
     }
     Ok(())
 }
