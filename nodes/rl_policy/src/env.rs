@@ -119,48 +119,7 @@ pub fn nav_reward(d_prev: f64, d: f64, th_prev: f64, th: f64, d_step: f64, th_st
     ((d_prev - d) / d_step + (th_prev - th) / th_step).clamp(-1.0, 1.0)
 }
 
-/// The kept poses and the convergence rule (DESIGN.md §5).
-#[derive(Debug, Clone)]
-pub struct Convergence {
-    poses: VecDeque<[f64; 7]>,
-    keep: usize,
-    pairs: usize,
-    close: f64,
-}
-
-impl Convergence {
-    pub fn new(keep: usize, pairs: usize, close: f64) -> Self {
-        Convergence { poses: VecDeque::new(), keep, pairs, close }
-    }
-    pub fn clear(&mut self) {
-        self.poses.clear();
-    }
-    /// Pose vector: position in mm and the unit quaternion with w ≥ 0.
-    pub fn vector(p: &Pose) -> [f64; 7] {
-        let q = p.quat();
-        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
-        let t = p.translation;
-        [t[0] * 1000.0, t[1] * 1000.0, t[2] * 1000.0, s * q.w, s * q.x, s * q.y, s * q.z]
-    }
-    /// Adds a pose; true when at least `pairs` pairs of kept poses are closer than `close`.
-    pub fn push(&mut self, p: &Pose) -> bool {
-        if self.poses.len() == self.keep {
-            self.poses.pop_front();
-        }
-        self.poses.push_back(Self::vector(p));
-        let mut n = 0;
-        let v: Vec<&[f64; 7]> = self.poses.iter().collect();
-        for i in 0..v.len() {
-            for j in i + 1..v.len() {
-                let d2: f64 = (0..7).map(|k| (v[i][k] - v[j][k]).powi(2)).sum();
-                if d2.sqrt() < self.close {
-                    n += 1;
-                }
-            }
-        }
-        n >= self.pairs
-    }
-}
+pub use sim_probe::kinematics::Convergence;
 
 /// Why an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

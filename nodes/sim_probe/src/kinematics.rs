@@ -113,3 +113,49 @@ impl ProbeKinematics {
         self.on_skin(&Pose::new(r, [x, y, 0.0]))
     }
 }
+
+/// The hierarchical step's convergence rule (DESIGN.md §5): the last `keep` poses are kept;
+/// when at least `pairs` pairs of them are closer than `close` (pose vector distance, see
+/// [`Convergence::vector`]) the pose has converged. Shared by the RL environment and the
+/// coordinator.
+#[derive(Debug, Clone)]
+pub struct Convergence {
+    poses: std::collections::VecDeque<[f64; 7]>,
+    keep: usize,
+    pairs: usize,
+    close: f64,
+}
+
+impl Convergence {
+    pub fn new(keep: usize, pairs: usize, close: f64) -> Self {
+        Convergence { poses: std::collections::VecDeque::new(), keep, pairs, close }
+    }
+    pub fn clear(&mut self) {
+        self.poses.clear();
+    }
+    /// Pose vector: position in mm and the unit quaternion with w ≥ 0.
+    pub fn vector(p: &Pose) -> [f64; 7] {
+        let q = p.quat();
+        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+        let t = p.translation;
+        [t[0] * 1000.0, t[1] * 1000.0, t[2] * 1000.0, s * q.w, s * q.x, s * q.y, s * q.z]
+    }
+    /// Adds a pose; true when at least `pairs` pairs of kept poses are closer than `close`.
+    pub fn push(&mut self, p: &Pose) -> bool {
+        if self.poses.len() == self.keep {
+            self.poses.pop_front();
+        }
+        self.poses.push_back(Self::vector(p));
+        let mut n = 0;
+        let v: Vec<&[f64; 7]> = self.poses.iter().collect();
+        for i in 0..v.len() {
+            for j in i + 1..v.len() {
+                let d2: f64 = (0..7).map(|k| (v[i][k] - v[j][k]).powi(2)).sum();
+                if d2.sqrt() < self.close {
+                    n += 1;
+                }
+            }
+        }
+        n >= self.pairs
+    }
+}

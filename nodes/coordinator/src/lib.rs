@@ -1,0 +1,640 @@
+//! coordinator: the dual-agent workflow of DESIGN.md §8 (Li et al. 2022, III-D) as a pure
+//! state machine. The RL policy chooses each move, the view recognizer marks candidate poses,
+//! and the machine decides when to stop, go back to a candidate or search again.
+//!
+//! Inputs are [`Event`]s, each with the time it happened (ns, ROS time); outputs are
+//! [`Output`]s (a target pose to send, a hold, feedback, the result, diagnostics). Nothing here
+//! reads a clock, a topic or a random source it was not given, so a run replays exactly.
+//!
+//! Units: poses in metres (`world_from_probe`), steps in mm and degrees, times in ns.
+//!
+//! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
+//! diagnostic when out of order or malformed):
+//!
+//! | state \ event    | Goal          | Cancel         | Pose                       | Image                         | Decision / Recognition            | Tick                         | GuardRejected / CouplingLost |
+//! |------------------|---------------|----------------|----------------------------|-------------------------------|-----------------------------------|------------------------------|------------------------------|
+//! | Idle             | start → AwaitImage (or reject: no/stale input) | · | keep (d) | keep (d) | ·                       | ·                            | ·                            |
+//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | ·                                 | stale / not arriving → Holding | hold → Holding             |
+//! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding | ·                  | stale → Holding              | hold → Holding               |
+//! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale or answers late → Holding | hold → Holding |
+//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | ·                                 | stale / not arriving → Holding | hold → Holding             |
+//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? note time  | first image after arrival → result, Idle | ·                      | stale / not arriving → Holding | hold → Holding             |
+//! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
+//!
+//! A step (DESIGN.md §8): the decision image's recognition adds the pose to the candidates when
+//! P(view) > `p_candidate`; the pose enters the convergence history (3 close pairs in the last
+//! 30 shrink the step by 1 mm / 1°); at step 0 or the step limit the search ends: the last
+//! candidate if any (with the recognizer), else a random reposition while steps remain, else
+//! the result. Without the recognizer (the RL-only rows of Table III) the result is where the
+//! step reaches 0 or the limit stops it.
+
+use serde::{Deserialize, Serialize};
+use sim_probe::kinematics::Convergence;
+use sim_probe::noise::Rng;
+use sim_probe::{Action, Outcome, Pose, StdView};
+
+/// Time in ns (ROS time).
+pub type Nanos = i64;
+
+const NS: f64 = 1e9;
+
+/// What the coordinator needs of the patient: the probe move of an action (skin following,
+/// tilt limit) and a random pose on the patient for repositioning.
+pub trait Patient {
+    fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome);
+    fn random_pose(&self, rng: &mut Rng) -> Pose;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// RL steps per goal when the goal gives none (the paper's 120).
+    pub max_steps: u32,
+    pub start_step_mm: f64,
+    pub start_step_deg: f64,
+    /// Convergence rule: `close_pairs` pairs among the last `history` poses closer than `close`.
+    pub history: usize,
+    pub close_pairs: usize,
+    pub close: f64,
+    /// Arrival tolerance of a commanded pose.
+    pub arrive_mm: f64,
+    pub arrive_deg: f64,
+    /// A commanded pose not reached within this is a fault (hold).
+    pub arrive_timeout_s: f64,
+    /// No image or pose within this while active: hold, stale input.
+    pub stale_s: f64,
+    /// Policy and recognizer must answer a decision image within this.
+    pub answer_timeout_s: f64,
+    /// A recognition with P(view) above this makes the pose a candidate.
+    pub p_candidate: f64,
+    /// Use the view recognizer (the dual-agent method); false = RL only.
+    pub use_recognizer: bool,
+    /// Seed of the repositioning draws.
+    pub seed: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            max_steps: 120,
+            start_step_mm: 5.0,
+            start_step_deg: 5.0,
+            history: 30,
+            close_pairs: 3,
+            close: 0.01,
+            arrive_mm: 0.5,
+            arrive_deg: 0.5,
+            arrive_timeout_s: 3.0,
+            // Held within 0.5 s of the last input even with a 50 ms tick.
+            stale_s: 0.3,
+            answer_timeout_s: 2.0,
+            p_candidate: 0.5,
+            use_recognizer: true,
+            seed: 0,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ConfigError {
+    #[error("coordinator config: {0}")]
+    Invalid(String),
+}
+
+impl Config {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: &str| Err(ConfigError::Invalid(m.into()));
+        if self.max_steps == 0 {
+            return bad("max_steps ≥ 1");
+        }
+        if !(self.start_step_mm > 0.0 && self.start_step_deg > 0.0) {
+            return bad("start steps must be > 0");
+        }
+        if self.history < 2 || self.close_pairs == 0 || !(self.close > 0.0) {
+            return bad("history ≥ 2, close_pairs ≥ 1, close > 0");
+        }
+        let pos = [self.arrive_mm, self.arrive_deg, self.arrive_timeout_s, self.stale_s, self.answer_timeout_s];
+        if !pos.iter().all(|v| *v > 0.0 && v.is_finite()) {
+            return bad("tolerances and timeouts must be positive and finite");
+        }
+        if !(0.0..1.0).contains(&self.p_candidate) {
+            return bad("p_candidate in [0, 1)");
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum State {
+    Idle,
+    Moving,
+    AwaitImage,
+    Deciding,
+    Repositioning,
+    GoingToCandidate,
+    Holding,
+}
+
+impl State {
+    pub const ALL: [State; 7] = [
+        State::Idle,
+        State::Moving,
+        State::AwaitImage,
+        State::Deciding,
+        State::Repositioning,
+        State::GoingToCandidate,
+        State::Holding,
+    ];
+    pub fn is_active(self) -> bool {
+        !matches!(self, State::Idle | State::Holding)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// Acquire `view` within `max_steps` (0 = the config's).
+    Goal {
+        view: StdView,
+        max_steps: u32,
+    },
+    Cancel,
+    /// A measured probe pose and its stamp.
+    Pose {
+        stamp: Nanos,
+        pose: Pose,
+    },
+    /// An image was taken at `stamp`.
+    Image {
+        stamp: Nanos,
+    },
+    /// The policy's action for the image stamped `stamp`.
+    Decision {
+        stamp: Nanos,
+        action: usize,
+    },
+    /// The recognizer's P(PSL, PSAP, TSP, background) for the image stamped `stamp`.
+    Recognition {
+        stamp: Nanos,
+        probabilities: [f64; 4],
+    },
+    /// Time passes.
+    Tick,
+    /// The robot's guard refused a command.
+    GuardRejected {
+        reason: String,
+    },
+    /// Probe-skin coupling lost (confidence collapse, probe off the patient).
+    CouplingLost {
+        reason: String,
+    },
+}
+
+impl Event {
+    pub const KINDS: [&'static str; 9] =
+        ["Goal", "Cancel", "Pose", "Image", "Decision", "Recognition", "Tick", "GuardRejected", "CouplingLost"];
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Event::Goal { .. } => "Goal",
+            Event::Cancel => "Cancel",
+            Event::Pose { .. } => "Pose",
+            Event::Image { .. } => "Image",
+            Event::Decision { .. } => "Decision",
+            Event::Recognition { .. } => "Recognition",
+            Event::Tick => "Tick",
+            Event::GuardRejected { .. } => "GuardRejected",
+            Event::CouplingLost { .. } => "CouplingLost",
+        }
+    }
+}
+
+/// How a goal ended (the AcquireView result outcomes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Outcome2 {
+    Succeeded,
+    NoCandidate,
+    Aborted,
+    Canceled,
+    /// The goal was not accepted (busy, no input yet, stale input).
+    Rejected,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finish {
+    pub view: StdView,
+    pub outcome: Outcome2,
+    pub message: String,
+    pub final_pose: Pose,
+    /// Stamp of the image taken at the final pose (0 when none).
+    pub image_stamp: Nanos,
+    pub steps: u32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Send this target pose.
+    Target(Pose),
+    /// Stop motion where the probe is and report why.
+    Hold {
+        reason: String,
+    },
+    Feedback {
+        step: u32,
+        pose: Pose,
+        candidates: Vec<Pose>,
+    },
+    Finished(Finish),
+    /// An input was dropped (out of order, malformed, answer to another image).
+    Dropped(String),
+}
+
+/// The coordinator.
+pub struct Machine<P: Patient> {
+    cfg: Config,
+    patient: P,
+    rng: Rng,
+    state: State,
+    view: StdView,
+    max_steps: u32,
+    steps: u32,
+    d_step_mm: f64,
+    th_step_deg: f64,
+    conv: Convergence,
+    candidates: Vec<Pose>,
+    /// Last measured pose and when it came.
+    pose: Option<(Nanos, Pose)>,
+    last_pose_at: Nanos,
+    last_image: Option<Nanos>,
+    last_image_at: Nanos,
+    target: Pose,
+    target_sent: Nanos,
+    arrived: Option<Nanos>,
+    decision_image: Nanos,
+    decision_since: Nanos,
+    action: Option<usize>,
+    recognition: Option<[f64; 4]>,
+    hold_reason: String,
+}
+
+fn secs(ns: Nanos) -> f64 {
+    ns as f64 / NS
+}
+
+impl<P: Patient> Machine<P> {
+    pub fn new(cfg: Config, patient: P) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        Ok(Machine {
+            cfg,
+            patient,
+            rng: Rng::new(cfg.seed ^ 0xc00d),
+            state: State::Idle,
+            view: StdView::Psl,
+            max_steps: cfg.max_steps,
+            steps: 0,
+            d_step_mm: cfg.start_step_mm,
+            th_step_deg: cfg.start_step_deg,
+            conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
+            candidates: vec![],
+            pose: None,
+            last_pose_at: 0,
+            last_image: None,
+            last_image_at: 0,
+            target: Pose::new(
+                sim_probe::Mat3::from_columns([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]),
+                [0.0; 3],
+            ),
+            target_sent: 0,
+            arrived: None,
+            decision_image: 0,
+            decision_since: 0,
+            action: None,
+            recognition: None,
+            hold_reason: String::new(),
+        })
+    }
+
+    pub fn state(&self) -> State {
+        self.state
+    }
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+    pub fn view(&self) -> StdView {
+        self.view
+    }
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+    /// Current step sizes (mm, degrees).
+    pub fn step_sizes(&self) -> (f64, f64) {
+        (self.d_step_mm, self.th_step_deg)
+    }
+    pub fn candidates(&self) -> &[Pose] {
+        &self.candidates
+    }
+    /// The last measured pose.
+    pub fn pose(&self) -> Option<Pose> {
+        self.pose.map(|p| p.1)
+    }
+    /// The pose commanded last.
+    pub fn target(&self) -> Pose {
+        self.target
+    }
+    /// Why the machine holds (empty unless Holding).
+    pub fn hold_reason(&self) -> &str {
+        &self.hold_reason
+    }
+
+    /// Handles one event that happened at `now`.
+    pub fn handle(&mut self, now: Nanos, event: Event) -> Vec<Output> {
+        let mut out = vec![];
+        match event {
+            Event::Goal { view, max_steps } => self.on_goal(now, view, max_steps, &mut out),
+            Event::Cancel => {
+                if self.state.is_active() {
+                    out.push(Output::Hold { reason: "canceled".into() });
+                    self.finish(Outcome2::Canceled, "canceled".into(), 0, &mut out);
+                }
+            }
+            Event::Pose { stamp, pose } => self.on_pose(now, stamp, pose, &mut out),
+            Event::Image { stamp } => self.on_image(now, stamp, &mut out),
+            Event::Decision { stamp, action } => {
+                if self.state == State::Deciding {
+                    if stamp != self.decision_image {
+                        out.push(Output::Dropped(format!(
+                            "decision for image {} s, waiting for {} s",
+                            secs(stamp),
+                            secs(self.decision_image)
+                        )));
+                    } else if Action::from_index(action).is_none() {
+                        out.push(Output::Dropped(format!("decision with action {action} (0…9)")));
+                    } else {
+                        self.action = Some(action);
+                        self.try_step(now, &mut out);
+                    }
+                }
+            }
+            Event::Recognition { stamp, probabilities } => {
+                if self.state == State::Deciding {
+                    if stamp != self.decision_image {
+                        out.push(Output::Dropped(format!(
+                            "recognition for image {} s, waiting for {} s",
+                            secs(stamp),
+                            secs(self.decision_image)
+                        )));
+                    } else if !probabilities.iter().all(|p| p.is_finite()) {
+                        out.push(Output::Dropped("recognition with non-finite probabilities".into()));
+                    } else {
+                        self.recognition = Some(probabilities);
+                        self.try_step(now, &mut out);
+                    }
+                }
+            }
+            Event::Tick => self.on_tick(now, &mut out),
+            Event::GuardRejected { reason } => {
+                if self.state.is_active() {
+                    self.hold(format!("guard rejected a command: {reason}"), &mut out);
+                }
+            }
+            Event::CouplingLost { reason } => {
+                if self.state.is_active() {
+                    self.hold(format!("probe coupling lost: {reason}"), &mut out);
+                }
+            }
+        }
+        out
+    }
+
+    fn inputs_fresh(&self, now: Nanos) -> Result<(), String> {
+        let limit = (self.cfg.stale_s * NS) as Nanos;
+        if self.pose.is_none() || now - self.last_pose_at > limit {
+            return Err(format!("no probe pose for more than {} s", self.cfg.stale_s));
+        }
+        if self.last_image.is_none() || now - self.last_image_at > limit {
+            return Err(format!("no image for more than {} s", self.cfg.stale_s));
+        }
+        Ok(())
+    }
+
+    fn on_goal(&mut self, now: Nanos, view: StdView, max_steps: u32, out: &mut Vec<Output>) {
+        let reject = |m: &mut Self, msg: String, out: &mut Vec<Output>| {
+            let pose = m.pose().unwrap_or(m.target);
+            out.push(Output::Finished(Finish {
+                view,
+                outcome: Outcome2::Rejected,
+                message: msg,
+                final_pose: pose,
+                image_stamp: 0,
+                steps: 0,
+            }));
+        };
+        if self.state.is_active() {
+            return reject(self, format!("busy with {}", self.view.name()), out);
+        }
+        if let Err(e) = self.inputs_fresh(now) {
+            return reject(self, format!("cannot start: {e}"), out);
+        }
+        self.view = view;
+        self.max_steps = if max_steps == 0 { self.cfg.max_steps } else { max_steps };
+        self.steps = 0;
+        self.candidates.clear();
+        self.hold_reason.clear();
+        self.fresh_search();
+        let pose = self.pose().expect("fresh inputs");
+        self.target = pose;
+        self.conv.push(&pose);
+        // The first decision is on the first image taken after the goal came.
+        self.arrived = Some(now);
+        self.state = State::AwaitImage;
+    }
+
+    fn fresh_search(&mut self) {
+        self.d_step_mm = self.cfg.start_step_mm;
+        self.th_step_deg = self.cfg.start_step_deg;
+        self.conv.clear();
+    }
+
+    fn on_pose(&mut self, now: Nanos, stamp: Nanos, pose: Pose, out: &mut Vec<Output>) {
+        if !pose.is_finite() {
+            out.push(Output::Dropped("probe pose with NaN or infinite values".into()));
+            return;
+        }
+        if let Some((last, _)) = self.pose
+            && stamp < last
+        {
+            out.push(Output::Dropped(format!("probe pose stamped {} s, older than {} s", secs(stamp), secs(last))));
+            return;
+        }
+        self.pose = Some((stamp, pose));
+        self.last_pose_at = now;
+        if matches!(self.state, State::Moving | State::Repositioning | State::GoingToCandidate)
+            && self.arrived.is_none()
+        {
+            let (d, t) = pose.distance(&self.target);
+            if d * 1000.0 <= self.cfg.arrive_mm && t.to_degrees() <= self.cfg.arrive_deg {
+                self.arrived = Some(stamp);
+                match self.state {
+                    State::Repositioning => {
+                        self.fresh_search();
+                        self.conv.push(&pose);
+                        self.state = State::AwaitImage;
+                    }
+                    State::Moving => self.state = State::AwaitImage,
+                    _ => {}
+                }
+            }
+        }
+    }
+
+    fn on_image(&mut self, now: Nanos, stamp: Nanos, out: &mut Vec<Output>) {
+        if let Some(last) = self.last_image
+            && stamp <= last
+        {
+            out.push(Output::Dropped(format!("image stamped {} s, not after {} s", secs(stamp), secs(last))));
+            return;
+        }
+        self.last_image = Some(stamp);
+        self.last_image_at = now;
+        let Some(arrived) = self.arrived else { return };
+        if stamp < arrived {
+            return;
+        }
+        match self.state {
+            State::AwaitImage => {
+                self.decision_image = stamp;
+                self.decision_since = now;
+                self.action = None;
+                self.recognition = None;
+                self.state = State::Deciding;
+            }
+            State::GoingToCandidate => {
+                let msg =
+                    format!("{} acquired at the last of {} candidate(s)", self.view.name(), self.candidates.len());
+                self.finish(Outcome2::Succeeded, msg, stamp, out);
+            }
+            _ => {}
+        }
+    }
+
+    fn on_tick(&mut self, now: Nanos, out: &mut Vec<Output>) {
+        match self.state {
+            State::Idle => {}
+            State::Holding => {
+                if self.inputs_fresh(now).is_ok() {
+                    self.hold_reason.clear();
+                    self.state = State::Idle;
+                }
+            }
+            _ => {
+                if let Err(e) = self.inputs_fresh(now) {
+                    return self.hold(format!("stale input: {e}"), out);
+                }
+                let moving = matches!(self.state, State::Moving | State::Repositioning | State::GoingToCandidate);
+                if moving && self.arrived.is_none() && secs(now - self.target_sent) > self.cfg.arrive_timeout_s {
+                    return self.hold(
+                        format!("the probe did not reach its target within {} s", self.cfg.arrive_timeout_s),
+                        out,
+                    );
+                }
+                if self.state == State::Deciding && secs(now - self.decision_since) > self.cfg.answer_timeout_s {
+                    let missing = match (self.action.is_some(), self.recognition.is_some() || !self.cfg.use_recognizer)
+                    {
+                        (false, false) => "policy and recognizer",
+                        (false, true) => "policy",
+                        _ => "recognizer",
+                    };
+                    self.hold(format!("no answer from the {missing} within {} s", self.cfg.answer_timeout_s), out);
+                }
+            }
+        }
+    }
+
+    fn hold(&mut self, reason: String, out: &mut Vec<Output>) {
+        out.push(Output::Hold { reason: reason.clone() });
+        self.finish(Outcome2::Aborted, reason.clone(), 0, out);
+        self.hold_reason = reason;
+        self.state = State::Holding;
+    }
+
+    fn send(&mut self, now: Nanos, target: Pose, state: State, out: &mut Vec<Output>) {
+        self.target = target;
+        self.target_sent = now;
+        self.arrived = None;
+        self.state = state;
+        out.push(Output::Target(target));
+    }
+
+    fn finish(&mut self, outcome: Outcome2, message: String, image_stamp: Nanos, out: &mut Vec<Output>) {
+        let pose = self.pose().unwrap_or(self.target);
+        self.finish_at(pose, outcome, message, image_stamp, out)
+    }
+
+    fn finish_at(&mut self, pose: Pose, outcome: Outcome2, message: String, image_stamp: Nanos, out: &mut Vec<Output>) {
+        out.push(Output::Finished(Finish {
+            view: self.view,
+            outcome,
+            message,
+            final_pose: pose,
+            image_stamp,
+            steps: self.steps,
+        }));
+        self.state = State::Idle;
+    }
+
+    fn try_step(&mut self, now: Nanos, out: &mut Vec<Output>) {
+        let Some(action) = self.action else { return };
+        if self.cfg.use_recognizer && self.recognition.is_none() {
+            return;
+        }
+        let pose = self.pose().expect("a pose before any decision");
+        self.steps += 1;
+        if let Some(p) = self.recognition
+            && p[self.view as usize] > self.cfg.p_candidate
+        {
+            self.candidates.push(pose);
+        }
+        out.push(Output::Feedback { step: self.steps, pose, candidates: self.candidates.clone() });
+        let (next, _) = self.patient.apply(
+            &pose,
+            Action::from_index(action).expect("checked"),
+            self.d_step_mm / 1000.0,
+            self.th_step_deg.to_radians(),
+        );
+        // The hierarchical step, as the environment counts it: the pose reached enters the history.
+        let mut step_zero = false;
+        if self.conv.push(&next) {
+            self.d_step_mm = (self.d_step_mm - 1.0).max(0.0);
+            self.th_step_deg = (self.th_step_deg - 1.0).max(0.0);
+            self.conv.clear();
+            self.conv.push(&next);
+            step_zero = self.d_step_mm <= 0.0 || self.th_step_deg <= 0.0;
+        }
+        if !step_zero && self.steps < self.max_steps {
+            return self.send(now, next, State::Moving, out);
+        }
+        // The search ends here; the probe stays at (or goes to) `next` first for the RL rows.
+        self.end_of_search(now, next, step_zero, out);
+    }
+
+    fn end_of_search(&mut self, now: Nanos, reached: Pose, step_zero: bool, out: &mut Vec<Output>) {
+        let why = if step_zero { "the step reached 0" } else { "the step limit" };
+        if !self.cfg.use_recognizer {
+            // RL only: the result is where the RL agent stopped.
+            let outcome = if step_zero { Outcome2::Succeeded } else { Outcome2::NoCandidate };
+            out.push(Output::Target(reached));
+            self.target = reached;
+            return self.finish_at(reached, outcome, format!("RL stopped: {why}"), self.decision_image, out);
+        }
+        if let Some(&last) = self.candidates.last() {
+            return self.send(now, last, State::GoingToCandidate, out);
+        }
+        if self.steps < self.max_steps {
+            let p = self.patient.random_pose(&mut self.rng);
+            return self.send(now, p, State::Repositioning, out);
+        }
+        let msg = format!("no {} candidate within {} steps", self.view.name(), self.max_steps);
+        self.finish(Outcome2::NoCandidate, msg, self.decision_image, out);
+    }
+}
+
+#[cfg(test)]
+mod tests;

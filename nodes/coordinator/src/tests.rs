@@ -1,0 +1,424 @@
+use super::*;
+use sim_probe::Mat3;
+
+const MS: Nanos = 1_000_000;
+
+/// A flat patient at z = 0: actions as the probe kinematics apply them, tilt limit 30°.
+struct Flat;
+
+fn upright(x: f64, y: f64, yaw_deg: f64) -> Pose {
+    let r = Mat3::from_axis_angle([0.0, 0.0, 1.0], yaw_deg.to_radians());
+    let down = Mat3::from_columns([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
+    Pose::new(r.mul(&down), [x, y, 0.0])
+}
+
+impl Patient for Flat {
+    fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome) {
+        let n = pose.compose(&action.transform(trans_m, rot_rad));
+        let n = Pose::new(n.rotation.orthonormalized(), [n.translation[0], n.translation[1], 0.0]);
+        if n.tilt() > 30f64.to_radians() + 1e-12 { (*pose, Outcome::TiltLimited) } else { (n, Outcome::Moved) }
+    }
+    fn random_pose(&self, rng: &mut Rng) -> Pose {
+        upright(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), rng.range(0.0, 360.0))
+    }
+}
+
+/// A machine with a clock and the probe following every target at once.
+struct Rig {
+    m: Machine<Flat>,
+    now: Nanos,
+    out: Vec<Output>,
+}
+
+impl Rig {
+    fn new(cfg: Config) -> Rig {
+        let mut r = Rig { m: Machine::new(cfg, Flat).unwrap(), now: 1_000 * MS, out: vec![] };
+        r.feed(Event::Pose { stamp: r.now, pose: upright(0.0, 0.0, 0.0) });
+        r.feed(Event::Image { stamp: r.now });
+        r
+    }
+    fn tick(&mut self, dt_ms: i64) {
+        self.now += dt_ms * MS;
+    }
+    fn feed(&mut self, e: Event) -> Vec<Output> {
+        let o = self.m.handle(self.now, e);
+        self.out.extend(o.clone());
+        o
+    }
+    fn goal(&mut self) {
+        self.tick(1);
+        self.feed(Event::Goal { view: StdView::Psl, max_steps: 0 });
+    }
+    /// An image now (after any arrival).
+    fn image(&mut self) -> Nanos {
+        self.tick(33);
+        let s = self.now;
+        self.feed(Event::Image { stamp: s });
+        s
+    }
+    /// The probe reports the commanded pose.
+    fn arrive(&mut self) {
+        self.tick(5);
+        let t = self.m.target();
+        self.feed(Event::Pose { stamp: self.now, pose: t });
+    }
+    /// Policy and recognizer answer the decision image.
+    fn answer(&mut self, stamp: Nanos, action: usize, p_view: f64) {
+        self.tick(2);
+        self.feed(Event::Decision { stamp, action });
+        self.feed(Event::Recognition { stamp, probabilities: [p_view, 0.0, 0.0, 1.0 - p_view] });
+    }
+    /// One whole step from AwaitImage: image, answers, arrival.
+    fn step(&mut self, action: usize, p_view: f64) {
+        let s = self.image();
+        assert_eq!(self.m.state(), State::Deciding);
+        self.answer(s, action, p_view);
+        if self.m.state() == State::Moving {
+            self.arrive();
+        }
+    }
+    fn finished(&self) -> Vec<&Finish> {
+        self.out
+            .iter()
+            .filter_map(|o| match o {
+                Output::Finished(f) => Some(f),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+fn quick() -> Config {
+    // 1 mm / 1° start: the first convergence ends the search.
+    Config { start_step_mm: 1.0, start_step_deg: 1.0, ..Default::default() }
+}
+
+/// Drives a rig into `s`.
+fn rig_in(s: State) -> Rig {
+    let mut r = Rig::new(quick());
+    match s {
+        State::Idle => {}
+        State::AwaitImage => r.goal(),
+        State::Deciding => {
+            r.goal();
+            r.image();
+        }
+        State::Moving => {
+            r.goal();
+            let st = r.image();
+            r.answer(st, 0, 0.0);
+        }
+        State::Repositioning | State::GoingToCandidate => {
+            r.goal();
+            // +x, −x, +x, −x: the 4th step makes 3 close pairs → step 0 → end of search.
+            let p = if s == State::GoingToCandidate { 0.9 } else { 0.1 };
+            for a in [0, 1, 0] {
+                r.step(a, p);
+            }
+            let st = r.image();
+            r.answer(st, 1, p);
+        }
+        State::Holding => {
+            r.goal();
+            r.feed(Event::GuardRejected { reason: "test".into() });
+        }
+    }
+    assert_eq!(r.m.state(), s, "set-up of {s:?}");
+    r.out.clear();
+    r
+}
+
+/// A representative event of each kind for a machine in its present state.
+fn event(r: &mut Rig, kind: &str) -> Event {
+    let stamp = if r.m.state() == State::Deciding { r.m.decision_image } else { r.now };
+    match kind {
+        "Goal" => Event::Goal { view: StdView::Psap, max_steps: 0 },
+        "Cancel" => Event::Cancel,
+        "Pose" => {
+            r.tick(5);
+            Event::Pose { stamp: r.now, pose: r.m.target() }
+        }
+        "Image" => {
+            r.tick(33);
+            Event::Image { stamp: r.now }
+        }
+        "Decision" => Event::Decision { stamp, action: 2 },
+        "Recognition" => Event::Recognition { stamp, probabilities: [0.1, 0.1, 0.1, 0.7] },
+        "Tick" => {
+            r.tick(1);
+            Event::Tick
+        }
+        "GuardRejected" => Event::GuardRejected { reason: "tilt".into() },
+        "CouplingLost" => Event::CouplingLost { reason: "confidence 0.02".into() },
+        _ => unreachable!(),
+    }
+}
+
+#[test]
+fn every_state_and_event_pair_follows_the_table() {
+    use State::*;
+    // Next state for each (state, event) in Event::KINDS order.
+    let table: [(State, [State; 9]); 7] = [
+        (Idle, [AwaitImage, Idle, Idle, Idle, Idle, Idle, Idle, Idle, Idle]),
+        (Moving, [Moving, Idle, AwaitImage, Moving, Moving, Moving, Moving, Holding, Holding]),
+        (AwaitImage, [AwaitImage, Idle, AwaitImage, Deciding, AwaitImage, AwaitImage, AwaitImage, Holding, Holding]),
+        (Deciding, [Deciding, Idle, Deciding, Deciding, Deciding, Deciding, Deciding, Holding, Holding]),
+        (
+            Repositioning,
+            [
+                Repositioning,
+                Idle,
+                AwaitImage,
+                Repositioning,
+                Repositioning,
+                Repositioning,
+                Repositioning,
+                Holding,
+                Holding,
+            ],
+        ),
+        (
+            GoingToCandidate,
+            [
+                GoingToCandidate,
+                Idle,
+                GoingToCandidate,
+                GoingToCandidate,
+                GoingToCandidate,
+                GoingToCandidate,
+                GoingToCandidate,
+                Holding,
+                Holding,
+            ],
+        ),
+        (Holding, [AwaitImage, Holding, Holding, Holding, Holding, Holding, Idle, Holding, Holding]),
+    ];
+    assert_eq!(table.map(|t| t.0), State::ALL);
+    for (s, next) in table {
+        for (k, kind) in Event::KINDS.iter().enumerate() {
+            let mut r = rig_in(s);
+            let e = event(&mut r, kind);
+            assert_eq!(e.kind(), *kind);
+            let out = r.feed(e);
+            assert_eq!(r.m.state(), next[k], "{s:?} × {kind}: {out:?}");
+            let finished: Vec<_> = r.finished().into_iter().map(|f| f.outcome).collect();
+            // The side effects that matter: results, holds and targets.
+            match (s, *kind) {
+                (Idle, "Goal") | (Holding, "Goal") => assert!(finished.is_empty(), "{s:?} × Goal: {out:?}"),
+                (_, "Goal") => assert_eq!(finished, [Outcome2::Rejected], "{s:?} × Goal"),
+                (Idle | Holding, "Cancel") => assert!(out.is_empty()),
+                (_, "Cancel") => {
+                    assert_eq!(finished, [Outcome2::Canceled]);
+                    assert!(matches!(out[0], Output::Hold { .. }));
+                }
+                (Idle | Holding, "GuardRejected" | "CouplingLost") => assert!(out.is_empty()),
+                (_, "GuardRejected" | "CouplingLost") => {
+                    assert_eq!(finished, [Outcome2::Aborted]);
+                    assert!(matches!(&out[0], Output::Hold { reason } if !reason.is_empty()));
+                    assert!(!r.m.hold_reason().is_empty());
+                }
+                _ => assert!(finished.is_empty(), "{s:?} × {kind}: {out:?}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn rl_only_stops_where_the_step_reaches_zero() {
+    let mut r = Rig::new(Config { use_recognizer: false, ..quick() });
+    r.goal();
+    for a in [0, 1, 0] {
+        let s = r.image();
+        r.tick(2);
+        r.feed(Event::Decision { stamp: s, action: a });
+        assert_eq!(r.m.state(), State::Moving, "no recognition needed");
+        r.arrive();
+    }
+    let s = r.image();
+    r.feed(Event::Decision { stamp: s, action: 1 });
+    let f = r.finished();
+    assert_eq!(f.len(), 1);
+    assert_eq!((f[0].outcome, f[0].steps, f[0].image_stamp), (Outcome2::Succeeded, 4, s));
+    // +x −x +x −x from the origin: back at the start.
+    assert!(f[0].final_pose.distance(&upright(0.0, 0.0, 0.0)).0 < 1e-12);
+    assert_eq!(r.m.state(), State::Idle);
+}
+
+#[test]
+fn the_last_candidate_is_where_the_scan_ends() {
+    let mut r = Rig::new(quick());
+    r.goal();
+    // Step 1 at the start (no candidate), step 2 at +1 mm x (candidate), then back and forth.
+    r.step(0, 0.1);
+    r.step(1, 0.9);
+    let candidate = r.m.candidates()[0];
+    r.step(0, 0.2);
+    let s = r.image();
+    r.answer(s, 1, 0.3);
+    assert_eq!(r.m.state(), State::GoingToCandidate);
+    assert_eq!(r.m.target(), candidate);
+    // An image before arrival does not count; the first one after it ends the goal.
+    r.image();
+    assert_eq!(r.m.state(), State::GoingToCandidate);
+    r.arrive();
+    let s = r.image();
+    let f = r.finished();
+    assert_eq!(f.len(), 1);
+    assert_eq!((f[0].outcome, f[0].image_stamp, f[0].steps), (Outcome2::Succeeded, s, 4));
+    assert!(f[0].final_pose.distance(&candidate).0 < 1e-12);
+}
+
+#[test]
+fn without_candidates_it_repositions_and_searches_again_then_gives_up_at_the_limit() {
+    let mut r = Rig::new(Config { max_steps: 6, ..quick() });
+    r.goal();
+    for a in [0, 1, 0] {
+        r.step(a, 0.0);
+    }
+    let s = r.image();
+    r.answer(s, 1, 0.0);
+    assert_eq!(r.m.state(), State::Repositioning);
+    let far = r.m.target();
+    r.arrive();
+    assert_eq!(r.m.state(), State::AwaitImage);
+    assert_eq!(r.m.step_sizes(), (1.0, 1.0), "fresh step sizes after repositioning");
+    assert_eq!(r.m.pose().unwrap(), far);
+    r.step(4, 0.0);
+    let s = r.image();
+    r.answer(s, 5, 0.0);
+    let f = r.finished();
+    assert_eq!(f.len(), 1);
+    assert_eq!((f[0].outcome, f[0].steps), (Outcome2::NoCandidate, 6));
+}
+
+#[test]
+fn decisions_belong_to_the_image_taken_after_arrival() {
+    let mut r = rig_in(State::Moving);
+    // An image taken while moving (before arrival) is not the decision image.
+    let early = r.image();
+    r.arrive();
+    assert_eq!(r.m.state(), State::AwaitImage);
+    let late = r.image();
+    assert_eq!(r.m.state(), State::Deciding);
+    let out = r.feed(Event::Decision { stamp: early, action: 0 });
+    assert!(matches!(&out[..], [Output::Dropped(m)] if m.contains("waiting for")), "{out:?}");
+    let out = r.feed(Event::Recognition { stamp: early, probabilities: [1.0, 0.0, 0.0, 0.0] });
+    assert!(matches!(&out[..], [Output::Dropped(_)]));
+    r.answer(late, 0, 0.0);
+    assert_eq!(r.m.state(), State::Moving);
+    assert_eq!(r.m.steps(), 2);
+}
+
+#[test]
+fn malformed_and_out_of_order_inputs_are_dropped_with_a_diagnostic() {
+    let mut r = rig_in(State::Deciding);
+    let before = r.m.pose().unwrap();
+    let mut nan = before;
+    nan.translation[0] = f64::NAN;
+    let out = r.feed(Event::Pose { stamp: r.now + MS, pose: nan });
+    assert!(matches!(&out[..], [Output::Dropped(m)] if m.contains("NaN")));
+    let out = r.feed(Event::Pose { stamp: r.now - 500 * MS, pose: upright(0.01, 0.0, 0.0) });
+    assert!(matches!(&out[..], [Output::Dropped(m)] if m.contains("older")));
+    assert_eq!(r.m.pose().unwrap(), before);
+    let out = r.feed(Event::Image { stamp: r.now - 500 * MS });
+    assert!(matches!(&out[..], [Output::Dropped(m)] if m.contains("not after")));
+    let st = r.m.decision_image;
+    let out = r.feed(Event::Decision { stamp: st, action: 10 });
+    assert!(matches!(&out[..], [Output::Dropped(m)] if m.contains("0…9")));
+    let out = r.feed(Event::Recognition { stamp: st, probabilities: [f64::NAN, 0.0, 0.0, 1.0] });
+    assert!(matches!(&out[..], [Output::Dropped(_)]));
+    assert_eq!(r.m.state(), State::Deciding);
+}
+
+#[test]
+fn stale_inputs_hold_within_half_a_second() {
+    let stale_ms = (Config::default().stale_s * 1000.0) as i64;
+    for stale in ["pose", "image"] {
+        let mut r = rig_in(State::AwaitImage);
+        let t0 = r.now;
+        // The other input keeps coming.
+        for k in 1..=12 {
+            r.now = t0 + k * 50 * MS;
+            if stale == "pose" {
+                r.feed(Event::Image { stamp: r.now });
+                // An image after arrival makes it decide; answer so it keeps moving.
+                if r.m.state() == State::Deciding {
+                    let s = r.m.decision_image;
+                    r.answer(s, 0, 0.0);
+                }
+            } else {
+                let p = r.m.target();
+                r.feed(Event::Pose { stamp: r.now, pose: p });
+            }
+            r.feed(Event::Tick);
+            if k * 50 < stale_ms {
+                assert!(r.m.state().is_active(), "{stale}: held after only {} ms", k * 50);
+            }
+            if k * 50 >= stale_ms + 50 {
+                assert_eq!(r.m.state(), State::Holding, "{stale}: still active after {} ms", k * 50);
+            }
+        }
+        assert_eq!(r.m.state(), State::Holding, "{stale}");
+        assert!(r.m.hold_reason().contains(stale), "{}", r.m.hold_reason());
+        assert!(r.out.iter().any(|o| matches!(o, Output::Hold { .. })));
+        assert_eq!(r.finished().last().unwrap().outcome, Outcome2::Aborted);
+        // Goals are refused until the inputs come back.
+        r.feed(Event::Goal { view: StdView::Tsp, max_steps: 0 });
+        assert_eq!(r.finished().last().unwrap().outcome, Outcome2::Rejected);
+    }
+}
+
+#[test]
+fn a_probe_that_does_not_arrive_or_silent_agents_make_it_hold() {
+    let mut r = rig_in(State::Moving);
+    r.tick(3_100);
+    // Inputs still fresh, the target never reached.
+    let p = r.m.pose().unwrap();
+    r.feed(Event::Pose { stamp: r.now, pose: p });
+    r.feed(Event::Image { stamp: r.now });
+    r.feed(Event::Tick);
+    assert_eq!(r.m.state(), State::Holding);
+    assert!(r.m.hold_reason().contains("did not reach"));
+
+    let mut r = rig_in(State::Deciding);
+    let s = r.m.decision_image;
+    r.feed(Event::Decision { stamp: s, action: 0 });
+    for _ in 0..25 {
+        r.tick(100);
+        let p = r.m.pose().unwrap();
+        r.feed(Event::Pose { stamp: r.now, pose: p });
+        r.feed(Event::Image { stamp: r.now });
+        r.feed(Event::Tick);
+        if r.m.state() == State::Holding {
+            break;
+        }
+    }
+    // Held (and would return to Idle on the next tick, the inputs being fresh).
+    assert_eq!(r.m.state(), State::Holding);
+    assert!(r.now - s > 2_000 * MS);
+    assert!(r.m.hold_reason().contains("recognizer"), "{}", r.m.hold_reason());
+}
+
+#[test]
+fn goals_need_inputs_and_configs_are_checked() {
+    let mut m = Machine::new(Config::default(), Flat).unwrap();
+    let out = m.handle(0, Event::Goal { view: StdView::Psl, max_steps: 0 });
+    assert!(matches!(&out[..], [Output::Finished(f)] if f.outcome == Outcome2::Rejected && f.message.contains("pose")));
+    for bad in [
+        Config { max_steps: 0, ..Default::default() },
+        Config { start_step_mm: 0.0, ..Default::default() },
+        Config { stale_s: f64::NAN, ..Default::default() },
+        Config { p_candidate: 1.0, ..Default::default() },
+        Config { close_pairs: 0, ..Default::default() },
+    ] {
+        assert!(Machine::new(bad, Flat).is_err(), "{bad:?}");
+    }
+    // The goal's own step budget wins over the config's.
+    let mut r = Rig::new(quick());
+    r.tick(1);
+    r.feed(Event::Goal { view: StdView::Tsp, max_steps: 1 });
+    let s = r.image();
+    r.answer(s, 0, 0.0);
+    let f = r.finished();
+    assert_eq!((f[0].outcome, f[0].steps, f[0].view), (Outcome2::NoCandidate, 1, StdView::Tsp));
+}
