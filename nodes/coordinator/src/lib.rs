@@ -28,6 +28,8 @@
 //! the result. Without the recognizer (the RL-only rows of Table III) the result is where the
 //! step reaches 0 or the limit stops it.
 
+pub mod inproc;
+
 use serde::{Deserialize, Serialize};
 use sim_probe::kinematics::Convergence;
 use sim_probe::noise::Rng;
@@ -338,6 +340,10 @@ impl<P: Patient> Machine<P> {
     /// The pose commanded last.
     pub fn target(&self) -> Pose {
         self.target
+    }
+    /// Stamp of the image the machine waits answers for (Deciding).
+    pub fn decision_image(&self) -> Nanos {
+        self.decision_image
     }
     /// Why the machine holds (empty unless Holding).
     pub fn hold_reason(&self) -> &str {

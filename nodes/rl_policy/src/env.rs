@@ -104,6 +104,15 @@ pub fn box_downsample(src: &[u8], side: usize, step: usize, size: usize) -> Vec<
     out
 }
 
+/// A random start on a patient whose volume spans `bounds` (x, y in m): x ~ U(0.3, 0.7)·W,
+/// y ~ U(0.2, 0.8)·L, on the skin, probe z down, rotated about it uniformly in [0, 360°).
+pub fn random_start_in(kin: &ProbeKinematics, bounds: ([f64; 2], [f64; 2]), rng: &mut Rng) -> Pose {
+    let (bx, by) = bounds;
+    let x = bx[0] + rng.range(0.3, 0.7) * (bx[1] - bx[0]);
+    let y = by[0] + rng.range(0.2, 0.8) * (by[1] - by[0]);
+    kin.upright(x, y, rng.range(0.0, std::f64::consts::TAU))
+}
+
 /// The view's ROI and the sign λ of its shadow term (+1 PSL/PSAP: more confidence is better;
 /// −1 TSP: the spinous process's shadow should be in the ROI).
 pub fn view_roi(view: StdView) -> (usize, f64) {
@@ -235,10 +244,7 @@ impl NavEnv {
     /// A random start (DESIGN.md §5): x ~ U(0.3, 0.7)·W, y ~ U(0.2, 0.8)·L, on the skin, probe
     /// z down, rotated about it uniformly in [0, 360°).
     pub fn random_start(&self, rng: &mut Rng) -> Pose {
-        let (bx, by) = self.bounds;
-        let x = bx[0] + rng.range(0.3, 0.7) * (bx[1] - bx[0]);
-        let y = by[0] + rng.range(0.2, 0.8) * (by[1] - by[0]);
-        self.kin.upright(x, y, rng.range(0.0, std::f64::consts::TAU))
+        random_start_in(&self.kin, self.bounds, rng)
     }
 
     /// Starts an episode at `start`; returns the first observation.
@@ -254,6 +260,23 @@ impl NavEnv {
         let f = self.obs_frame();
         self.frames = std::iter::repeat_n(f, FRAMES).collect();
         self.observation()
+    }
+
+    /// Puts the probe at `pose` (on the skin) without an RL step, as the coordinator's robot
+    /// does; the new image joins the frame stack. Returns the observation.
+    pub fn teleport(&mut self, pose: &Pose) -> Vec<u8> {
+        self.pose = self.kin.on_skin(pose);
+        self.render();
+        if self.frames.len() == FRAMES {
+            self.frames.pop_front();
+        }
+        self.frames.push_back(self.obs_frame());
+        self.observation()
+    }
+
+    /// The x, y extent of the volume (m): the patient area random starts are drawn from.
+    pub fn bounds(&self) -> ([f64; 2], [f64; 2]) {
+        self.bounds
     }
 
     pub fn reset(&mut self, rng: &mut Rng) -> Vec<u8> {

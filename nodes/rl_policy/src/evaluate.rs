@@ -44,6 +44,11 @@ pub fn run_episode(env: &mut NavEnv, start: sim_probe::Pose, mover: &mut Mover, 
     }
 }
 
+/// The random source of the starts for volume `v` and `view`: every method draws the same.
+pub fn starts_rng(seed: u64, v: usize, view: StdView) -> Rng {
+    Rng::new(seed ^ (v as u64 * 7919) ^ view as u64)
+}
+
 /// Evaluates a mover on `phantoms` for `view`: `starts` random starts per volume (seeded by
 /// volume, so every method sees the same starts).
 pub fn evaluate_view(
@@ -61,7 +66,7 @@ pub fn evaluate_view(
         let mut env = NavEnv::new(ph, view, cfg)?;
         let slicer = sim_probe::Slicer::new(&ph.volume);
         let reference = slicer.slice(&ph.view(view), &imaging);
-        let mut starts_rng = Rng::new(seed ^ (v as u64 * 7919) ^ view as u64);
+        let mut starts_rng = starts_rng(seed, v, view);
         let mut act_rng = Rng::new(seed ^ 0xac7 ^ v as u64);
         for _ in 0..starts {
             let start = env.random_start(&mut starts_rng);

@@ -7,6 +7,7 @@ mod dds;
 mod phantom;
 mod policy;
 mod recognizer;
+mod scan;
 mod topic;
 
 use anyhow::{Context, bail};

@@ -117,7 +117,8 @@ pub fn shipped_policy(view: StdView, asr: bool) -> PathBuf {
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// rl, rl+asr, random or supervised (random and supervised are always added as references).
+    /// rl, rl+asr, rl+dl, rl+asr+dl (the dual-agent method through the coordinator core), random
+    /// or supervised (random and supervised are always added as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
     /// intra (new sessions of training subjects) or inter (unseen subjects).
@@ -126,6 +127,9 @@ pub struct EvalArgs {
     /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
     #[arg(long)]
     pub policies: Option<PathBuf>,
+    /// View recognizer stem for the +dl methods; default: the shipped cpu weights with MSF.
+    #[arg(long)]
+    pub recognizer: Option<PathBuf>,
     #[arg(long, value_delimiter = ',', default_value = "psl,psap,tsp")]
     pub views: Vec<String>,
     #[arg(long, default_value_t = 3)]
@@ -154,6 +158,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
     let phs = phantoms(split, a.seed, size(&a.size)?, usize::MAX)?;
     let mut rows = vec![];
     let mut all_cases = vec![];
+    let mut recognizer: Option<anyhow::Result<view_recognizer::node::Recognizer>> = None;
     for m in &methods {
         let mut cases = vec![];
         for &view in &views {
@@ -175,8 +180,8 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                     a.seed,
                     &mut Mover::Supervised,
                 ),
-                "rl" | "rl+asr" => {
-                    let asr = m == "rl+asr";
+                "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" => {
+                    let asr = m.contains("asr");
                     let stem = match &a.policies {
                         Some(d) => d.join(format!(
                             "{}_{}",
@@ -196,9 +201,17 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                     let cfg = DqnConfig::cpu(asr);
                     let env = EnvConfig { obs_size: policy.meta.net.input, asr: false, ..cfg.env };
                     let mut f = |obs: &[u8]| policy.act(obs).0;
-                    evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f))
+                    if m.ends_with("+dl") {
+                        let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref()));
+                        let rec = rec.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
+                        let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
+                        let cc = coordinator::Config { use_recognizer: true, seed: a.seed, ..Default::default() };
+                        crate::scan::evaluate_view(&phs, view, env, cc, a.starts, a.seed, &mut f, &mut r)
+                    } else {
+                        evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f))
+                    }
                 }
-                other => bail!("--method {other:?}: rl, rl+asr, random or supervised"),
+                other => bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, random or supervised"),
             }
             .map_err(anyhow::Error::msg)?;
             eprintln!("{m} {}: {} cases in {:.0} s", view.name(), c.len(), t.elapsed().as_secs_f64());
@@ -283,6 +296,14 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
         eprintln!("wrote {}/roi_analysis.{{md,yaml,png}}", dir.display());
     }
     Ok(())
+}
+
+fn load_recognizer(stem: Option<&Path>) -> anyhow::Result<view_recognizer::node::Recognizer> {
+    let stem = stem.map(Path::to_path_buf).unwrap_or_else(|| view_recognizer::train::shipped("cpu_msf"));
+    let net = view_recognizer::model::Net::load(&stem, tch::Device::cuda_if_available())
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("view recognizer {}", stem.display()))?;
+    Ok(view_recognizer::node::Recognizer::new(net, 150))
 }
 
 /// The summary rows as JSON (serde_yaml's JSON-compatible flow output is not JSON; write it by hand).
