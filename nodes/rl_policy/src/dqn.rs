@@ -91,13 +91,14 @@ impl DqnConfig {
             supervised_updates: 2_000,
             supervised_lr: 1e-3,
             updates: 6_000,
-            eps_start: 0.5,
-            eps_end: 0.1,
-            eps_steps: 12_000,
+            eps_start: 0.3,
+            eps_end: 0.05,
+            eps_steps: 8_000,
             lr_schedule: vec![(0, 1e-3), (3_000, 5e-4), (5_000, 1e-4)],
             // Plain DQN forgot the pre-training here: after 1500 self-generated updates the
-            // ε-greedy final distance had grown from 0.7 to 45 mm. The margin term keeps it.
-            margin_weight: 1.0,
+            // ε-greedy final distance had grown from 0.7 to 45 mm. The margin term (and less
+            // exploration, so that the policy's own states get the supervised labels) keeps it.
+            margin_weight: 2.0,
             margin: 0.8,
             volumes: 10,
             seed: 0,
@@ -150,6 +151,8 @@ pub struct LogRow {
     pub final_mm: f64,
     pub eps: f64,
     pub lr: f64,
+    /// How often the greedy action equals the supervised policy's on the sampled batches.
+    pub agree: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -209,7 +212,7 @@ pub fn train(
         vs.load(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
         st = s;
     } else {
-        std::fs::write(&csv_path, "update,steps,episodes,loss,mean_return,final_mm,eps,lr\n")
+        std::fs::write(&csv_path, "update,steps,episodes,loss,mean_return,final_mm,eps,lr,agree\n")
             .map_err(|e| e.to_string())?;
     }
     target_vs.copy(&vs).map_err(|e| e.to_string())?;
@@ -229,7 +232,7 @@ pub fn train(
     bar.set_prefix(view.name());
     bar.set_position(st.update as u64);
     let mut rows = vec![];
-    let (mut loss_sum, mut loss_n) = (0.0, 0usize);
+    let (mut loss_sum, mut loss_n, mut agree_sum) = (0.0, 0usize, 0.0);
     let mut returns: std::collections::VecDeque<(f64, f64)> = Default::default();
     // Episode state.
     let mut e = (rng.next_u64() % envs.len() as u64) as usize;
@@ -294,10 +297,16 @@ pub fn train(
         let q_next = tch::no_grad(|| target.forward_t(&x2, false).max_dim(1, false).0);
         let y = r + (1.0 - d) * cfg.gamma * q_next;
         let q_all = net.forward_t(&x, true);
+        let experts_t = Tensor::from_slice(&b.experts).to_device(device);
+        let agree = f64::try_from(
+            q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
+        )
+        .map_err(|e| e.to_string())?;
+        agree_sum += agree;
         let q = q_all.gather(1, &acts, false).squeeze_dim(1);
         let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
         if cfg.margin_weight > 0.0 {
-            let experts = Tensor::from_slice(&b.experts).to_device(device).unsqueeze(1);
+            let experts = experts_t.unsqueeze(1);
             let margins =
                 Tensor::full([n as i64, 10], cfg.margin, (tch::Kind::Float, device)).scatter_value(1, &experts, 0.0);
             let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
@@ -330,13 +339,22 @@ pub fn train(
                 final_mm: mean(|r| r.1),
                 eps,
                 lr,
+                agree: agree_sum / loss_n as f64,
             };
             let mut f =
                 std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
             writeln!(
                 f,
-                "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e}",
-                row.update, row.steps, row.episodes, row.loss, row.mean_return, row.final_mm, row.eps, row.lr
+                "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e},{:.3}",
+                row.update,
+                row.steps,
+                row.episodes,
+                row.loss,
+                row.mean_return,
+                row.final_mm,
+                row.eps,
+                row.lr,
+                row.agree
             )
             .map_err(|e| e.to_string())?;
             if !progress {
@@ -352,7 +370,7 @@ pub fn train(
                 );
             }
             rows.push(row);
-            (loss_sum, loss_n) = (0.0, 0);
+            (loss_sum, loss_n, agree_sum) = (0.0, 0, 0.0);
             vs.save(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
             std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
                 .map_err(|e| e.to_string())?;

@@ -1,5 +1,6 @@
-//! Training curves as a PNG: one panel per logged quantity (loss, mean return, final
-//! distance) against updates, autoscaled, with a zero line where zero is in range.
+//! Training curves as a PNG: one panel per logged quantity (loss, mean return, final distance,
+//! agreement with the supervised policy) against updates, autoscaled, with a zero line where
+//! zero is in range.
 
 use std::path::Path;
 
@@ -13,7 +14,7 @@ pub fn curves(png_path: &Path, csv: &Path) -> std::io::Result<()> {
     let head: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n);
     let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect()).collect();
-    let panels = ["loss", "mean_return", "final_mm"];
+    let panels = ["loss", "mean_return", "final_mm", "agree"];
     let mut img = vec![255u8; W * H * panels.len() * 3];
     for (k, name) in panels.iter().enumerate() {
         let (Some(cx), Some(cy)) = (col("update"), col(name)) else { continue };
