@@ -4,6 +4,7 @@
 mod bagcmd;
 mod bench;
 mod dds;
+mod launch;
 mod phantom;
 mod policy;
 mod recognizer;
@@ -61,6 +62,8 @@ enum Command {
     TrainPolicy(policy::TrainArgs),
     /// The Table III protocol on the intra- or inter-subject test volumes.
     Evaluate(policy::EvalArgs),
+    /// Start a node graph described in a YAML file (see launch_scripts/); Ctrl-C stops it.
+    Launch { file: PathBuf },
     /// The ROI-selection study of the acoustic-shadow reward (DESIGN.md §5): ρ per ROI and view.
     RoiAnalysis(policy::RoiArgs),
     /// Benchmarks, each against a baseline run in the same command.
@@ -290,6 +293,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainPolicy(a) => policy::train(a)?,
         Command::Evaluate(a) => policy::evaluate(a)?,
         Command::RoiAnalysis(a) => policy::roi_analysis(a)?,
+        Command::Launch { file } => {
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+            // Installed before any node starts, so an early Ctrl-C is not lost.
+            let mut int =
+                rt.block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()) })?;
+            let mut term =
+                rt.block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) })?;
+            std::thread::spawn(move || {
+                rt.block_on(async {
+                    tokio::select! {
+                        _ = int.recv() => {}
+                        _ = term.recv() => {}
+                    }
+                });
+                flag.store(true, std::sync::atomic::Ordering::SeqCst);
+            });
+            launch::run(&file, stop)?
+        }
         Command::EvaluateRecognizer(a) => recognizer::evaluate_cmd(a)?,
         Command::Topic { command } => {
             let rt = runtime()?;
