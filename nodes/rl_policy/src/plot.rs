@@ -49,7 +49,7 @@ pub fn curves(png_path: &Path, csv: &Path) -> std::io::Result<()> {
                 set(&mut img, x, z, [160, 160, 160]);
             }
         }
-        let colour = [[200, 30, 30], [30, 120, 30], [30, 30, 200]][k];
+        let colour = [[200, 30, 30], [30, 120, 30], [30, 30, 200], [150, 90, 0]][k % 4];
         for w in pts.windows(2) {
             let (a, b) = ((px(w[0].0), py(w[0].1)), (px(w[1].0), py(w[1].1)));
             let n = (b.0 - a.0).abs().max((b.1 - a.1).abs()).max(1);
