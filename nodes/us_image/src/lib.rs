@@ -7,9 +7,11 @@
 //! - [`igtl`]: the wire format (header, CRC-64, IMAGE bodies, metadata).
 //! - [`client`]: a TCP client with reconnect and exponential backoff.
 //! - [`process`]: crop (pixels or mm), conversion to mono8, resampling to the policy's grid.
+//! - [`node`]: the node's logic without DDS (IMAGE or relayed frame → `/us/image`).
 //!
 //! Units: spacing and crops in mm where named so, pixels otherwise; stamps in ns.
 
 pub mod client;
 pub mod igtl;
+pub mod node;
 pub mod process;
