@@ -112,7 +112,7 @@ impl Config {
         if !(self.start_step_mm > 0.0 && self.start_step_deg > 0.0) {
             return bad("start steps must be > 0");
         }
-        if self.history < 2 || self.close_pairs == 0 || !(self.close > 0.0) {
+        if self.history < 2 || self.close_pairs == 0 || self.close.is_nan() || self.close <= 0.0 {
             return bad("history ≥ 2, close_pairs ≥ 1, close > 0");
         }
         let pos = [self.arrive_mm, self.arrive_deg, self.arrive_timeout_s, self.stale_s, self.answer_timeout_s];

@@ -115,7 +115,7 @@ impl DqnConfig {
         if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
             return Err("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into());
         }
-        if !(self.margin_weight >= 0.0 && self.margin >= 0.0) {
+        if self.margin_weight.is_nan() || self.margin.is_nan() || self.margin_weight < 0.0 || self.margin < 0.0 {
             return Err("margin_weight and margin must be ≥ 0".into());
         }
         if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
@@ -311,7 +311,7 @@ pub fn train(
                 Tensor::full([n as i64, 10], cfg.margin, (tch::Kind::Float, device)).scatter_value(1, &experts, 0.0);
             let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
             let jm = (&q_all + margins).max_dim(1, false).0 - q_e;
-            loss = loss + cfg.margin_weight * jm.mean(tch::Kind::Float);
+            loss += cfg.margin_weight * jm.mean(tch::Kind::Float);
         }
         opt.backward_step(&loss);
         let l = f64::try_from(&loss).map_err(|e| e.to_string())?;

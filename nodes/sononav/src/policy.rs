@@ -206,7 +206,8 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                         let rec = rec.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
                         let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
                         let cc = coordinator::Config { use_recognizer: true, seed: a.seed, ..Default::default() };
-                        crate::scan::evaluate_view(&phs, view, env, cc, a.starts, a.seed, &mut f, &mut r)
+                        let mut agents = crate::scan::Agents { policy: &mut f, recognizer: &mut r };
+                        crate::scan::evaluate_view(&phs, view, env, cc, a.starts, a.seed, &mut agents)
                     } else {
                         evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f))
                     }

@@ -65,6 +65,12 @@ pub fn episode(
     run(&mut m, &mut probe, view, cfg.max_steps, |p| policy(&p.obs), |p| recognizer(p.env.image()))
 }
 
+/// The two agents: observation → action, and image → P(PSL, PSAP, TSP, background).
+pub struct Agents<'a> {
+    pub policy: &'a mut dyn FnMut(&[u8]) -> usize,
+    pub recognizer: &'a mut dyn FnMut(&[u8]) -> [f64; 4],
+}
+
 /// The Table III protocol through the coordinator: the same starts as
 /// [`rl_policy::evaluate::evaluate_view`], the final pose of each acquisition scored.
 pub fn evaluate_view(
@@ -74,8 +80,7 @@ pub fn evaluate_view(
     cfg: Config,
     starts: usize,
     seed: u64,
-    policy: &mut dyn FnMut(&[u8]) -> usize,
-    recognizer: &mut dyn FnMut(&[u8]) -> [f64; 4],
+    agents: &mut Agents,
 ) -> Result<Vec<Case>, String> {
     let env_cfg = EnvConfig { stop_at_goal: false, ..env_cfg };
     let cfg = Config { max_steps: env_cfg.max_steps as u32, ..cfg };
@@ -88,7 +93,7 @@ pub fn evaluate_view(
         let mut rng = starts_rng(seed, v, view);
         for _ in 0..starts {
             let start = env.random_start(&mut rng);
-            let ep = episode(&mut env, start, cfg, view, policy, recognizer)?;
+            let ep = episode(&mut env, start, cfg, view, agents.policy, agents.recognizer)?;
             let (d, t) = ep.finish.final_pose.distance(&env.goal);
             env.teleport(&ep.finish.final_pose);
             let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);

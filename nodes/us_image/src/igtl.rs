@@ -239,8 +239,11 @@ fn bad(kind: &str, why: impl Into<String>) -> IgtlError {
     IgtlError::Malformed { kind: kind.into(), why: why.into() }
 }
 
+/// Key/value pairs of a version-2 message.
+pub type Metadata = Vec<(String, String)>;
+
 /// Splits a version-2 body into content and metadata.
-fn split_v2<'a>(kind: &str, body: &'a [u8]) -> Result<(&'a [u8], Vec<(String, String)>), IgtlError> {
+fn split_v2<'a>(kind: &str, body: &'a [u8]) -> Result<(&'a [u8], Metadata), IgtlError> {
     if body.len() < EXT_HEADER_MIN {
         return Err(bad(kind, format!("{} bytes, shorter than the extended header", body.len())));
     }
@@ -252,7 +255,7 @@ fn split_v2<'a>(kind: &str, body: &'a [u8]) -> Result<(&'a [u8], Vec<(String, St
     if ext < EXT_HEADER_MIN || ext > body.len() {
         return Err(bad(kind, format!("extended header size {ext}")));
     }
-    if idx_len == 1 || (idx_len >= 2 && (idx_len - 2) % 8 != 0) {
+    if idx_len == 1 || (idx_len >= 2 && !(idx_len - 2).is_multiple_of(8)) {
         return Err(bad(kind, format!("metadata header of {idx_len} bytes (2 + 8 per key)")));
     }
     let tail = idx_len + meta_size;

@@ -31,7 +31,7 @@ pub fn params(crop_px: &[i64], crop_mm: &[f64], out_size: i64, out_spacing_mm: f
         (0, 4) => Some(Crop::Mm([crop_mm[0], crop_mm[1], crop_mm[2], crop_mm[3]])),
         _ => return Err("give crop_px or crop_mm as [top, left, height, width], not both".into()),
     };
-    if !(16..=1024).contains(&out_size) || !(out_spacing_mm > 0.0 && out_spacing_mm.is_finite()) {
+    if !((16..=1024).contains(&out_size) && out_spacing_mm > 0.0 && out_spacing_mm.is_finite()) {
         return Err(format!("out_size {out_size} (16…1024) and out_spacing_mm {out_spacing_mm} (> 0)"));
     }
     Ok(Params { crop, out_size: out_size as usize, out_spacing_mm })
