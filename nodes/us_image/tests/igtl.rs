@@ -37,6 +37,18 @@ fn image(w: u16, h: u16, scalar: Scalar, big_endian: bool, spacing: f32, f: impl
     }
 }
 
+/// A header with a valid CRC for `body` (to reach the body checks).
+fn header_for(version: u16, kind: &str, body: &[u8]) -> Header {
+    Header {
+        version,
+        kind: kind.into(),
+        device: "d".into(),
+        timestamp: 0,
+        body_size: body.len() as u64,
+        crc: crc64(body),
+    }
+}
+
 fn parse(bytes: &[u8]) -> Result<Message, IgtlError> {
     read_message(&mut std::io::Cursor::new(bytes))
 }
@@ -94,15 +106,7 @@ fn malformed_messages_give_clear_errors() {
     // Body fields: re-encode with a valid CRC so the body check is reached.
     let reframe = |mut body: Vec<u8>, edit: &dyn Fn(&mut Vec<u8>)| {
         edit(&mut body);
-        let h = Header {
-            version: 1,
-            kind: "IMAGE".into(),
-            device: "d".into(),
-            timestamp: 0,
-            body_size: body.len() as u64,
-            crc: crc64(&body),
-        };
-        decode(h, body)
+        decode(header_for(1, "IMAGE", &body), body)
     };
     let body = good[58..].to_vec();
     for (edit, want) in [
@@ -123,15 +127,7 @@ fn malformed_messages_give_clear_errors() {
     let v2 = encode_image(&m, 2, "d", 0);
     let mut body = v2[58..].to_vec();
     body[4..8].copy_from_slice(&1000u32.to_be_bytes());
-    let h = Header {
-        version: 2,
-        kind: "IMAGE".into(),
-        device: "d".into(),
-        timestamp: 0,
-        body_size: body.len() as u64,
-        crc: crc64(&body),
-    };
-    assert!(decode(h, body).unwrap_err().to_string().contains("does not fit"));
+    assert!(decode(header_for(2, "IMAGE", &body), body).unwrap_err().to_string().contains("does not fit"));
 }
 
 #[test]
@@ -156,15 +152,7 @@ fn the_client_skips_other_messages_survives_bad_ones_and_reconnects() {
             let (mut s, _) = listener.accept().unwrap();
             s.write_all(&frames[0]).unwrap();
             let body = vec![0u8; 30];
-            let h = Header {
-                version: 1,
-                kind: "STATUS".into(),
-                device: "us".into(),
-                timestamp: 0,
-                body_size: 30,
-                crc: crc64(&body),
-            };
-            s.write_all(&h.encode()).unwrap();
+            s.write_all(&header_for(1, "STATUS", &body).encode()).unwrap();
             s.write_all(&body).unwrap();
             let mut bad = frames[2].clone();
             *bad.last_mut().unwrap() ^= 0xff;
