@@ -147,8 +147,8 @@ pub fn markdown(rows: &[RoiRow]) -> String {
     out
 }
 
-/// A bar chart PNG: one panel per view, 8 bars (ρ per ROI, zero line in the middle, best bar
-/// dark), scaled to |ρ| ≤ 1.
+/// A bar chart PNG: one panel per view (1–3 red dots: PSL, PSAP, TSP), 8 bars (ρ per ROI, up
+/// = positive, zero line in the middle, best bar dark), all scaled to the largest |ρ|.
 pub fn plot(path: &std::path::Path, rows: &[RoiRow]) -> std::io::Result<()> {
     const W: usize = 480;
     const H: usize = 200;
@@ -167,12 +167,13 @@ pub fn plot(path: &std::path::Path, rows: &[RoiRow]) -> std::io::Result<()> {
         }
         let (best, _) = row.best();
         let slot = W / ROI_COUNT;
+        let full = rows.iter().flat_map(|r| r.rho).filter(|v| v.is_finite()).fold(1e-9_f64, |m, v| m.max(v.abs()));
         for k in 0..ROI_COUNT {
             let v = row.rho[k];
             if !v.is_finite() {
                 continue;
             }
-            let len = (v.abs().min(1.0) * (H / 2 - 4) as f64) as usize;
+            let len = ((v.abs() / full).min(1.0) * (H / 2 - 4) as f64) as usize;
             let colour = if k == best { [30, 60, 160] } else { [150, 170, 220] };
             for x in k * slot + 8..(k + 1) * slot - 8 {
                 for d in 0..len {
