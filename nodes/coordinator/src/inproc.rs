@@ -29,6 +29,12 @@ pub struct Episode {
 
 const FRAME: Nanos = 33_333_333;
 
+fn finished<P: Patient>(mut ep: Episode, m: &Machine<P>, f: Finish) -> Episode {
+    ep.candidates = m.candidates().to_vec();
+    ep.finish = f;
+    ep
+}
+
 /// Runs one goal for `view` from the probe's present pose. `decide` answers a decision image
 /// with an action (0…9); `recognize` with P(PSL, PSAP, TSP, background) (not called when the
 /// machine runs without the recognizer). Errors when the goal is refused.
@@ -88,36 +94,27 @@ pub fn run<P: Patient, S: SimProbe>(
     let limit = 40 * (max_steps.max(m.config().max_steps) as usize + 10);
     for _ in 0..limit {
         now += FRAME;
-        let mut events = vec![Event::Pose { stamp: now, pose: sim.pose() }, Event::Image { stamp: now }];
+        let mut events = vec![(now, Event::Pose { stamp: now, pose: sim.pose() }), (now, Event::Image { stamp: now })];
         if !sim.coupled() {
-            events.push(Event::CouplingLost { reason: "fewer than 30 % non-zero pixels".into() });
+            events.push((now, Event::CouplingLost { reason: "fewer than 30 % non-zero pixels".into() }));
         }
-        for e in events {
-            if let Some(f) = handle(m, sim, now, e, &mut ep) {
-                ep.candidates = m.candidates().to_vec();
-                ep.finish = f;
-                return Ok(ep);
+        for (t, e) in events {
+            if let Some(f) = handle(m, sim, t, e, &mut ep) {
+                return Ok(finished(ep, m, f));
             }
         }
+        let mut later = vec![];
         if m.state() == State::Deciding && m.decision_image() == now {
-            let t = now + 2_000_000;
-            let a = decide(sim);
-            let mut answers = vec![Event::Decision { stamp: now, action: a }];
+            later.push((now + 2_000_000, Event::Decision { stamp: now, action: decide(sim) }));
             if use_rec {
-                answers.push(Event::Recognition { stamp: now, probabilities: recognize(sim) });
-            }
-            for e in answers {
-                if let Some(f) = handle(m, sim, t, e, &mut ep) {
-                    ep.candidates = m.candidates().to_vec();
-                    ep.finish = f;
-                    return Ok(ep);
-                }
+                later.push((now + 2_000_000, Event::Recognition { stamp: now, probabilities: recognize(sim) }));
             }
         }
-        if let Some(f) = handle(m, sim, now + 5_000_000, Event::Tick, &mut ep) {
-            ep.candidates = m.candidates().to_vec();
-            ep.finish = f;
-            return Ok(ep);
+        later.push((now + 5_000_000, Event::Tick));
+        for (t, e) in later {
+            if let Some(f) = handle(m, sim, t, e, &mut ep) {
+                return Ok(finished(ep, m, f));
+            }
         }
     }
     Err(format!("no result within {limit} frames"))

@@ -49,15 +49,17 @@ pub fn starts_rng(seed: u64, v: usize, view: StdView) -> Rng {
     Rng::new(seed ^ (v as u64 * 7919) ^ view as u64)
 }
 
-/// Evaluates a mover on `phantoms` for `view`: `starts` random starts per volume (seeded by
-/// volume, so every method sees the same starts).
-pub fn evaluate_view(
+/// The protocol's loop: for each volume, `starts` random starts (seeded by volume, so every
+/// method sees the same starts); `episode` runs one acquisition from a start and leaves the
+/// environment at the final pose (its image rendered), returning the steps taken; the final
+/// pose and image are scored against the view.
+pub fn protocol(
     phantoms: &[Phantom],
     view: StdView,
     cfg: EnvConfig,
     starts: usize,
     seed: u64,
-    mover: &mut Mover,
+    mut episode: impl FnMut(&mut NavEnv, sim_probe::Pose, &mut Rng) -> Result<usize, String>,
 ) -> Result<Vec<Case>, String> {
     let cfg = EnvConfig { stop_at_goal: false, ..cfg };
     let imaging = sim_probe::ImagingParams::default();
@@ -70,12 +72,25 @@ pub fn evaluate_view(
         let mut act_rng = Rng::new(seed ^ 0xac7 ^ v as u64);
         for _ in 0..starts {
             let start = env.random_start(&mut starts_rng);
-            let (d_mm, theta_deg, steps) = run_episode(&mut env, start, mover, &mut act_rng);
+            let steps = episode(&mut env, start, &mut act_rng)?;
+            let (d, t) = env.pose().distance(&env.goal);
             let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
-            out.push(Case { volume: v, view, d_mm, theta_deg, ssim, steps });
+            out.push(Case { volume: v, view, d_mm: d * 1000.0, theta_deg: t.to_degrees(), ssim, steps });
         }
     }
     Ok(out)
+}
+
+/// Evaluates a mover on `phantoms` for `view` with the environment's own episodes.
+pub fn evaluate_view(
+    phantoms: &[Phantom],
+    view: StdView,
+    cfg: EnvConfig,
+    starts: usize,
+    seed: u64,
+    mover: &mut Mover,
+) -> Result<Vec<Case>, String> {
+    protocol(phantoms, view, cfg, starts, seed, |env, start, rng| Ok(run_episode(env, start, mover, rng).2))
 }
 
 /// Mean and (population) standard deviation.

@@ -6,7 +6,7 @@
 use coordinator::inproc::{Episode, SimProbe, run};
 use coordinator::{Config, Machine, Patient};
 use rl_policy::env::{EnvConfig, NavEnv, random_start_in};
-use rl_policy::evaluate::{Case, starts_rng};
+use rl_policy::evaluate::{Case, protocol};
 use sim_probe::noise::Rng;
 use sim_probe::{Action, Outcome, Phantom, Pose, ProbeKinematics, StdView};
 
@@ -71,8 +71,8 @@ pub struct Agents<'a> {
     pub recognizer: &'a mut dyn FnMut(&[u8]) -> [f64; 4],
 }
 
-/// The Table III protocol through the coordinator: the same starts as
-/// [`rl_policy::evaluate::evaluate_view`], the final pose of each acquisition scored.
+/// The Table III protocol through the coordinator: the same starts and scoring as
+/// [`rl_policy::evaluate::evaluate_view`].
 pub fn evaluate_view(
     phantoms: &[Phantom],
     view: StdView,
@@ -82,32 +82,12 @@ pub fn evaluate_view(
     seed: u64,
     agents: &mut Agents,
 ) -> Result<Vec<Case>, String> {
-    let env_cfg = EnvConfig { stop_at_goal: false, ..env_cfg };
     let cfg = Config { max_steps: env_cfg.max_steps as u32, ..cfg };
-    let imaging = sim_probe::ImagingParams::default();
-    let mut out = vec![];
-    for (v, ph) in phantoms.iter().enumerate() {
-        let mut env = NavEnv::new(ph, view, env_cfg)?;
-        let slicer = sim_probe::Slicer::new(&ph.volume);
-        let reference = slicer.slice(&ph.view(view), &imaging);
-        let mut rng = starts_rng(seed, v, view);
-        for _ in 0..starts {
-            let start = env.random_start(&mut rng);
-            let ep = episode(&mut env, start, cfg, view, agents.policy, agents.recognizer)?;
-            let (d, t) = ep.finish.final_pose.distance(&env.goal);
-            env.teleport(&ep.finish.final_pose);
-            let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
-            out.push(Case {
-                volume: v,
-                view,
-                d_mm: d * 1000.0,
-                theta_deg: t.to_degrees(),
-                ssim,
-                steps: ep.finish.steps as usize,
-            });
-        }
-    }
-    Ok(out)
+    protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
+        let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
+        env.teleport(&ep.finish.final_pose);
+        Ok(ep.finish.steps as usize)
+    })
 }
 
 #[cfg(test)]

@@ -15,10 +15,14 @@ fn image(w: u16, h: u16, scalar: Scalar, big_endian: bool, spacing: f32, f: impl
         for x in 0..w as usize {
             let v = f(x, y);
             let b: Vec<u8> = match scalar {
-                Scalar::U8 => vec![v as u8],
+                Scalar::I8 => (v as i8).to_be_bytes().to_vec(),
+                Scalar::U8 => (v as u8).to_be_bytes().to_vec(),
+                Scalar::I16 => (v as i16).to_be_bytes().to_vec(),
                 Scalar::U16 => (v as u16).to_be_bytes().to_vec(),
+                Scalar::I32 => (v as i32).to_be_bytes().to_vec(),
+                Scalar::U32 => (v as u32).to_be_bytes().to_vec(),
                 Scalar::F32 => (v as f32).to_be_bytes().to_vec(),
-                _ => unimplemented!(),
+                Scalar::F64 => v.to_be_bytes().to_vec(),
             };
             if big_endian { data.extend(b) } else { data.extend(b.iter().rev()) }
         }
@@ -68,6 +72,8 @@ fn images_round_trip_in_both_header_versions_and_byte_orders() {
         (image(40, 30, Scalar::U8, true, 0.3, |x, y| ((x + 3 * y) % 256) as f64), 1),
         (meta, 2),
         (image(8, 6, Scalar::F32, true, 0.5, |x, y| x as f64 * 0.25 - y as f64), 2),
+        (image(8, 6, Scalar::I16, false, 0.5, |x, y| x as f64 * 100.0 - y as f64 * 1000.0), 1),
+        (image(5, 4, Scalar::F64, false, 0.5, |x, y| x as f64 / 3.0 - y as f64), 2),
     ] {
         let ts = Header::timestamp_from_ns(1_700_000_000_250_000_000);
         let bytes = encode_image(&img, version, "Image_Reference", ts);
@@ -83,6 +89,8 @@ fn images_round_trip_in_both_header_versions_and_byte_orders() {
     let le = image(3, 2, Scalar::U16, false, 1.0, |x, y| (x * 300 + y) as f64);
     assert_eq!(le.value(2), 600.0);
     assert_eq!(le.value(3), 1.0);
+    let i16le = image(3, 2, Scalar::I16, false, 1.0, |x, y| x as f64 * 10.0 - y as f64 * 1000.0);
+    assert_eq!((i16le.value(1), i16le.value(3)), (10.0, -1000.0));
 }
 
 #[test]
