@@ -9,16 +9,17 @@
 //! Units: poses in metres (`world_from_probe`), steps in mm and degrees, times in ns.
 //!
 //! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
-//! diagnostic when out of order or malformed):
+//! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
+//! bounded, and replayed when that image becomes the decision image):
 //!
 //! | state \ event    | Goal          | Cancel         | Pose                       | Image                         | Decision / Recognition            | Tick                         | GuardRejected / CouplingLost |
 //! |------------------|---------------|----------------|----------------------------|-------------------------------|-----------------------------------|------------------------------|------------------------------|
 //! | Idle             | start → AwaitImage (or reject: no/stale input) | · | keep (d) | keep (d) | ·                       | ·                            | ·                            |
-//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | ·                                 | stale / not arriving → Holding | hold → Holding             |
-//! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding | ·                  | stale → Holding              | hold → Holding               |
+//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale / not arriving → Holding | hold → Holding             |
+//! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Holding              | hold → Holding               |
 //! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale or answers late → Holding | hold → Holding |
-//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | ·                                 | stale / not arriving → Holding | hold → Holding             |
-//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? note time  | first image after arrival → result, Idle | ·                      | stale / not arriving → Holding | hold → Holding             |
+//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale / not arriving → Holding | hold → Holding             |
+//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? note time  | first image after arrival → result, Idle | kept for its image (e) | stale / not arriving → Holding | hold → Holding             |
 //! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
 //!
 //! A step (DESIGN.md §8): the decision image's recognition adds the pose to the candidates when
@@ -63,6 +64,9 @@ pub struct Config {
     pub arrive_deg: f64,
     /// A commanded pose not reached within this is a fault (hold).
     pub arrive_timeout_s: f64,
+    /// After arrival (and after a goal comes) the decision image is the first one stamped at
+    /// least this much later: the probe settles, and the agents hear of a new goal first.
+    pub settle_s: f64,
     /// No image or pose within this while active: hold, stale input.
     pub stale_s: f64,
     /// Policy and recognizer must answer a decision image within this.
@@ -87,6 +91,7 @@ impl Default for Config {
             arrive_mm: 0.5,
             arrive_deg: 0.5,
             arrive_timeout_s: 3.0,
+            settle_s: 0.0,
             // Held within 0.5 s of the last input even with a 50 ms tick.
             stale_s: 0.3,
             answer_timeout_s: 2.0,
@@ -118,6 +123,9 @@ impl Config {
         let pos = [self.arrive_mm, self.arrive_deg, self.arrive_timeout_s, self.stale_s, self.answer_timeout_s];
         if !pos.iter().all(|v| *v > 0.0 && v.is_finite()) {
             return bad("tolerances and timeouts must be positive and finite");
+        }
+        if !(self.settle_s >= 0.0 && self.settle_s < self.arrive_timeout_s) {
+            return bad("settle_s in [0, arrive_timeout_s)");
         }
         if !(0.0..1.0).contains(&self.p_candidate) {
             return bad("p_candidate in [0, 1)");
@@ -274,8 +282,19 @@ pub struct Machine<P: Patient> {
     decision_since: Nanos,
     action: Option<usize>,
     recognition: Option<[f64; 4]>,
+    /// Answers that came before their image (newest last, bounded).
+    early: std::collections::VecDeque<(Nanos, Early)>,
     hold_reason: String,
 }
+
+#[derive(Debug, Clone, Copy)]
+enum Early {
+    Action(usize),
+    Recognition([f64; 4]),
+}
+
+/// How many early answers are kept: a second of both agents at 30 Hz.
+const EARLY: usize = 64;
 
 fn secs(ns: Nanos) -> f64 {
     ns as f64 / NS
@@ -310,6 +329,7 @@ impl<P: Patient> Machine<P> {
             decision_since: 0,
             action: None,
             recognition: None,
+            early: Default::default(),
             hold_reason: String::new(),
         })
     }
@@ -364,7 +384,10 @@ impl<P: Patient> Machine<P> {
             Event::Pose { stamp, pose } => self.on_pose(now, stamp, pose, &mut out),
             Event::Image { stamp } => self.on_image(now, stamp, &mut out),
             Event::Decision { stamp, action } => {
-                if self.state == State::Deciding {
+                if self.state.is_active() && self.state != State::Deciding {
+                    // The answer can overtake its image: kept until the image comes.
+                    self.keep_early(stamp, Early::Action(action));
+                } else if self.state == State::Deciding {
                     if stamp != self.decision_image {
                         out.push(Output::Dropped(format!(
                             "decision for image {} s, waiting for {} s",
@@ -380,7 +403,9 @@ impl<P: Patient> Machine<P> {
                 }
             }
             Event::Recognition { stamp, probabilities } => {
-                if self.state == State::Deciding {
+                if self.state.is_active() && self.state != State::Deciding {
+                    self.keep_early(stamp, Early::Recognition(probabilities));
+                } else if self.state == State::Deciding {
                     if stamp != self.decision_image {
                         out.push(Output::Dropped(format!(
                             "recognition for image {} s, waiting for {} s",
@@ -443,14 +468,26 @@ impl<P: Patient> Machine<P> {
         self.max_steps = if max_steps == 0 { self.cfg.max_steps } else { max_steps };
         self.steps = 0;
         self.candidates.clear();
+        self.early.clear();
         self.hold_reason.clear();
         self.fresh_search();
         let pose = self.pose().expect("fresh inputs");
         self.target = pose;
         self.conv.push(&pose);
         // The first decision is on the first image taken after the goal came.
-        self.arrived = Some(now);
+        self.arrived = Some(now + self.settle());
         self.state = State::AwaitImage;
+    }
+
+    fn keep_early(&mut self, stamp: Nanos, a: Early) {
+        if self.early.len() == EARLY {
+            self.early.pop_front();
+        }
+        self.early.push_back((stamp, a));
+    }
+
+    fn settle(&self) -> Nanos {
+        (self.cfg.settle_s * NS) as Nanos
     }
 
     fn fresh_search(&mut self) {
@@ -477,7 +514,7 @@ impl<P: Patient> Machine<P> {
         {
             let (d, t) = pose.distance(&self.target);
             if d * 1000.0 <= self.cfg.arrive_mm && t.to_degrees() <= self.cfg.arrive_deg {
-                self.arrived = Some(stamp);
+                self.arrived = Some(stamp + self.settle());
                 match self.state {
                     State::Repositioning => {
                         self.fresh_search();
@@ -511,6 +548,16 @@ impl<P: Patient> Machine<P> {
                 self.action = None;
                 self.recognition = None;
                 self.state = State::Deciding;
+                // Answers to this image that overtook it, checked as if they came now.
+                let early: Vec<Early> = self.early.iter().filter(|(s, _)| *s == stamp).map(|(_, a)| *a).collect();
+                self.early.clear();
+                for a in early {
+                    let e = match a {
+                        Early::Action(action) => Event::Decision { stamp, action },
+                        Early::Recognition(probabilities) => Event::Recognition { stamp, probabilities },
+                    };
+                    out.extend(self.handle(now, e));
+                }
             }
             State::GoingToCandidate => {
                 let msg =

@@ -292,6 +292,24 @@ fn without_candidates_it_repositions_and_searches_again_then_gives_up_at_the_lim
 }
 
 #[test]
+fn answers_that_overtake_their_image_are_kept_for_it() {
+    let mut r = rig_in(State::Moving);
+    r.arrive();
+    assert_eq!(r.m.state(), State::AwaitImage);
+    // Over DDS the agents may answer image `s` before the coordinator hears of `s` itself.
+    r.tick(33);
+    let s = r.now;
+    r.answer(s, 0, 0.9);
+    assert_eq!(r.m.state(), State::AwaitImage);
+    let steps = r.m.steps();
+    let out = r.feed(Event::Image { stamp: s });
+    assert!(out.iter().any(|o| matches!(o, Output::Target(_))), "{out:?}");
+    assert_eq!(r.m.state(), State::Moving);
+    assert_eq!(r.m.steps(), steps + 1);
+    assert_eq!(r.m.candidates().len(), 1, "the early recognition counted");
+}
+
+#[test]
 fn decisions_belong_to_the_image_taken_after_arrival() {
     let mut r = rig_in(State::Moving);
     // An image taken while moving (before arrival) is not the decision image.

@@ -107,10 +107,7 @@ pub fn box_downsample(src: &[u8], side: usize, step: usize, size: usize) -> Vec<
 /// A random start on a patient whose volume spans `bounds` (x, y in m): x ~ U(0.3, 0.7)·W,
 /// y ~ U(0.2, 0.8)·L, on the skin, probe z down, rotated about it uniformly in [0, 360°).
 pub fn random_start_in(kin: &ProbeKinematics, bounds: ([f64; 2], [f64; 2]), rng: &mut Rng) -> Pose {
-    let (bx, by) = bounds;
-    let x = bx[0] + rng.range(0.3, 0.7) * (bx[1] - bx[0]);
-    let y = by[0] + rng.range(0.2, 0.8) * (by[1] - by[0]);
-    kin.upright(x, y, rng.range(0.0, std::f64::consts::TAU))
+    kin.random_upright(bounds, rng)
 }
 
 /// The view's ROI and the sign λ of its shadow term (+1 PSL/PSAP: more confidence is better;

@@ -1,23 +1,34 @@
 //! The rl_policy node: `/us/image` (mono8 150×150) → `/nav/q_values` (10 Q-values, the
-//! chosen action, the image stamp). Parameters: policy (stem; default the shipped cpu policy
-//! for `view` with the shadow reward), view, topics, threads.
+//! chosen action, the image stamp). `/scan/status` from the coordinator picks the view's policy
+//! and names each step's decision image, which enters the frame stack. Parameters: policy
+//! (stem with `{view}`; default the shipped cpu policies with the shadow reward), views, view,
+//! topics, stack_every_image, threads.
 
 use anyhow::Context;
 use rl_policy::dqn::Policy;
 use rl_policy::node::PolicyNode;
 use serde::{Deserialize, Serialize};
+use sim_probe::StdView;
 use sononav_msgs::sensor_msgs::Image;
-use sononav_msgs::sononav_msgs::NavigationQ;
+use sononav_msgs::sononav_msgs::{NavigationQ, ScanStatus};
 use sononav_runtime::{RosArgs, RosNode, Shutdown, qos};
+use std::collections::HashMap;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
-    /// Policy stem (`.yaml` + `.safetensors`); empty = models/rl_policy/<view>_asr.
+    /// Policy stem (`.yaml` + `.safetensors`); `{view}` is replaced by psl, psap or tsp.
+    /// Empty = the shipped models/rl_policy/{view}_asr.
     policy: String,
-    /// psl, psap or tsp.
+    /// The views to load a policy for; the coordinator's status picks the active one.
+    views: Vec<String>,
+    /// The active view until the coordinator names one.
     view: String,
     image_topic: String,
     q_topic: String,
+    status_topic: String,
+    /// Stack every image (a plain image stream, no coordinator) instead of the coordinator's
+    /// decision images.
+    stack_every_image: bool,
     threads: i64,
 }
 
@@ -25,11 +36,23 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             policy: String::new(),
+            views: vec!["psl".into(), "psap".into(), "tsp".into()],
             view: "psl".into(),
             image_topic: "/us/image".into(),
             q_topic: "/nav/q_values".into(),
+            status_topic: "/scan/status".into(),
+            stack_every_image: false,
             threads: 1,
         }
+    }
+}
+
+fn parse_view(v: &str) -> anyhow::Result<StdView> {
+    match v.to_ascii_lowercase().as_str() {
+        "psl" => Ok(StdView::Psl),
+        "psap" => Ok(StdView::Psap),
+        "tsp" => Ok(StdView::Tsp),
+        v => anyhow::bail!("view {v:?}: psl, psap or tsp"),
     }
 }
 
@@ -37,38 +60,72 @@ impl Default for Config {
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("rl_policy", RosArgs::from_env()?, &Config::default())?;
     tch::set_num_threads(i32::try_from(cfg.threads).ok().filter(|t| *t >= 1).context("threads must be ≥ 1")?);
-    let view = match cfg.view.to_ascii_lowercase().as_str() {
-        "psl" => sim_probe::StdView::Psl,
-        "psap" => sim_probe::StdView::Psap,
-        "tsp" => sim_probe::StdView::Tsp,
-        v => anyhow::bail!("view {v:?}: psl, psap or tsp"),
-    };
-    let stem = if cfg.policy.is_empty() {
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join(format!("../../models/rl_policy/{}_asr", view.name().to_ascii_lowercase()))
-    } else {
-        cfg.policy.clone().into()
-    };
-    let policy = Policy::load(&stem, tch::Device::cuda_if_available())
-        .map_err(anyhow::Error::msg)
-        .context("loading the policy (parameter `policy`)")?;
-    let mut core = PolicyNode::new(policy.meta.net.input, |obs: &[u8]| policy.act(obs).1);
+    let mut active = parse_view(&cfg.view)?;
+    let mut views: Vec<StdView> = cfg.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    if !views.contains(&active) {
+        views.push(active);
+    }
+    let mut policies: HashMap<StdView, Policy> = HashMap::new();
+    for v in &views {
+        let name = v.name().to_ascii_lowercase();
+        let stem: std::path::PathBuf = if cfg.policy.is_empty() {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../models/rl_policy/{name}_asr"))
+        } else {
+            cfg.policy.replace("{view}", &name).into()
+        };
+        let p = Policy::load(&stem, tch::Device::cuda_if_available())
+            .map_err(anyhow::Error::msg)
+            .with_context(|| format!("loading the {name} policy {} (parameter `policy`)", stem.display()))?;
+        tracing::info!("{name}: {}", stem.display());
+        policies.insert(*v, p);
+    }
+    let size = policies[&active].meta.net.input;
+    anyhow::ensure!(
+        policies.values().all(|p| p.meta.net.input == size),
+        "the policies of {:?} have different input sizes; load policies of one preset",
+        cfg.views
+    );
+    let mut core = PolicyNode::new(size, cfg.stack_every_image);
     let images = node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?;
+    let statuses = node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
     let out = node.publisher::<NavigationQ>(&cfg.q_topic, qos::reliable())?;
     let mut shutdown = Shutdown::new()?;
-    tracing::info!("{} → {} with {}", images.topic(), out.topic(), stem.display());
+    tracing::info!("{} → {}, active view {}", images.topic(), out.topic(), active.name());
     loop {
-        let img = tokio::select! {
-            img = images.recv() => img,
-            _ = shutdown.recv() => break,
-        };
-        match core.process(&img) {
-            Ok(q) => {
-                if let Err(e) = out.publish(q) {
-                    tracing::warn!("{e}");
+        tokio::select! {
+            img = images.recv() => {
+                let policy = &policies[&active];
+                match core.process(&img, &mut |obs: &[u8]| policy.act(obs).1) {
+                    Ok(q) => {
+                        if let Err(e) = out.publish(q) {
+                            tracing::warn!("{e}");
+                        }
+                    }
+                    Err(e) => tracing::warn!("dropped image stamped {} ns: {e}", img.header.stamp.to_nanos()),
                 }
             }
-            Err(e) => tracing::warn!("dropped image stamped {} ns: {e}", img.header.stamp.to_nanos()),
+            s = statuses.recv() => {
+                if let Ok(v) = parse_view(&s.view)
+                    && v != active
+                {
+                    if policies.contains_key(&v) {
+                        tracing::info!("active view {}", v.name());
+                        active = v;
+                        core.clear();
+                    } else {
+                        tracing::warn!("the coordinator acquires {}, but no policy for it is loaded (parameter `views`)", v.name());
+                    }
+                }
+                if s.state == ScanStatus::STATE_NAVIGATING {
+                    if s.step == 0 {
+                        core.clear();
+                    } else {
+                        // Heartbeats carry the current time, not an image's stamp: no match.
+                        core.commit(s.header.stamp.to_nanos());
+                    }
+                }
+            }
+            _ = shutdown.recv() => break,
         }
     }
     Ok(())

@@ -1,6 +1,7 @@
 //! The rl_policy node's logic, without DDS: mono8 150×150 images in, the 4-frame stack at
 //! the policy's input size, `/nav/q_values` out (10 Q-values, the chosen action, the stamp of
-//! the image they answer). `main.rs` wires it to the runtime; tests wire it to channels.
+//! the image they answer). The stack advances on the coordinator's decision images, named by
+//! stamp in its step status. `main.rs` wires it to the runtime; tests call it directly.
 
 use sononav_msgs::sensor_msgs::{Image, ImageError};
 use sononav_msgs::sononav_msgs::NavigationQ;
@@ -18,28 +19,52 @@ pub enum DropReason {
     Image(#[from] ImageError),
 }
 
-/// The frame stack and the policy behind a closure (observation → Q-values).
-pub struct PolicyNode<F: FnMut(&[u8]) -> Vec<f32>> {
+/// How many recent frames wait to be committed by stamp.
+const RECENT: usize = 32;
+
+/// The policy's frame stack. The observation of an image is the last `FRAMES − 1` committed
+/// frames (the decision images of the previous steps, as the environment stacks them) and
+/// the image itself; a short history is padded with its oldest frame, as at an episode start.
+/// Frames are committed by the coordinator's step status ([`PolicyNode::commit`]) or, with
+/// `auto_commit`, every image is (a policy run on a plain image stream).
+pub struct PolicyNode {
     size: usize,
-    frames: VecDeque<Vec<u8>>,
+    history: VecDeque<Vec<u8>>,
+    recent: VecDeque<(i64, Vec<u8>)>,
     last_stamp: Option<i64>,
-    q: F,
+    auto_commit: bool,
 }
 
-impl<F: FnMut(&[u8]) -> Vec<f32>> PolicyNode<F> {
+impl PolicyNode {
     /// `size`: the policy's input (150 or a divisor of it).
-    pub fn new(size: usize, q: F) -> Self {
+    pub fn new(size: usize, auto_commit: bool) -> Self {
         assert!(size > 0 && 150 % size == 0, "policy input must divide 150");
-        PolicyNode { size, frames: VecDeque::new(), last_stamp: None, q }
+        PolicyNode { size, history: VecDeque::new(), recent: VecDeque::new(), last_stamp: None, auto_commit }
     }
 
-    /// Starts a new stack (e.g. a new episode or after a reposition).
+    /// Starts a new stack (a new goal).
     pub fn clear(&mut self) {
-        self.frames.clear();
-        self.last_stamp = None;
+        self.history.clear();
     }
 
-    pub fn process(&mut self, img: &Image) -> Result<NavigationQ, DropReason> {
+    /// Makes the frame of the image stamped `stamp` part of the stack; false if it is not one
+    /// of the recent images.
+    pub fn commit(&mut self, stamp: i64) -> bool {
+        let Some(i) = self.recent.iter().position(|(s, _)| *s == stamp) else { return false };
+        let f = self.recent[i].1.clone();
+        self.push_history(f);
+        true
+    }
+
+    fn push_history(&mut self, f: Vec<u8>) {
+        if self.history.len() == crate::env::FRAMES - 1 {
+            self.history.pop_front();
+        }
+        self.history.push_back(f);
+    }
+
+    /// The Q-values of the image with the policy `q` (observation → 10 Q-values).
+    pub fn process(&mut self, img: &Image, q: &mut dyn FnMut(&[u8]) -> Vec<f32>) -> Result<NavigationQ, DropReason> {
         if !matches!(img.encoding.as_str(), "mono8" | "8UC1") {
             return Err(DropReason::Encoding(img.encoding.clone()));
         }
@@ -53,18 +78,25 @@ impl<F: FnMut(&[u8]) -> Vec<f32>> PolicyNode<F> {
         }
         self.last_stamp = Some(stamp);
         let f = crate::env::box_downsample(&img.data, 150, img.step as usize, self.size);
-        if self.frames.is_empty() {
-            // The first image fills the stack, as at an episode start.
-            self.frames.extend(std::iter::repeat_n(f.clone(), crate::env::FRAMES - 1));
-        } else if self.frames.len() == crate::env::FRAMES {
-            self.frames.pop_front();
+        let pad = self.history.front().unwrap_or(&f);
+        let mut obs = Vec::with_capacity(crate::env::FRAMES * f.len());
+        for _ in self.history.len()..crate::env::FRAMES - 1 {
+            obs.extend_from_slice(pad);
         }
-        self.frames.push_back(f);
-        let obs: Vec<u8> = self.frames.iter().flatten().copied().collect();
-        let q = (self.q)(&obs);
+        self.history.iter().for_each(|h| obs.extend_from_slice(h));
+        obs.extend_from_slice(&f);
+        let qv = q(&obs);
         let mut q_values = [0f32; 10];
-        q_values.copy_from_slice(&q[..10]);
+        q_values.copy_from_slice(&qv[..10]);
         let action = (0..10).max_by(|&a, &b| q_values[a].total_cmp(&q_values[b])).expect("10 actions") as u8;
+        if self.auto_commit {
+            self.push_history(f);
+        } else {
+            if self.recent.len() == RECENT {
+                self.recent.pop_front();
+            }
+            self.recent.push_back((stamp, f));
+        }
         Ok(NavigationQ { header: img.header.clone(), q_values, action })
     }
 }
@@ -82,37 +114,64 @@ mod tests {
     #[test]
     fn the_stack_holds_the_last_four_frames_and_answers_with_the_image_stamp() {
         let mut seen: Vec<Vec<u8>> = vec![];
-        let mut node = PolicyNode::new(75, |obs: &[u8]| {
+        let mut node = PolicyNode::new(75, true);
+        let mut q = |obs: &[u8]| {
             seen.push((0..4).map(|k| obs[k * 75 * 75]).collect());
             // Q = frame means: action 3 (the newest frame) wins.
             (0..10).map(|a| if a < 4 { obs[a * 75 * 75] as f32 } else { -1.0 }).collect()
-        });
+        };
         let out: Vec<NavigationQ> = [(1, 10), (2, 20), (3, 30), (4, 40), (5, 50)]
             .iter()
-            .map(|&(t, v)| node.process(&img(t, v)).unwrap())
+            .map(|&(t, v)| node.process(&img(t, v), &mut q).unwrap())
             .collect();
         assert_eq!(out[4].header.stamp.to_nanos(), 5);
         assert_eq!(out[4].action, 3);
-        drop(node);
         assert_eq!(seen[0], [10, 10, 10, 10]);
         assert_eq!(seen[1], [10, 10, 10, 20]);
         assert_eq!(seen[4], [20, 30, 40, 50]);
     }
 
     #[test]
+    fn only_committed_decision_frames_enter_the_stack() {
+        let mut seen: Vec<Vec<u8>> = vec![];
+        let mut node = PolicyNode::new(75, false);
+        let mut q = |obs: &[u8]| {
+            seen.push((0..4).map(|k| obs[k * 75 * 75]).collect());
+            vec![0.0; 10]
+        };
+        // Decision images 10 and 40 are committed; 20 and 30 (the probe moving) are not.
+        for (t, v) in [(1, 10), (2, 20), (3, 30), (4, 40)] {
+            node.process(&img(t, v), &mut q).unwrap();
+            if t == 1 || t == 4 {
+                assert!(node.commit(t));
+            }
+        }
+        node.process(&img(5, 50), &mut q).unwrap();
+        assert!(!node.commit(99), "an unknown stamp commits nothing");
+        node.clear();
+        node.process(&img(6, 60), &mut q).unwrap();
+        assert_eq!(seen[0], [10, 10, 10, 10]);
+        assert_eq!(seen[1], [10, 10, 10, 20]);
+        assert_eq!(seen[2], [10, 10, 10, 30]);
+        assert_eq!(seen[4], [10, 10, 40, 50]);
+        assert_eq!(seen[5], [60, 60, 60, 60], "a new goal starts a new stack");
+    }
+
+    #[test]
     fn bad_images_are_dropped_with_a_reason() {
-        let mut node = PolicyNode::new(75, |_: &[u8]| vec![0.0; 10]);
-        node.process(&img(10, 1)).unwrap();
-        assert!(matches!(node.process(&img(5, 1)), Err(DropReason::OutOfOrder(5))));
+        let mut node = PolicyNode::new(75, true);
+        let mut q = |_: &[u8]| vec![0.0; 10];
+        node.process(&img(10, 1), &mut q).unwrap();
+        assert!(matches!(node.process(&img(5, 1), &mut q), Err(DropReason::OutOfOrder(5))));
         let mut rgb = img(11, 1);
         rgb.encoding = "rgb8".into();
-        assert!(node.process(&rgb).unwrap_err().to_string().contains("rgb8"));
+        assert!(node.process(&rgb, &mut q).unwrap_err().to_string().contains("rgb8"));
         let small = Image::mono8(Header::default(), 100, 100, vec![0; 100 * 100]);
-        assert!(node.process(&small).unwrap_err().to_string().contains("100×100"));
+        assert!(node.process(&small, &mut q).unwrap_err().to_string().contains("100×100"));
         let mut short = img(12, 1);
         short.data.truncate(10);
-        assert!(matches!(node.process(&short), Err(DropReason::Image(_))));
+        assert!(matches!(node.process(&short, &mut q), Err(DropReason::Image(_))));
         let f = Image::float32(Header::default(), 150, 150, &vec![f32::NAN; 150 * 150]);
-        assert!(node.process(&f).unwrap_err().to_string().contains("32FC1"));
+        assert!(node.process(&f, &mut q).unwrap_err().to_string().contains("32FC1"));
     }
 }

@@ -10,6 +10,7 @@
 //!
 //! Cores never import this crate; node `main.rs` files do.
 
+pub mod action;
 pub mod args;
 pub mod discovery;
 pub mod logging;

@@ -206,6 +206,46 @@ impl RosNode {
             .collect()
     }
 
+    /// The action server `name` (after remaps) of the action `pkg/action/Type`.
+    pub fn action_server<G: RosMessage, R: RosMessage, F: RosMessage>(
+        &mut self,
+        name: &str,
+        package: &str,
+        action_type: &str,
+    ) -> Result<crate::action::ActionServer<G, R, F>> {
+        let resolved = self.resolve_topic(name);
+        let n = ros_name(&resolved)?;
+        let server = self
+            .node
+            .create_action_server(
+                crate::action::service_mapping(),
+                &n,
+                &ros2_client::ActionTypeName::new(package, action_type),
+                crate::action::server_qos(),
+            )
+            .map_err(|e| RuntimeError::Dds(format!("cannot create action server {resolved}: {e:?}")))?;
+        Ok(ros2_client::action::AsyncActionServer::new(server))
+    }
+
+    /// A client of the action `name` (after remaps) of type `pkg/action/Type`.
+    pub fn action_client<G: RosMessage, R: RosMessage, F: RosMessage>(
+        &mut self,
+        name: &str,
+        package: &str,
+        action_type: &str,
+    ) -> Result<crate::action::ActionClient<G, R, F>> {
+        let resolved = self.resolve_topic(name);
+        let n = ros_name(&resolved)?;
+        self.node
+            .create_action_client(
+                crate::action::service_mapping(),
+                &n,
+                &ros2_client::ActionTypeName::new(package, action_type),
+                crate::action::client_qos(),
+            )
+            .map_err(|e| RuntimeError::Dds(format!("cannot create action client {resolved}: {e:?}")))
+    }
+
     /// The underlying ros2-client node, for services and actions.
     pub fn raw(&mut self) -> &mut ros2_client::Node {
         &mut self.node

@@ -112,6 +112,16 @@ impl ProbeKinematics {
         let r = Mat3::from_columns(crate::geom::cross(py, pz), py, pz);
         self.on_skin(&Pose::new(r, [x, y, 0.0]))
     }
+
+    /// A random start on a patient spanning `bounds` (x, y in m): x ~ U(0.3, 0.7)·W,
+    /// y ~ U(0.2, 0.8)·L, upright on the skin, rotated about the probe axis uniformly in
+    /// [0, 360°). The RL environment's starts and the coordinator's repositioning.
+    pub fn random_upright(&self, bounds: ([f64; 2], [f64; 2]), rng: &mut crate::noise::Rng) -> Pose {
+        let (bx, by) = bounds;
+        let x = bx[0] + rng.range(0.3, 0.7) * (bx[1] - bx[0]);
+        let y = by[0] + rng.range(0.2, 0.8) * (by[1] - by[0]);
+        self.upright(x, y, rng.range(0.0, std::f64::consts::TAU))
+    }
 }
 
 /// The hierarchical step's convergence rule (DESIGN.md §5): the last `keep` poses are kept;

@@ -27,6 +27,7 @@ pub mod io;
 pub mod kinematics;
 pub mod node;
 pub mod noise;
+pub mod patient;
 pub mod phantom;
 pub mod preview;
 pub mod robot;

@@ -7,7 +7,7 @@
 use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 use sim_probe::node::{Event, Io, Output, SimProbe, TargetError, run};
-use sim_probe::phantom::{Phantom, PhantomSpec};
+use sim_probe::phantom::PhantomSpec;
 use sim_probe::{ImagingParams, Pose, ProbeKinematics, Quat, SkinMap, Slicer};
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sensor_msgs::Image;
@@ -59,19 +59,12 @@ fn patient(cfg: &Config) -> anyhow::Result<(sim_probe::Volume, SkinMap, Option<P
     if cfg.mode != "pose" && cfg.mode != "robot" {
         bail!("mode {:?}: expected \"pose\" or \"robot\"", cfg.mode);
     }
-    let (volume, skin, default_pose) = if cfg.volume.is_empty() {
-        let spec =
-            PhantomSpec { seed: cfg.phantom_seed as u64, subject: cfg.phantom_subject as u32, ..Default::default() };
+    let spec = PhantomSpec { seed: cfg.phantom_seed as u64, subject: cfg.phantom_subject as u32, ..Default::default() };
+    if cfg.volume.is_empty() {
         tracing::info!("generating the default phantom (seed {}, subject {})", spec.seed, spec.subject);
-        let ph = Phantom::generate(&spec).map_err(anyhow::Error::msg)?;
-        let start = ph.view(sim_probe::StdView::Psl);
-        (ph.volume, ph.skin, Some(start))
-    } else {
-        let v = sim_probe::io::read_volume(std::path::Path::new(&cfg.volume))?;
-        let skin =
-            SkinMap::extract(&v, cfg.skin_threshold, 0.002).with_context(|| format!("skin of {}", cfg.volume))?;
-        (v, skin, None)
-    };
+    }
+    let p = sim_probe::patient::load(&cfg.volume, &spec, cfg.skin_threshold).map_err(anyhow::Error::msg)?;
+    let (volume, skin, default_pose) = (p.volume, p.skin, p.views.map(|v| v[0]));
     let initial = match cfg.initial_pose.as_slice() {
         [] => default_pose,
         [x, y, z, qx, qy, qz, qw] => Some(

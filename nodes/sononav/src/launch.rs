@@ -87,9 +87,42 @@ impl LaunchFile {
     }
 }
 
+/// `${NAME}` → the environment variable (an error when unset), `${NAME:-default}` → it or
+/// the default; `$$` → `$`. Used in args, parameter values and env values.
+pub fn expand(s: &str) -> anyhow::Result<String> {
+    let mut out = String::new();
+    let mut rest = s;
+    while let Some(i) = rest.find('$') {
+        out.push_str(&rest[..i]);
+        rest = &rest[i..];
+        if let Some(r) = rest.strip_prefix("$$") {
+            out.push('$');
+            rest = r;
+        } else if let Some(r) = rest.strip_prefix("${") {
+            let Some(end) = r.find('}') else { bail!("unclosed ${{ in {s:?}") };
+            let (name, default) = match r[..end].split_once(":-") {
+                Some((n, d)) => (n, Some(d)),
+                None => (&r[..end], None),
+            };
+            match (std::env::var(name), default) {
+                (Ok(v), _) if !v.is_empty() || default.is_none() => out.push_str(&v),
+                (_, Some(d)) => out.push_str(d),
+                (Err(_), None) => bail!("{s:?} uses ${{{name}}}, which is not set"),
+                (Ok(v), _) => out.push_str(&v),
+            }
+            rest = &r[end + 1..];
+        } else {
+            out.push('$');
+            rest = &rest[1..];
+        }
+    }
+    out.push_str(rest);
+    Ok(out)
+}
+
 fn scalar(v: &serde_yaml::Value) -> anyhow::Result<String> {
     Ok(match v {
-        serde_yaml::Value::String(s) => s.clone(),
+        serde_yaml::Value::String(s) => expand(s)?,
         serde_yaml::Value::Bool(b) => b.to_string(),
         serde_yaml::Value::Number(n) => {
             let s = n.to_string();
@@ -103,7 +136,12 @@ fn scalar(v: &serde_yaml::Value) -> anyhow::Result<String> {
 
 /// The command line of one node: args, then `--ros-args` with params file, params and remaps.
 pub fn node_args(n: &NodeSpec, base: &Path) -> anyhow::Result<Vec<String>> {
-    let mut a = n.args.clone();
+    let mut a = n
+        .args
+        .iter()
+        .map(|x| expand(x))
+        .collect::<anyhow::Result<Vec<_>>>()
+        .with_context(|| format!("node {}", n.name))?;
     if n.params_file.is_some() || !n.params.is_empty() || !n.remaps.is_empty() {
         a.push("--ros-args".into());
         if let Some(f) = &n.params_file {

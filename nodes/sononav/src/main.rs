@@ -1,6 +1,7 @@
 //! `sononav`: the umbrella CLI for offline work: interfaces, phantoms, confidence maps, bags,
 //! benchmarks (train, evaluate, reconstruct and launch join as they land).
 
+mod acquire;
 mod bagcmd;
 mod bench;
 mod dds;
@@ -62,6 +63,8 @@ enum Command {
     TrainPolicy(policy::TrainArgs),
     /// The Table III protocol on the intra- or inter-subject test volumes.
     Evaluate(policy::EvalArgs),
+    /// Acquire standard views through the coordinator's /scan/acquire_view action; table and figures.
+    Acquire(acquire::AcquireArgs),
     /// Start a node graph described in a YAML file (see launch_scripts/); Ctrl-C stops it.
     Launch { file: PathBuf },
     /// The ROI-selection study of the acoustic-shadow reward (DESIGN.md §5): ρ per ROI and view.
@@ -293,6 +296,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainPolicy(a) => policy::train(a)?,
         Command::Evaluate(a) => policy::evaluate(a)?,
         Command::RoiAnalysis(a) => policy::roi_analysis(a)?,
+        Command::Acquire(a) => acquire::run(a)?,
         Command::Launch { file } => {
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let flag = stop.clone();

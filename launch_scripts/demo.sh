@@ -1,0 +1,72 @@
+#!/usr/bin/env bash
+# The main job: the hardware-free autonomous scan, end to end.
+#
+#   1. set-up (idempotent) and a build of whatever is missing;
+#   2. the default virtual patient (phantom) into data/demo/phantom;
+#   3. `sononav launch launch_scripts/sim_scan.yaml`: simulated iiwa + probe, us_image,
+#      confidence_map, rl_policy, view_recognizer, coordinator, impedance_command and a bag
+#      recorder, over loopback DDS;
+#   4. `sononav acquire psl psap tsp`: the three views in turn through /scan/acquire_view,
+#      a table (steps, final position / orientation error, SSIM, outcome) and a figure per view;
+#   5. stops the graph (SIGINT: the bag is finished) and rebuilds the table from the bag alone.
+#
+# Output: data/demo/ (results.yaml, psl.png, psap.png, tsp.png, scan.mcap, launch.log).
+# Environment: ROS_DOMAIN_ID (default 42), SONONAV_DEMO_OUT, SONONAV_MAX_STEPS (default 120).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+say() { printf '[demo] %s\n' "$*"; }
+
+bash launch_scripts/setup.sh
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_LOCALHOST_ONLY=1
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export OMP_NUM_THREADS=1
+export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
+OUT="${SONONAV_DEMO_OUT:-$ROOT/data/demo}"
+mkdir -p "$OUT"
+OUT="$(cd "$OUT" && pwd)"
+
+say "building the nodes (dev profile, shared with the tests)"
+cargo build --workspace --bins --quiet
+BIN="$ROOT/target/debug"
+
+if [ ! -f "$OUT/phantom/phantom.mha" ]; then
+    say "generating the default phantom"
+    "$BIN/sononav" phantom --out "$OUT/phantom"
+fi
+export SONONAV_PHANTOM="$OUT/phantom/phantom.mha"
+export SONONAV_BAG="$OUT/scan.mcap"
+rm -f "$SONONAV_BAG"
+
+say "launching the graph (log: $OUT/launch.log)"
+"$BIN/sononav" launch launch_scripts/sim_scan.yaml > "$OUT/launch.log" 2>&1 < /dev/null &
+LAUNCH=$!
+LAUNCH_RC=0
+stop_graph() {
+    if kill -0 "$LAUNCH" 2>/dev/null; then
+        kill -INT "$LAUNCH" 2>/dev/null || true
+    fi
+    wait "$LAUNCH" 2>/dev/null || LAUNCH_RC=$?
+}
+trap stop_graph EXIT
+
+say "acquiring PSL, PSAP and TSP"
+status=0
+"$BIN/sononav" acquire psl psap tsp --max-steps "${SONONAV_MAX_STEPS:-120}" \
+    --phantom "$OUT/phantom" --out "$OUT" || status=$?
+
+say "stopping the graph"
+stop_graph
+trap - EXIT
+if [ "$LAUNCH_RC" != 0 ]; then
+    say "the graph failed (exit $LAUNCH_RC); the end of $OUT/launch.log:"
+    tail -n 20 "$OUT/launch.log"
+    status=1
+fi
+
+say "the same table from the bag alone ($SONONAV_BAG)"
+"$BIN/sononav" bag info "$SONONAV_BAG"
+"$BIN/sononav" acquire --from-bag "$SONONAV_BAG" --phantom "$OUT/phantom" psl psap tsp
+say "figures: $OUT/psl.png $OUT/psap.png $OUT/tsp.png"
+exit "$status"

@@ -1,0 +1,57 @@
+# The whole sononav graph on the simulated robot (DESIGN.md §2): the hardware-free scan.
+#
+#   SONONAV_PHANTOM=data/demo/phantom/phantom.mha SONONAV_BAG=data/demo/scan.mcap \
+#     sononav launch launch_scripts/sim_scan.yaml
+#
+# then send goals with `sononav acquire psl psap tsp` (launch_scripts/demo.sh does all of it).
+# ROS_DOMAIN_ID comes from the caller's environment.
+env:
+  ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
+  ROS_LOCALHOST_ONLY: "1"
+  # One thread per libtorch node: several OpenMP pools on 2 cores spin against each other.
+  OMP_NUM_THREADS: "1"
+stop_timeout_s: 10
+nodes:
+  # The simulated iiwa with the probe on the virtual patient: /lbr/command/wrench in,
+  # /lbr/state and /us/image_raw (30 Hz) out.
+  - name: sim_probe
+    binary: sim_probe
+    params:
+      mode: robot
+      volume: "${SONONAV_PHANTOM}"
+  # Target poses → joint-space impedance commands at 500 Hz; /probe/pose from the joints.
+  # Repositioning jumps across the patient, so the guard allows 15 cm steps here.
+  - name: impedance_command
+    binary: impedance_command
+    params:
+      guard.max_step_m: 0.15
+  # The frame grabber's role: /us/image_raw → /us/image (mono8 150×150 at 0.5 mm).
+  - name: us_image
+    binary: us_image
+    params:
+      source: relay
+  # The live confidence map (reduced-accuracy mode: the reward is not needed at run time).
+  - name: confidence_map
+    binary: confidence_map
+    params:
+      downsample: 2
+  # SonoQNet for each view; the coordinator's status picks the active one.
+  - name: rl_policy
+    binary: rl_policy
+  # The view classifier (cpu_msf weights).
+  - name: view_recognizer
+    binary: view_recognizer
+  # The dual-agent state machine behind /scan/acquire_view.
+  - name: coordinator
+    binary: coordinator
+    params:
+      volume: "${SONONAV_PHANTOM}"
+      # Impedance control leaves the probe up to ~1.3 mm off a tilted target (5 N / 2000 N/m).
+      scan.arrive_mm: 1.5
+      scan.arrive_deg: 1.0
+      scan.settle_s: 0.1
+      scan.arrive_timeout_s: 8.0
+  # Everything on DESIGN.md §2's topic table into one MCAP bag.
+  - name: recorder
+    binary: sononav
+    args: [bag, record, -o, "${SONONAV_BAG}", --all]

@@ -1,0 +1,453 @@
+//! `sononav acquire`: the operator's side of the autonomous scan. Sends `/scan/acquire_view`
+//! goals (one view after another), follows their feedback, and reports per view the steps,
+//! outcome, final position and orientation error against the phantom's ground truth, and the
+//! SSIM of the final image to the reference image; writes `results.yaml` and a figure per view
+//! (top-view trajectory with start, goal, RL stop and final pose; final image beside the
+//! reference, like the paper's Fig. 10). `--from-bag` rebuilds the same table from a
+//! recording of the scan alone (the coordinator's end statuses and the images).
+
+use anyhow::{Context, bail};
+use futures::StreamExt;
+use serde::{Deserialize, Serialize};
+use sim_probe::node::from_msg;
+use sim_probe::phantom::ViewsFile;
+use sim_probe::{ImagingParams, Pose, Slicer, StdView};
+use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::sononav_msgs::{
+    AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus, View as MsgView,
+};
+use sononav_runtime::action::Msg;
+use sononav_runtime::{RosArgs, RosNode, qos};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(clap::Args)]
+pub struct AcquireArgs {
+    /// Views to acquire in turn.
+    #[arg(default_values_t = ["psl".to_string(), "psap".to_string(), "tsp".to_string()])]
+    views: Vec<String>,
+    /// Step budget per view (0 = the coordinator's).
+    #[arg(long, default_value_t = 0)]
+    max_steps: u32,
+    /// The phantom folder (`sononav phantom --out`): ground truth for errors, SSIM and figures.
+    #[arg(long)]
+    phantom: Option<PathBuf>,
+    /// Where results.yaml and the figures go.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Give up on a view after this many seconds (the goal is canceled).
+    #[arg(long, default_value_t = 600.0)]
+    timeout: f64,
+    /// Wait this long for the coordinator's action server.
+    #[arg(long, default_value_t = 60.0)]
+    wait: f64,
+    /// Instead of acquiring: the table from a recorded bag of a scan.
+    #[arg(long)]
+    from_bag: Option<PathBuf>,
+}
+
+/// One view's result, as printed and written.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Row {
+    pub view: String,
+    pub outcome: String,
+    pub steps: u32,
+    /// Final pose: position (m), quaternion x, y, z, w.
+    pub final_position: [f64; 3],
+    pub final_orientation: [f64; 4],
+    /// Stamp of the final image (ns; 0 when none).
+    pub image_stamp_ns: i64,
+    pub position_error_mm: Option<f64>,
+    pub orientation_error_deg: Option<f64>,
+    pub ssim: Option<f64>,
+    pub message: String,
+}
+
+fn outcome_name(o: u8) -> &'static str {
+    match o {
+        AcquireViewResult::OUTCOME_SUCCEEDED => "succeeded",
+        AcquireViewResult::OUTCOME_NO_CANDIDATE => "no candidate",
+        AcquireViewResult::OUTCOME_ABORTED => "aborted",
+        AcquireViewResult::OUTCOME_CANCELED => "canceled",
+        _ => "unknown",
+    }
+}
+
+/// The phantom's ground truth: views, and the volume to slice reference images from.
+struct Truth {
+    views: ViewsFile,
+    slicer: Slicer,
+}
+
+impl Truth {
+    fn load(dir: &Path) -> anyhow::Result<Truth> {
+        let vf = dir.join("views.yaml");
+        let text = std::fs::read_to_string(&vf).with_context(|| format!("reading {}", vf.display()))?;
+        let views: ViewsFile = serde_yaml::from_str(&text).with_context(|| format!("parsing {}", vf.display()))?;
+        let vol = sim_probe::io::read_volume(&dir.join(&views.volume))?;
+        Ok(Truth { views, slicer: Slicer::new(&vol) })
+    }
+
+    fn goal(&self, v: StdView) -> anyhow::Result<Pose> {
+        let e = self.views.views.get(&v).with_context(|| format!("views.yaml has no {}", v.name()))?;
+        Ok(e.to_pose()?)
+    }
+
+    fn reference(&self, v: StdView) -> anyhow::Result<Vec<u8>> {
+        Ok(self.slicer.slice(&self.goal(v)?, &ImagingParams::default()))
+    }
+
+    /// Errors and SSIM of a final pose and image.
+    fn score(&self, row: &mut Row, v: StdView, image: Option<&[u8]>) -> anyhow::Result<()> {
+        let goal = self.goal(v)?;
+        let [x, y, z, w] = row.final_orientation;
+        let fin = Pose::from_position_quat(row.final_position, sim_probe::Quat { w, x, y, z })?;
+        let (d, t) = fin.distance(&goal);
+        row.position_error_mm = Some(d * 1000.0);
+        row.orientation_error_deg = Some(t.to_degrees());
+        if let Some(img) = image {
+            let p = ImagingParams::default();
+            row.ssim = Some(sim_probe::ssim::ssim(img, &self.reference(v)?, p.width, p.height));
+        }
+        Ok(())
+    }
+}
+
+fn parse_view(s: &str) -> anyhow::Result<StdView> {
+    let v: MsgView = s.parse().map_err(anyhow::Error::msg)?;
+    Ok([StdView::Psl, StdView::Psap, StdView::Tsp][v as usize])
+}
+
+fn pose_entry(p: &Pose) -> ([f64; 3], [f64; 4]) {
+    let q = p.quat();
+    (p.translation, [q.x, q.y, q.z, q.w])
+}
+
+fn print_table(rows: &[Row]) {
+    let f = |v: Option<f64>, d: usize| v.map_or("–".to_string(), |x| format!("{x:.d$}"));
+    println!("| view | outcome | steps | position error (mm) | orientation error (°) | SSIM |");
+    println!("|---|---|---|---|---|---|");
+    for r in rows {
+        println!(
+            "| {} | {} | {} | {} | {} | {} |",
+            r.view.to_uppercase(),
+            r.outcome,
+            r.steps,
+            f(r.position_error_mm, 2),
+            f(r.orientation_error_deg, 2),
+            f(r.ssim, 3)
+        );
+    }
+}
+
+/// What one goal went through, for the figure.
+struct Track {
+    start: Option<Pose>,
+    trajectory: Vec<Pose>,
+    rl_stop: Option<Pose>,
+    final_image: Option<Vec<u8>>,
+}
+
+pub fn run(a: AcquireArgs) -> anyhow::Result<()> {
+    let truth = a.phantom.as_deref().map(Truth::load).transpose().context("--phantom")?;
+    let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    if let Some(bag) = &a.from_bag {
+        let rows = rows_from_bag(bag, truth.as_ref())?;
+        print_table(&rows);
+        return Ok(());
+    }
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let (rows, tracks) = rt.block_on(acquire_all(&a, &views, truth.as_ref()))?;
+    print_table(&rows);
+    if let Some(out) = &a.out {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        std::fs::write(out.join("results.yaml"), serde_yaml::to_string(&rows)?)?;
+        if let Some(t) = &truth {
+            for (row, (v, track)) in rows.iter().zip(views.iter().zip(&tracks)) {
+                let path = out.join(format!("{}.png", v.name().to_ascii_lowercase()));
+                figure(&path, t, *v, row, track)?;
+            }
+        }
+        println!("wrote {}/results.yaml and a figure per view", out.display());
+    }
+    if rows.iter().any(|r| r.outcome == "aborted" || r.outcome == "canceled") {
+        bail!("not every view was acquired (see the table)");
+    }
+    Ok(())
+}
+
+async fn acquire_all(
+    a: &AcquireArgs,
+    views: &[StdView],
+    truth: Option<&Truth>,
+) -> anyhow::Result<(Vec<Row>, Vec<Track>)> {
+    let (mut node, ()) = RosNode::start("sononav_acquire", RosArgs::from_env()?, &())?;
+    let client = node.action_client::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
+        "/scan/acquire_view",
+        "sononav_msgs",
+        "AcquireView",
+    )?;
+    let images = node.subscription::<Image>("/us/image", qos::sensor_data())?;
+    let statuses = node.subscription::<ScanStatus>("/scan/status", qos::reliable())?;
+    let found = tokio::time::timeout(Duration::from_secs_f64(a.wait), async {
+        let raw = node.raw();
+        client.goal_client().wait_for_service(raw).await;
+        client.result_client().wait_for_service(raw).await;
+    })
+    .await;
+    if found.is_err() {
+        bail!("no /scan/acquire_view action server within {} s (is the coordinator running?)", a.wait);
+    }
+    // Give discovery of the feedback topic a moment too.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut ring: VecDeque<(i64, Vec<u8>)> = VecDeque::new();
+    let mut last_pose: Option<Pose> = None;
+    let mut rows = vec![];
+    let mut tracks = vec![];
+    let mut shutdown = sononav_runtime::Shutdown::new()?;
+    for &view in views {
+        let name = view.name().to_ascii_lowercase();
+        let goal = AcquireViewGoal { view: view as u8, max_steps: a.max_steps };
+        let (id, resp) =
+            client.async_send_goal(Msg(goal)).await.map_err(|e| anyhow::anyhow!("sending the goal: {e:?}"))?;
+        if !resp.accepted {
+            bail!("the coordinator rejected the {name} goal (see its log and /scan/status)");
+        }
+        eprintln!("[acquire] {name}: goal accepted");
+        let mut track = Track { start: last_pose, trajectory: vec![], rl_stop: None, final_image: None };
+        let mut feedback = Box::pin(client.feedback_stream(id));
+        let result = client.async_request_result(id);
+        tokio::pin!(result);
+        let deadline = tokio::time::sleep(Duration::from_secs_f64(a.timeout));
+        tokio::pin!(deadline);
+        let mut canceled = false;
+        let (status, Msg(res)) = loop {
+            tokio::select! {
+                r = &mut result => break r.map_err(|e| anyhow::anyhow!("result of the {name} goal: {e:?}"))?,
+                Some(fb) = feedback.next() => {
+                    if let Ok(Msg(fb)) = fb && let Ok(p) = from_msg(&fb.pose.pose) {
+                        if track.start.is_none() {
+                            track.start = Some(p);
+                        }
+                        track.trajectory.push(p);
+                        eprintln!("[acquire] {name}: step {} candidates {}", fb.step, fb.candidates.len());
+                    }
+                }
+                img = images.recv() => {
+                    if ring.len() == 120 {
+                        ring.pop_front();
+                    }
+                    ring.push_back((img.header.stamp.to_nanos(), img.data));
+                }
+                s = statuses.recv() => {
+                    let first_stop = matches!(s.state, ScanStatus::STATE_REPOSITIONING | ScanStatus::STATE_GOING_TO_CANDIDATE);
+                    if s.view == name && first_stop && track.rl_stop.is_none() && let Ok(p) = from_msg(&s.probe_pose) {
+                        track.rl_stop = Some(p);
+                    }
+                }
+                _ = &mut deadline, if !canceled => {
+                    eprintln!("[acquire] {name}: no result within {} s, canceling", a.timeout);
+                    let _ = client.async_cancel_goal(id, sononav_runtime::ros2_client::builtin_interfaces::Time::ZERO).await;
+                    canceled = true;
+                }
+                _ = shutdown.recv(), if !canceled => {
+                    eprintln!("[acquire] interrupted, canceling the {name} goal");
+                    let _ = client.async_cancel_goal(id, sononav_runtime::ros2_client::builtin_interfaces::Time::ZERO).await;
+                    canceled = true;
+                }
+            }
+        };
+        let stamp = res.image_stamp.to_nanos();
+        track.final_image = ring.iter().rev().find(|(s, _)| *s == stamp).map(|(_, d)| d.clone());
+        let fin = from_msg(&res.final_pose.pose).ok();
+        last_pose = fin.or(last_pose);
+        let (final_position, final_orientation) = fin.map(|p| pose_entry(&p)).unwrap_or_default();
+        let mut row = Row {
+            view: name.clone(),
+            outcome: outcome_name(res.outcome).into(),
+            steps: res.steps,
+            final_position,
+            final_orientation,
+            image_stamp_ns: stamp,
+            position_error_mm: None,
+            orientation_error_deg: None,
+            ssim: None,
+            message: res.message.clone(),
+        };
+        if let Some(t) = truth
+            && fin.is_some()
+        {
+            t.score(&mut row, view, track.final_image.as_deref())?;
+        }
+        eprintln!("[acquire] {name}: {} ({status:?}) after {} steps: {}", row.outcome, row.steps, res.message);
+        rows.push(row);
+        tracks.push(track);
+        if canceled {
+            break;
+        }
+    }
+    Ok((rows, tracks))
+}
+
+/// The table of a recorded scan: each coordinator end status (succeeded / failed) gives the
+/// view, steps and final pose; its stamp names the final image, looked up among the images.
+fn rows_from_bag(bag: &Path, truth: Option<&Truth>) -> anyhow::Result<Vec<Row>> {
+    let read = sononav_bag::read(bag)?;
+    if let Some(d) = &read.damage {
+        eprintln!("warning: {} is damaged after its intact messages: {d}", bag.display());
+    }
+    let mut rows = vec![];
+    for m in read.messages.iter().filter(|m| m.topic == "/scan/status") {
+        let s: ScanStatus = m.decode()?;
+        let end = matches!(s.state, ScanStatus::STATE_SUCCEEDED | ScanStatus::STATE_FAILED);
+        if !end || !s.detail.starts_with("coordinator: ") {
+            continue;
+        }
+        let view = parse_view(&s.view)?;
+        let pose = from_msg(&s.probe_pose)?;
+        let (final_position, final_orientation) = pose_entry(&pose);
+        let stamp = s.header.stamp.to_nanos();
+        let image = read.messages.iter().filter(|m| m.topic == "/us/image").find_map(|m| {
+            let img: Image = m.decode().ok()?;
+            (img.header.stamp.to_nanos() == stamp).then_some(img.data)
+        });
+        let message = s.detail.trim_start_matches("coordinator: ").to_string();
+        let outcome = if s.state == ScanStatus::STATE_SUCCEEDED {
+            "succeeded"
+        } else if message.starts_with("no ") {
+            "no candidate"
+        } else {
+            "aborted"
+        };
+        let mut row = Row {
+            view: s.view.clone(),
+            outcome: outcome.into(),
+            steps: s.step,
+            final_position,
+            final_orientation,
+            image_stamp_ns: if image.is_some() { stamp } else { 0 },
+            position_error_mm: None,
+            orientation_error_deg: None,
+            ssim: None,
+            message,
+        };
+        if let Some(t) = truth {
+            t.score(&mut row, view, image.as_deref())?;
+        }
+        rows.push(row);
+    }
+    if rows.is_empty() {
+        bail!("{} holds no coordinator end status on /scan/status", bag.display());
+    }
+    Ok(rows)
+}
+
+// ---- the figure: top view (x, y) of the trajectory | final image | reference image ----
+
+const PANEL: usize = 300;
+
+struct Canvas {
+    w: usize,
+    h: usize,
+    rgb: Vec<u8>,
+}
+
+impl Canvas {
+    fn new(w: usize, h: usize) -> Canvas {
+        Canvas { w, h, rgb: vec![255; w * h * 3] }
+    }
+    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
+            let i = (y as usize * self.w + x as usize) * 3;
+            self.rgb[i..i + 3].copy_from_slice(&c);
+        }
+    }
+    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
+        let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            self.set((a.0 + t * (b.0 - a.0)).round() as i64, (a.1 + t * (b.1 - a.1)).round() as i64, c);
+        }
+    }
+    fn dot(&mut self, p: (f64, f64), r: i64, c: [u8; 3]) {
+        for dy in -r..=r {
+            for dx in -r..=r {
+                if dx * dx + dy * dy <= r * r {
+                    self.set(p.0.round() as i64 + dx, p.1.round() as i64 + dy, c);
+                }
+            }
+        }
+    }
+    /// A grey image scaled to `PANEL`×`PANEL` at column `x0`.
+    fn gray(&mut self, x0: usize, img: &[u8], w: usize, h: usize) {
+        for y in 0..PANEL {
+            for x in 0..PANEL {
+                let v = img[(y * h / PANEL) * w + x * w / PANEL];
+                self.set((x0 + x) as i64, y as i64, [v; 3]);
+            }
+        }
+    }
+}
+
+const START: [u8; 3] = [0, 160, 0];
+const GOAL: [u8; 3] = [220, 0, 0];
+const RL_STOP: [u8; 3] = [230, 140, 0];
+const FINAL: [u8; 3] = [0, 90, 230];
+
+/// Writes the Fig. 10-like figure: trajectory (grey path; start green, goal red, RL stop
+/// orange, final blue, each probe's array direction as a tick) | final image | reference.
+fn figure(path: &Path, t: &Truth, v: StdView, row: &Row, track: &Track) -> anyhow::Result<()> {
+    let mut c = Canvas::new(3 * PANEL, PANEL);
+    let [x, y, z, w] = row.final_orientation;
+    let fin = Pose::from_position_quat(row.final_position, sim_probe::Quat { w, x, y, z }).ok();
+    let goal = t.goal(v)?;
+    let mut pts: Vec<Pose> = track.start.iter().copied().collect();
+    pts.extend(track.trajectory.iter().copied());
+    // The scan's neighbourhood: its poses and the goal, 10 mm around, at least 40 mm wide,
+    // inside the patient.
+    let all: Vec<&Pose> = pts.iter().chain([&goal]).chain(fin.iter()).collect();
+    let lo = |a: usize| all.iter().map(|p| p.translation[a]).fold(f64::MAX, f64::min);
+    let hi = |a: usize| all.iter().map(|p| p.translation[a]).fold(f64::MIN, f64::max);
+    let span = (hi(0) - lo(0)).max(hi(1) - lo(1)).max(0.02) + 0.02;
+    let centre = [(lo(0) + hi(0)) / 2.0, (lo(1) + hi(1)) / 2.0];
+    let (x0, y0) = (centre[0] - span / 2.0, centre[1] - span / 2.0);
+    let s = (PANEL as f64 - 20.0) / span;
+    // Image y grows down; world y up.
+    let px = |p: &Pose| (10.0 + (p.translation[0] - x0) * s, PANEL as f64 - 10.0 - (p.translation[1] - y0) * s);
+    // A 5 mm grid.
+    let n = (span / 0.005).floor() as usize;
+    for k in 0..=n {
+        let f = 10.0 + k as f64 * 0.005 * s;
+        c.line((f, 10.0), (f, PANEL as f64 - 10.0), [235; 3]);
+        c.line((10.0, f), (PANEL as f64 - 10.0, f), [235; 3]);
+    }
+    for w in pts.windows(2) {
+        c.line(px(&w[0]), px(&w[1]), [90; 3]);
+    }
+    let marks = [(track.start, START), (Some(goal), GOAL), (track.rl_stop, RL_STOP), (fin, FINAL)];
+    for (p, col) in marks {
+        if let Some(p) = p {
+            let a = px(&p);
+            c.dot(a, 5, col);
+            // The probe array (+y of the probe) as a 12 px tick.
+            let d = p.rotation.apply([0.0, 1.0, 0.0]);
+            let n = (d[0] * d[0] + d[1] * d[1]).sqrt().max(1e-9);
+            c.line(a, (a.0 + 12.0 * d[0] / n, a.1 - 12.0 * d[1] / n), col);
+        }
+    }
+    let params = ImagingParams::default();
+    let blank = vec![0u8; params.width * params.height];
+    c.gray(PANEL, track.final_image.as_deref().unwrap_or(&blank), params.width, params.height);
+    c.gray(2 * PANEL, &t.reference(v)?, params.width, params.height);
+    for y in 0..PANEL {
+        c.set(PANEL as i64, y as i64, [255; 3]);
+        c.set(2 * PANEL as i64, y as i64, [255; 3]);
+    }
+    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), c.w as u32, c.h as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    enc.write_header()?.write_image_data(&c.rgb)?;
+    Ok(())
+}
