@@ -1,0 +1,254 @@
+//! The whole scan graph over loopback DDS on a small phantom: sim_probe (robot mode),
+//! impedance_command, us_image (relay), confidence_map, rl_policy, view_recognizer and the
+//! coordinator, each its own process.
+//!
+//! 1. `sononav acquire psl` completes an acquisition through `/scan/acquire_view` and writes
+//!    its table and figure;
+//! 2. a goal is canceled through the action and ends canceled;
+//! 3. malformed and out-of-order inputs are dropped with a diagnostic, nothing panics;
+//! 4. killing sim_probe mid-scan makes the coordinator hold and report it within 0.5 s, and
+//!    the goal ends aborted.
+
+use futures::StreamExt;
+use sim_probe::node::to_msg;
+use sim_probe::{Mat3, Pose};
+use sononav_integration_tests::{loopback_env, workspace_bin};
+use sononav_msgs::builtin_interfaces::Time;
+use sononav_msgs::geometry_msgs::PoseStamped;
+use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus};
+
+use sononav_msgs::std_msgs::Header;
+use sononav_runtime::action::Msg;
+use sononav_runtime::ros2_client::action::GoalStatusEnum;
+use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const DOMAIN: u16 = 74;
+
+/// A node process; killed if the test ends early. Its log goes to a file.
+struct Proc {
+    name: &'static str,
+    child: Option<Child>,
+    log: std::path::PathBuf,
+}
+
+impl Proc {
+    fn spawn(dir: &std::path::Path, name: &'static str, params: &[String]) -> Proc {
+        let log = dir.join(format!("{name}.log"));
+        let mut args = vec!["--ros-args".to_string()];
+        for p in params {
+            args.extend(["-p".to_string(), p.clone()]);
+        }
+        let child = Command::new(workspace_bin(name))
+            .envs(loopback_env(DOMAIN))
+            .env("OMP_NUM_THREADS", "1")
+            .args(&args)
+            .stdin(Stdio::null())
+            .stdout(std::fs::File::create(&log).unwrap())
+            .stderr(std::fs::File::create(dir.join(format!("{name}.err"))).unwrap())
+            .spawn()
+            .unwrap();
+        Proc { name, child: Some(child), log }
+    }
+
+    /// SIGINT and the exit status; the node's log.
+    fn stop(&mut self) -> (bool, String) {
+        let mut c = self.child.take().expect("running");
+        let _ = Command::new("kill").args(["-INT", &c.id().to_string()]).status();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let ok = loop {
+            if let Some(s) = c.try_wait().unwrap() {
+                break s.success();
+            }
+            if Instant::now() > deadline {
+                let _ = c.kill();
+                let _ = c.wait();
+                break false;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        (ok, self.text())
+    }
+
+    fn text(&self) -> String {
+        let err = self.log.with_extension("err");
+        format!(
+            "{}{}",
+            std::fs::read_to_string(&self.log).unwrap_or_default(),
+            std::fs::read_to_string(err).unwrap_or_default()
+        )
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+type Client = sononav_runtime::action::ActionClient<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>;
+
+async fn send(client: &Client, view: u8, max_steps: u32) -> sononav_runtime::ros2_client::action::GoalId {
+    let (id, resp) = client.async_send_goal(Msg(AcquireViewGoal { view, max_steps })).await.expect("goal sent");
+    assert!(resp.accepted, "goal for view {view} accepted");
+    id
+}
+
+async fn first_feedback(client: &Client, id: sononav_runtime::ros2_client::action::GoalId, coord: &Proc) {
+    let mut fb = Box::pin(client.feedback_stream(id));
+    let got = tokio::time::timeout(Duration::from_secs(30), async {
+        loop {
+            if let Some(Ok(Msg(f))) = fb.next().await {
+                return f;
+            }
+        }
+    })
+    .await;
+    assert!(got.is_ok(), "no feedback within 30 s; coordinator:\n{}", coord.text());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robot_dies() {
+    let dir = std::env::temp_dir().join(format!("scan_graph_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let ph_dir = dir.join("phantom");
+    let st = Command::new(workspace_bin("sononav"))
+        .args(["phantom", "--size", "small", "--out"])
+        .arg(&ph_dir)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success(), "sononav phantom --size small");
+    let vol = format!("volume:={}", ph_dir.join("phantom.mha").display());
+
+    let mut sim = Proc::spawn(&dir, "sim_probe", &["mode:=robot".into(), vol.clone()]);
+    let mut others = [
+        Proc::spawn(&dir, "impedance_command", &["guard.max_step_m:=0.15".into()]),
+        Proc::spawn(&dir, "us_image", &["source:=relay".into()]),
+        Proc::spawn(&dir, "confidence_map", &["downsample:=2".into()]),
+        Proc::spawn(&dir, "rl_policy", &[]),
+        Proc::spawn(&dir, "view_recognizer", &[]),
+    ];
+    let mut coord = Proc::spawn(
+        &dir,
+        "coordinator",
+        &[
+            vol,
+            "scan.arrive_mm:=1.5".into(),
+            "scan.arrive_deg:=1.0".into(),
+            "scan.settle_s:=0.1".into(),
+            "scan.arrive_timeout_s:=8.0".into(),
+        ],
+    );
+
+    let disc = DiscoveryConfig { domain_id: DOMAIN, localhost_only: true };
+    let (mut me, _) = RosNode::start_in(&disc, "scan_graph_check", RosArgs::default(), &()).unwrap();
+    let client: Client = me.action_client("/scan/acquire_view", "sononav_msgs", "AcquireView").unwrap();
+    let status = me.subscription::<ScanStatus>("/scan/status", qos::reliable()).unwrap();
+    let bad_pose = me.publisher::<PoseStamped>("/probe/pose", qos::reliable()).unwrap();
+    let bad_image = me.publisher::<Image>("/us/image", qos::sensor_data()).unwrap();
+    let found = tokio::time::timeout(Duration::from_secs(60), async {
+        client.goal_client().wait_for_service(me.raw()).await;
+        client.result_client().wait_for_service(me.raw()).await;
+    })
+    .await;
+    assert!(found.is_ok(), "no action server within 60 s; coordinator:\n{}", coord.text());
+
+    // 1. A whole acquisition through the operator's command.
+    let out = dir.join("acquire");
+    let acq = Command::new(workspace_bin("sononav"))
+        .envs(loopback_env(DOMAIN))
+        .args(["acquire", "psl", "--max-steps", "12", "--timeout", "120", "--phantom"])
+        .arg(&ph_dir)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let said = format!("{}{}", String::from_utf8_lossy(&acq.stdout), String::from_utf8_lossy(&acq.stderr));
+    assert!(acq.status.success(), "sononav acquire psl failed:\n{said}\ncoordinator:\n{}", coord.text());
+    let rows: Vec<serde_yaml::Value> =
+        serde_yaml::from_str(&std::fs::read_to_string(out.join("results.yaml")).unwrap()).unwrap();
+    assert_eq!(rows.len(), 1);
+    let outcome = rows[0]["outcome"].as_str().unwrap().to_string();
+    assert!(outcome == "succeeded" || outcome == "no candidate", "{outcome}");
+    assert!(rows[0]["steps"].as_u64().unwrap() >= 1);
+    assert!(rows[0]["position_error_mm"].as_f64().unwrap().is_finite());
+    assert!(said.contains("| PSL |"), "the table is printed:\n{said}");
+    assert!(std::fs::metadata(out.join("psl.png")).unwrap().len() > 1000, "the figure is written");
+
+    // 2. Cancel through the action.
+    let id = send(&client, 1, 120).await;
+    first_feedback(&client, id, &coord).await;
+    client.async_cancel_goal(id, sononav_runtime::ros2_client::builtin_interfaces::Time::ZERO).await.expect("cancel");
+    let (st, Msg(res)) = tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id))
+        .await
+        .expect("result within 10 s")
+        .expect("result");
+    assert_eq!(st, GoalStatusEnum::Canceled);
+    assert_eq!(res.outcome, AcquireViewResult::OUTCOME_CANCELED, "{res:?}");
+
+    // 3. Malformed and out-of-order inputs: dropped, logged.
+    let nan = Pose::new(Mat3::from_columns([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]), [f64::NAN, 0.0, 0.3]);
+    let mut nan_msg = PoseStamped { header: Header::new(Time::from_nanos(1), "lbr_link_0"), pose: to_msg(&nan) };
+    nan_msg.pose.position.x = f64::NAN;
+    bad_pose.publish(nan_msg.clone()).unwrap();
+    let mut old = nan_msg.clone();
+    old.pose.position.x = 0.5;
+    // Stamped at 1 ns: older than every pose impedance_command has sent.
+    bad_pose.publish(old.clone()).unwrap();
+    let mut elsewhere = old;
+    elsewhere.header.frame_id = "camera".into();
+    bad_pose.publish(elsewhere).unwrap();
+    let mut rgb = Image::mono8(Header::new(Time::from_nanos(2), "probe"), 150, 150, vec![0; 150 * 150]);
+    rgb.encoding = "rgb8".into();
+    for _ in 0..5 {
+        bad_image.publish(rgb.clone()).unwrap();
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+
+    // 4. The robot dies mid-scan: hold within 0.5 s, goal aborted.
+    let id = send(&client, 2, 120).await;
+    first_feedback(&client, id, &coord).await;
+    while status.try_recv().is_some() {}
+    let mut c = sim.child.take().unwrap();
+    c.kill().unwrap();
+    let killed = Instant::now();
+    c.wait().unwrap();
+    let hold = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            let s = status.recv().await;
+            if s.state == ScanStatus::STATE_HOLDING && s.detail.starts_with("coordinator: ") {
+                return (killed.elapsed(), s.detail);
+            }
+        }
+    })
+    .await
+    .unwrap_or_else(|_| panic!("the coordinator did not hold after sim_probe died:\n{}", coord.text()));
+    assert!(hold.0 <= Duration::from_millis(500), "held after {:?}: {}", hold.0, hold.1);
+    assert!(hold.1.contains("stale") || hold.1.contains("old"), "the report names the stale input: {}", hold.1);
+    let (st, Msg(res)) = tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id))
+        .await
+        .expect("result within 10 s")
+        .expect("result");
+    assert_eq!((st, res.outcome), (GoalStatusEnum::Aborted, AcquireViewResult::OUTCOME_ABORTED), "{res:?}");
+
+    let (ok, log) = coord.stop();
+    assert!(ok, "the coordinator exits cleanly on SIGINT:\n{log}");
+    for want in ["dropped probe pose", "older", "frame \"camera\"", "dropped image stamped 2 ns"] {
+        assert!(log.contains(want), "the coordinator's log names {want:?}:\n{log}");
+    }
+    for p in others.iter_mut() {
+        let (_, text) = p.stop();
+        assert!(!text.contains("panicked"), "{} panicked:\n{text}", p.name);
+    }
+    assert!(!log.contains("panicked"));
+    let _ = std::fs::remove_dir_all(&dir);
+    eprintln!("held {:?} after sim_probe was killed: {}", hold.0, hold.1);
+}
