@@ -2,6 +2,7 @@
 //! benchmarks (train, evaluate, reconstruct and launch join as they land).
 
 mod acquire;
+mod latency;
 mod bagcmd;
 mod bench;
 mod dds;
@@ -232,6 +233,16 @@ enum BenchCommand {
         #[arg(long, default_value_t = 2000)]
         frames: usize,
     },
+    /// Image → command latency of the scan graph over loopback DDS at 30 Hz (p50/p99), against
+    /// the same work in one process. Starts the nodes built next to this binary.
+    Latency {
+        /// Decisions to measure.
+        #[arg(long, default_value_t = 60)]
+        steps: u32,
+        /// ROS_DOMAIN_ID of the graph (loopback only).
+        #[arg(long, default_value_t = 75)]
+        domain: u16,
+    },
     /// 150×150 trilinear slices per second on one core, against a per-pixel implementation.
     Slice {
         #[arg(long, default_value_t = 20000)]
@@ -391,6 +402,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     bail!("frames must be ≥ 1");
                 }
                 bench::bag(frames)?;
+            }
+            BenchCommand::Latency { steps, domain } => {
+                if steps == 0 {
+                    bail!("steps must be ≥ 1");
+                }
+                latency::run(steps, domain)?
             }
             BenchCommand::Slice { slices, small } => {
                 if slices == 0 {

@@ -5,7 +5,7 @@
 
 use coordinator::inproc::{Episode, SimProbe, run};
 use coordinator::{Config, Machine, Patient};
-use rl_policy::env::{EnvConfig, NavEnv, random_start_in};
+use rl_policy::env::{EnvConfig, NavEnv};
 use rl_policy::evaluate::{Case, protocol};
 use sim_probe::noise::Rng;
 use sim_probe::{Action, Outcome, Phantom, Pose, ProbeKinematics, StdView};
@@ -20,6 +20,9 @@ impl EnvPatient {
     pub fn of(env: &NavEnv) -> EnvPatient {
         EnvPatient { kin: env.kin.clone(), bounds: env.bounds() }
     }
+    pub fn of_phantom(ph: &Phantom) -> EnvPatient {
+        EnvPatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds: ph.skin.bounds() }
+    }
 }
 
 impl Patient for EnvPatient {
@@ -27,7 +30,7 @@ impl Patient for EnvPatient {
         self.kin.apply(pose, action, trans_m, rot_rad)
     }
     fn random_pose(&self, rng: &mut Rng) -> Pose {
-        random_start_in(&self.kin, self.bounds, rng)
+        self.kin.random_upright(self.bounds, rng)
     }
 }
 
