@@ -37,7 +37,7 @@ if [ ! -f "$OUT/phantom/phantom.mha" ]; then
 fi
 export SONONAV_PHANTOM="$OUT/phantom/phantom.mha"
 export SONONAV_BAG="$OUT/scan.mcap"
-rm -f "$SONONAV_BAG"
+rm -f "$SONONAV_BAG" "$OUT/results.yaml"
 
 say "launching the graph (log: $OUT/launch.log)"
 "$BIN/sononav" launch launch_scripts/sim_scan.yaml > "$OUT/launch.log" 2>&1 < /dev/null &
@@ -67,6 +67,8 @@ fi
 
 say "the same table from the bag alone ($SONONAV_BAG)"
 "$BIN/sononav" bag info "$SONONAV_BAG"
-"$BIN/sononav" acquire --from-bag "$SONONAV_BAG" --phantom "$OUT/phantom" psl psap tsp
+if [ -f "$OUT/results.yaml" ]; then
+    "$BIN/sononav" acquire --from-bag "$SONONAV_BAG" --phantom "$OUT/phantom" --expect "$OUT/results.yaml" || status=1
+fi
 say "figures: $OUT/psl.png $OUT/psap.png $OUT/tsp.png"
 exit "$status"

@@ -45,6 +45,9 @@ pub struct AcquireArgs {
     /// Instead of acquiring: the table from a recorded bag of a scan.
     #[arg(long)]
     from_bag: Option<PathBuf>,
+    /// With --from-bag: fail unless the bag's table equals this results.yaml.
+    #[arg(long, requires = "from_bag")]
+    expect: Option<PathBuf>,
 }
 
 /// One view's result, as printed and written.
@@ -119,6 +122,34 @@ fn parse_view(s: &str) -> anyhow::Result<StdView> {
     Ok([StdView::Psl, StdView::Psap, StdView::Tsp][v as usize])
 }
 
+/// Same views, outcomes, steps, image stamps; poses, errors and SSIM within 1e-9.
+fn compare(got: &[Row], want: &[Row]) -> anyhow::Result<()> {
+    if got.len() != want.len() {
+        bail!("{} rows, expected {}", got.len(), want.len());
+    }
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9;
+    let close_opt = |a: Option<f64>, b: Option<f64>| match (a, b) {
+        (Some(a), Some(b)) => close(a, b),
+        (None, None) => true,
+        _ => false,
+    };
+    for (g, w) in got.iter().zip(want) {
+        let same = g.view == w.view
+            && g.outcome == w.outcome
+            && g.steps == w.steps
+            && g.image_stamp_ns == w.image_stamp_ns
+            && g.final_position.iter().zip(&w.final_position).all(|(a, b)| close(*a, *b))
+            && g.final_orientation.iter().zip(&w.final_orientation).all(|(a, b)| close(*a, *b))
+            && close_opt(g.position_error_mm, w.position_error_mm)
+            && close_opt(g.orientation_error_deg, w.orientation_error_deg)
+            && close_opt(g.ssim, w.ssim);
+        if !same {
+            bail!("row {} differs:\n  bag:     {g:?}\n  results: {w:?}", w.view);
+        }
+    }
+    Ok(())
+}
+
 fn pose_entry(p: &Pose) -> ([f64; 3], [f64; 4]) {
     let q = p.quat();
     (p.translation, [q.x, q.y, q.z, q.w])
@@ -155,6 +186,12 @@ pub fn run(a: AcquireArgs) -> anyhow::Result<()> {
     if let Some(bag) = &a.from_bag {
         let rows = rows_from_bag(bag, truth.as_ref())?;
         print_table(&rows);
+        if let Some(e) = &a.expect {
+            let text = std::fs::read_to_string(e).with_context(|| format!("reading {}", e.display()))?;
+            let want: Vec<Row> = serde_yaml::from_str(&text).with_context(|| format!("parsing {}", e.display()))?;
+            compare(&rows, &want).with_context(|| format!("{} against {}", bag.display(), e.display()))?;
+            println!("the bag's table matches {}", e.display());
+        }
         return Ok(());
     }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;

@@ -132,14 +132,33 @@ pub fn run(steps: u32, domain: u16) -> anyhow::Result<()> {
     println!("image → command, {} decisions at 30 Hz over loopback DDS (ms):", l.len());
     println!("| path | p50 | p99 | max |");
     println!("|---|---|---|---|");
-    println!("| graph: image stamp → target pose stamp (coordinator) | {:.2} | {:.2} | {:.2} |", pct(&l, 0.5), pct(&l, 0.99), pct(&l, 1.0));
-    println!("| graph: image stamp → target pose received (observer) | {:.2} | {:.2} | {:.2} |", pct(&r, 0.5), pct(&r, 0.99), pct(&r, 1.0));
-    println!("| baseline: the same work in one process, no DDS | {:.2} | {:.2} | {:.2} |", pct(&b, 0.5), pct(&b, 0.99), pct(&b, 1.0));
+    println!(
+        "| graph: image stamp → target pose stamp (coordinator) | {:.2} | {:.2} | {:.2} |",
+        pct(&l, 0.5),
+        pct(&l, 0.99),
+        pct(&l, 1.0)
+    );
+    println!(
+        "| graph: image stamp → target pose received (observer) | {:.2} | {:.2} | {:.2} |",
+        pct(&r, 0.5),
+        pct(&r, 0.99),
+        pct(&r, 1.0)
+    );
+    println!(
+        "| baseline: the same work in one process, no DDS | {:.2} | {:.2} | {:.2} |",
+        pct(&b, 0.5),
+        pct(&b, 0.99),
+        pct(&b, 1.0)
+    );
     println!("graph / in-process (p50): {:.1}×", pct(&l, 0.5) / pct(&b, 0.5));
     let clean = exits.iter().all(|(_, ok)| *ok);
     println!(
         "SIGINT: {}",
-        exits.iter().map(|(n, ok)| format!("{n} {}", if *ok { "exit 0" } else { "FAILED" })).collect::<Vec<_>>().join(", ")
+        exits
+            .iter()
+            .map(|(n, ok)| format!("{n} {}", if *ok { "exit 0" } else { "FAILED" }))
+            .collect::<Vec<_>>()
+            .join(", ")
     );
     let _ = std::fs::remove_dir_all(&dir);
     if !clean {
@@ -228,8 +247,8 @@ fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
     let slicer = Slicer::new(&ph.volume);
     let params = ImagingParams::default();
     let patient = crate::scan::EnvPatient::of_phantom(ph);
-    let mut m = Machine::new(CoreConfig { max_steps: 10_000, ..CoreConfig::default() }, patient)
-        .map_err(anyhow::Error::msg)?;
+    let mut m =
+        Machine::new(CoreConfig { max_steps: 10_000, ..CoreConfig::default() }, patient).map_err(anyhow::Error::msg)?;
     let mut pose = ph.view(StdView::Psl);
     let mut now: i64 = 1_000_000_000;
     m.handle(now, Event::Pose { stamp: now, pose });
@@ -248,9 +267,7 @@ fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
         let p = rec.probabilities(&img, 150, 150);
         let mut outs = m.handle(now, Event::Image { stamp: now });
         outs.extend(m.handle(now, Event::Decision { stamp: now, action }));
-        outs.extend(
-            m.handle(now, Event::Recognition { stamp: now, probabilities: p.map(f64::from) }),
-        );
+        outs.extend(m.handle(now, Event::Recognition { stamp: now, probabilities: p.map(f64::from) }));
         out.push(t.elapsed().as_secs_f64() * 1e3);
         for o in outs {
             if let Output::Target(p) = o {

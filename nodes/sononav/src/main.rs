@@ -2,10 +2,10 @@
 //! benchmarks (train, evaluate, reconstruct and launch join as they land).
 
 mod acquire;
-mod latency;
 mod bagcmd;
 mod bench;
 mod dds;
+mod latency;
 mod launch;
 mod phantom;
 mod policy;
