@@ -30,6 +30,7 @@ pub mod noise;
 pub mod patient;
 pub mod phantom;
 pub mod preview;
+pub mod reconstruct;
 pub mod robot;
 pub mod skin;
 pub mod ssim;
