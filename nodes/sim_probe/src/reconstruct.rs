@@ -18,6 +18,10 @@ use crate::volume::{Volume, Voxels};
 
 pub type Mat4 = [f64; 16];
 
+/// Splat weights below this are dropped: a voxel a pixel barely touches is not filled by it
+/// (PLUS's fixed-point accumulation drops them too), and rounding cannot flip a voxel.
+const MIN_WEIGHT: f64 = 1e-6;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Interpolation {
     Nearest,
@@ -198,6 +202,7 @@ pub fn reconstruct_into(
     dims: [usize; 3],
 ) -> Result<Reconstruction, ReconError> {
     let n = dims.iter().product::<usize>();
+    // f32 accumulators: half the memory traffic of the random-access splat.
     let mut sum = vec![0f32; n];
     let mut weight = vec![0f32; n];
     let (nx, nxy) = (dims[0], dims[0] * dims[1]);
@@ -230,19 +235,33 @@ pub fn reconstruct_into(
                         if (0..3).any(|a| b[a] < -1.0 || b[a] >= dims[a] as f64) {
                             continue;
                         }
-                        let t = [0, 1, 2].map(|a| (u[a] - b[a]) as f32);
-                        for corner in 0..8 {
-                            let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-                            let c = [0, 1, 2].map(|a| b[a] as i64 + o[a] as i64);
-                            if (0..3).any(|a| c[a] < 0 || c[a] >= dims[a] as i64) {
-                                continue;
+                        let t = [0, 1, 2].map(|a| u[a] - b[a]);
+                        let (bx, by, bz) = (b[0] as i64, b[1] as i64, b[2] as i64);
+                        let wx = [1.0 - t[0], t[0]];
+                        let wyz = [(1.0 - t[1]) * (1.0 - t[2]), t[1] * (1.0 - t[2]), (1.0 - t[1]) * t[2], t[1] * t[2]];
+                        let interior = bx >= 0
+                            && by >= 0
+                            && bz >= 0
+                            && bx + 1 < dims[0] as i64
+                            && by + 1 < dims[1] as i64
+                            && bz + 1 < dims[2] as i64;
+                        let base = bx + by * nx as i64 + bz * nxy as i64;
+                        for (k, wk) in wyz.iter().enumerate() {
+                            let (oy, oz) = ((k & 1) as i64, (k >> 1) as i64);
+                            for (ox, wxo) in wx.iter().enumerate() {
+                                let w = wxo * wk;
+                                if w < MIN_WEIGHT {
+                                    continue;
+                                }
+                                if !interior {
+                                    let c = [bx + ox as i64, by + oy, bz + oz];
+                                    if (0..3).any(|a| c[a] < 0 || c[a] >= dims[a] as i64) {
+                                        continue;
+                                    }
+                                }
+                                let idx = (base + ox as i64 + oy * nx as i64 + oz * nxy as i64) as usize;
+                                compound(cfg.compounding, &mut sum[idx], &mut weight[idx], v as f32, w as f32);
                             }
-                            let w: f32 = (0..3).map(|a| if o[a] == 1 { t[a] } else { 1.0 - t[a] }).product();
-                            if w <= 0.0 {
-                                continue;
-                            }
-                            let idx = c[0] as usize + c[1] as usize * nx + c[2] as usize * nxy;
-                            compound(cfg.compounding, &mut sum[idx], &mut weight[idx], v as f32, w);
                         }
                     }
                 }
@@ -263,6 +282,41 @@ pub fn reconstruct_into(
     let volume =
         Volume::new(dims, cfg.spacing, origin, Voxels::U8(out)).map_err(|e| ReconError::Config(e.to_string()))?;
     Ok(Reconstruction { volume, filled, holes_filled })
+}
+
+/// The straightforward version (the benchmark's baseline and a cross-check): every pixel
+/// transformed by the full matrix and splatted trilinearly in f64, mean compounding, no
+/// hole filling. Returns the 8-bit voxels on the given grid.
+pub fn reconstruct_reference(
+    frames: &[TrackedFrame],
+    spacing: [f64; 3],
+    origin: [f64; 3],
+    dims: [usize; 3],
+) -> Vec<u8> {
+    let n = dims.iter().product::<usize>();
+    let (mut sum, mut weight) = (vec![0f64; n], vec![0f64; n]);
+    for f in frames {
+        for y in 0..f.height {
+            for x in 0..f.width {
+                let p = apply(&f.image_to_reference, [x as f64, y as f64, 0.0]);
+                let u = [0, 1, 2].map(|a| (p[a] - origin[a]) / spacing[a]);
+                for corner in 0..8 {
+                    let c = [0, 1, 2].map(|a| u[a].floor() as i64 + ((corner >> a) & 1) as i64);
+                    if (0..3).any(|a| c[a] < 0 || c[a] >= dims[a] as i64) {
+                        continue;
+                    }
+                    let w: f64 = (0..3).map(|a| 1.0 - (u[a] - c[a] as f64).abs()).product();
+                    if w < MIN_WEIGHT {
+                        continue;
+                    }
+                    let idx = c[0] as usize + c[1] as usize * dims[0] + c[2] as usize * dims[0] * dims[1];
+                    sum[idx] += w * f.pixels[y * f.width + x] as f64;
+                    weight[idx] += w;
+                }
+            }
+        }
+    }
+    sum.iter().zip(&weight).map(|(s, w)| if *w > 0.0 { (s / w).round().clamp(0.0, 255.0) as u8 } else { 0 }).collect()
 }
 
 fn compound(mode: Compounding, sum: &mut f32, weight: &mut f32, v: f32, w: f32) {
@@ -555,6 +609,41 @@ mod tests {
         let xml = r#"<Transform From="Image" To="Probe" Matrix="1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1"/>
             <VolumeReconstruction OutputSpacing="0.5 0.5" />"#;
         assert!(PlusConfig::parse(xml, "Probe").unwrap_err().to_string().contains("OutputSpacing"));
+    }
+
+    #[test]
+    fn the_fast_paste_agrees_with_the_per_pixel_reference_on_oblique_frames() {
+        let pixels: Vec<u8> = (0..40 * 30).map(|i| ((i * 37) % 256) as u8).collect();
+        let frames: Vec<TrackedFrame> = (0..5)
+            .map(|k| {
+                let (s, c) = (0.2 + 0.1 * k as f64).sin_cos();
+                let m: Mat4 = [
+                    0.3 * c,
+                    0.0,
+                    -s,
+                    1.0 * k as f64,
+                    0.3 * s,
+                    0.1,
+                    c,
+                    -2.0,
+                    0.0,
+                    0.28,
+                    0.0,
+                    0.7 * k as f64,
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                ];
+                TrackedFrame { pixels: &pixels, width: 40, height: 30, image_to_reference: m }
+            })
+            .collect();
+        let cfg = ReconConfig { spacing: [0.4; 3], ..Default::default() };
+        let fast = reconstruct(&frames, &cfg).unwrap();
+        let v = &fast.volume;
+        let slow = reconstruct_reference(&frames, cfg.spacing, v.origin, v.dims);
+        let worst = fast.volume.to_u8().iter().zip(&slow).map(|(a, b)| a.abs_diff(*b)).max().unwrap();
+        assert!(worst <= 1, "fast and reference differ by {worst} grey levels");
     }
 
     #[test]

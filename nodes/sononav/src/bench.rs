@@ -306,3 +306,69 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+/// Reconstruction frames/s on PLUS's tracked spine sequence (820×616 frames, its settings),
+/// against the per-pixel reference implementation on the same frames and grid.
+pub fn reconstruct(reps: usize) -> anyhow::Result<()> {
+    use sim_probe::reconstruct::{
+        Interpolation, PlusConfig, ReconConfig, output_grid, plus_frames, reconstruct_into, reconstruct_reference,
+    };
+    let base = std::env::var_os("SONONAV_SHARED_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
+    let seq_path = base.join("plus/SpinePhantomFreehand.igs.mha");
+    let xml = base.join("plus/PlusDeviceSet_SpinePhantomFreehandReconstructionOnly.xml");
+    if !seq_path.exists() {
+        anyhow::bail!("{} is absent (set SONONAV_SHARED_DATA to the shared data folder)", seq_path.display());
+    }
+    let seq = sim_probe::io::metaimage::Sequence::read(&seq_path)?;
+    let plus = PlusConfig::parse(&std::fs::read_to_string(&xml)?, "Probe")?;
+    let pixels = seq.image.volume.to_u8();
+    let frames = plus_frames(&seq, &pixels, &plus.image_to_probe, "Probe", "Reference")?;
+    let (origin, dims) = output_grid(&frames, &plus.recon)?;
+    let n = frames.len() as f64;
+    let time = |f: &mut dyn FnMut()| {
+        let mut v: Vec<f64> = (0..reps.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let paste = ReconConfig { stick_length: 0, ..plus.recon.clone() };
+    let nearest = ReconConfig { interpolation: Interpolation::Nearest, ..paste.clone() };
+    let t_lin = time(&mut || {
+        std::hint::black_box(reconstruct_into(&frames, &paste, origin, dims).unwrap());
+    });
+    let t_nn = time(&mut || {
+        std::hint::black_box(reconstruct_into(&frames, &nearest, origin, dims).unwrap());
+    });
+    let t_full = time(&mut || {
+        std::hint::black_box(reconstruct_into(&frames, &plus.recon, origin, dims).unwrap());
+    });
+    let t_ref = time(&mut || {
+        std::hint::black_box(reconstruct_reference(&frames, plus.recon.spacing, origin, dims));
+    });
+    println!(
+        "{} frames of {}×{} into {:?} voxels at {:?} mm, one thread, median of {reps}:",
+        frames.len(),
+        seq.width(),
+        seq.height(),
+        dims,
+        plus.recon.spacing
+    );
+    println!("| path | frames/s | ms per frame | vs per-pixel reference |");
+    println!("|---|---|---|---|");
+    for (name, t) in [
+        ("linear splat (PLUS's setting), no hole filling", t_lin),
+        ("nearest neighbour", t_nn),
+        ("linear + stick hole filling (whole reconstruction)", t_full),
+        ("baseline: per-pixel full transform, f64", t_ref),
+    ] {
+        println!("| {name} | {:.1} | {:.1} | {:.2}× |", n / t, 1e3 * t / n, t_ref / t);
+    }
+    Ok(())
+}

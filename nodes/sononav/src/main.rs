@@ -11,6 +11,7 @@ mod phantom;
 mod policy;
 mod recognizer;
 mod scan;
+mod sweep;
 mod topic;
 
 use anyhow::{Context, bail};
@@ -64,6 +65,10 @@ enum Command {
     TrainPolicy(policy::TrainArgs),
     /// The Table III protocol on the intra- or inter-subject test volumes.
     Evaluate(policy::EvalArgs),
+    /// Tracked frames → a volume: a PLUS sequence with its device-set XML, or a sweep bag.
+    Reconstruct(sweep::ReconstructArgs),
+    /// A raster sweep over the patient through /probe/target_pose, recorded to a bag.
+    Sweep(sweep::SweepArgs),
     /// Acquire standard views through the coordinator's /scan/acquire_view action; table and figures.
     Acquire(acquire::AcquireArgs),
     /// Start a node graph described in a YAML file (see launch_scripts/); Ctrl-C stops it.
@@ -243,6 +248,11 @@ enum BenchCommand {
         #[arg(long, default_value_t = 75)]
         domain: u16,
     },
+    /// Volume reconstruction frames/s on PLUS's spine sequence, against a per-pixel reference.
+    Reconstruct {
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+    },
     /// 150×150 trilinear slices per second on one core, against a per-pixel implementation.
     Slice {
         #[arg(long, default_value_t = 20000)]
@@ -308,6 +318,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Evaluate(a) => policy::evaluate(a)?,
         Command::RoiAnalysis(a) => policy::roi_analysis(a)?,
         Command::Acquire(a) => acquire::run(a)?,
+        Command::Reconstruct(a) => sweep::reconstruct_cmd(a)?,
+        Command::Sweep(a) => sweep::sweep_cmd(a)?,
         Command::Launch { file } => {
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             let flag = stop.clone();
@@ -403,6 +415,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
                 bench::bag(frames)?;
             }
+            BenchCommand::Reconstruct { reps } => bench::reconstruct(reps)?,
             BenchCommand::Latency { steps, domain } => {
                 if steps == 0 {
                     bail!("steps must be ≥ 1");
