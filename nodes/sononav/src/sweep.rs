@@ -3,9 +3,9 @@
 //! `reconstruct SEQ.igs.mha --config PLUS.xml --out V.mha` reconstructs a PLUS tracked
 //! sequence as PLUS would (its calibration and VolumeReconstruction settings);
 //! `reconstruct --bag SWEEP.mcap --out V.mha` reconstructs images (`/us/image_raw`, mono8)
-//! paired by stamp with `/probe/pose` (world_from_probe, m), using the sim_probe imaging
-//! geometry as calibration (pixel pitch `--pixel-mm`, image columns along the probe's y, rows
-//! along its z). `sweep` drives a raster of upright probe poses over the patient through
+//! paired by stamp with `/probe/pose` (world_from_probe, m), calibrated by `--config PLUS.xml`
+//! (its Image→Probe transform) or, without it, the sim_probe imaging geometry (pixel pitch
+//! `--pixel-mm`, image columns along the probe's y, rows along its z). `sweep` drives a raster of upright probe poses over the patient through
 //! `/probe/target_pose` (impedance_command, or sim_probe in pose mode), stops at each pose,
 //! and records the settled image and its pose into a bag: sweep → reconstruct gives a new
 //! virtual patient.
@@ -27,7 +27,8 @@ use std::time::{Duration, Instant};
 pub struct ReconstructArgs {
     /// A PLUS tracked sequence (.igs.mha); or use --bag.
     input: Option<PathBuf>,
-    /// The PLUS device-set XML (ImageToProbe, VolumeReconstruction).
+    /// The PLUS device-set XML (ImageToProbe, VolumeReconstruction); with --bag it is the
+    /// probe's calibration and settings (default: sim_probe's image geometry).
     #[arg(long)]
     config: Option<PathBuf>,
     /// PLUS tool names.
@@ -54,12 +55,24 @@ pub struct ReconstructArgs {
 pub fn reconstruct_cmd(a: ReconstructArgs) -> anyhow::Result<()> {
     let t = Instant::now();
     let (rec, n) = if let Some(bag) = &a.bag {
-        let (frames, n) = bag_frames(bag, a.pixel_mm)?;
+        // A lab's own probe: its PLUS calibration and settings; else sim_probe's geometry.
+        let plus = match &a.config {
+            Some(c) => {
+                let xml = std::fs::read_to_string(c).with_context(|| format!("reading {}", c.display()))?;
+                Some(PlusConfig::parse(&xml, &a.probe).with_context(|| c.display().to_string())?)
+            }
+            None => None,
+        };
+        let calibration = plus.as_ref().map(|p| p.image_to_probe);
+        let (frames, n) = bag_frames(bag, a.pixel_mm, calibration.as_ref())?;
         let tracked: Vec<TrackedFrame> = frames
             .iter()
             .map(|(px, w, h, m)| TrackedFrame { pixels: px, width: *w, height: *h, image_to_reference: *m })
             .collect();
-        let cfg = ReconConfig { spacing: [a.spacing; 3], stick_length: a.fill, ..Default::default() };
+        let cfg = match plus {
+            Some(p) => p.recon,
+            None => ReconConfig { spacing: [a.spacing; 3], stick_length: a.fill, ..Default::default() },
+        };
         (reconstruct(&tracked, &cfg)?, n)
     } else {
         let Some(input) = &a.input else { bail!("give a PLUS sequence (.igs.mha) or --bag") };
@@ -107,8 +120,9 @@ fn probe_to_world_mm(p: &Pose) -> Mat4 {
 
 type BagFrame = (Vec<u8>, usize, usize, Mat4);
 
-/// Each mono8 `/us/image_raw` with the `/probe/pose` nearest its stamp (within 20 ms).
-fn bag_frames(bag: &Path, pixel_mm: f64) -> anyhow::Result<(Vec<BagFrame>, usize)> {
+/// Each mono8 `/us/image_raw` with the `/probe/pose` nearest its stamp (within 20 ms);
+/// ImageToProbe is `calibration` (pixels → mm) or sim_probe's geometry.
+fn bag_frames(bag: &Path, pixel_mm: f64, calibration: Option<&Mat4>) -> anyhow::Result<(Vec<BagFrame>, usize)> {
     let read = sononav_bag::read(bag)?;
     if let Some(d) = &read.damage {
         eprintln!("warning: {}: {d} (using the intact messages)", bag.display());
@@ -145,7 +159,8 @@ fn bag_frames(bag: &Path, pixel_mm: f64) -> anyhow::Result<(Vec<BagFrame>, usize
         };
         let _ = ps;
         let (w, h) = (img.width as usize, img.height as usize);
-        let m = sim_probe::reconstruct::mat_mul(&probe_to_world_mm(pose), &sim_image_to_probe(w, pixel_mm));
+        let image_to_probe = calibration.copied().unwrap_or_else(|| sim_image_to_probe(w, pixel_mm));
+        let m = sim_probe::reconstruct::mat_mul(&probe_to_world_mm(pose), &image_to_probe);
         let data: Vec<u8> = (0..h).flat_map(|r| img.data[r * img.step as usize..][..w].to_vec()).collect();
         out.push((data, w, h, m));
     }
