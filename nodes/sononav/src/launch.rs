@@ -90,6 +90,11 @@ impl LaunchFile {
 /// `${NAME}` → the environment variable (an error when unset), `${NAME:-default}` → it or
 /// the default; `$$` → `$`. Used in args, parameter values and env values.
 pub fn expand(s: &str) -> anyhow::Result<String> {
+    expand_with(s, |name| std::env::var(name).ok())
+}
+
+/// [`expand`] with the variables from `var`.
+pub fn expand_with(s: &str, var: impl Fn(&str) -> Option<String>) -> anyhow::Result<String> {
     let mut out = String::new();
     let mut rest = s;
     while let Some(i) = rest.find('$') {
@@ -104,11 +109,11 @@ pub fn expand(s: &str) -> anyhow::Result<String> {
                 Some((n, d)) => (n, Some(d)),
                 None => (&r[..end], None),
             };
-            match (std::env::var(name), default) {
-                (Ok(v), _) if !v.is_empty() || default.is_none() => out.push_str(&v),
+            match (var(name), default) {
+                (Some(v), _) if !v.is_empty() || default.is_none() => out.push_str(&v),
                 (_, Some(d)) => out.push_str(d),
-                (Err(_), None) => bail!("{s:?} uses ${{{name}}}, which is not set"),
-                (Ok(v), _) => out.push_str(&v),
+                (None, None) => bail!("{s:?} uses ${{{name}}}, which is not set"),
+                (Some(v), _) => out.push_str(&v),
             }
             rest = &r[end + 1..];
         } else {
@@ -301,5 +306,52 @@ pub fn run(path: &Path, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
             eprintln!("[launch] all nodes stopped cleanly");
             Ok(())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn variables_expand_with_defaults_and_unset_ones_are_named() {
+        let var = |n: &str| match n {
+            "A" => Some("x".to_string()),
+            "EMPTY" => Some(String::new()),
+            _ => None,
+        };
+        assert_eq!(expand_with("a${A}b", var).unwrap(), "axb");
+        assert_eq!(expand_with("${NOPE:-d}/${EMPTY:-e}/${A:-z}", var).unwrap(), "d/e/x");
+        assert_eq!(expand_with("$$A costs $5", var).unwrap(), "$A costs $5");
+        assert!(expand_with("${NOPE}", var).unwrap_err().to_string().contains("NOPE"));
+        assert!(expand_with("${A", var).unwrap_err().to_string().contains("unclosed"));
+    }
+
+    #[test]
+    fn the_shipped_scan_graph_names_every_node_of_the_design() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/sim_scan.yaml");
+        let f = LaunchFile::load(&path).unwrap();
+        let names: Vec<&str> = f.nodes.iter().map(|n| n.name.as_str()).collect();
+        for want in [
+            "sim_probe",
+            "impedance_command",
+            "us_image",
+            "confidence_map",
+            "rl_policy",
+            "view_recognizer",
+            "coordinator",
+            "recorder",
+        ] {
+            assert!(names.contains(&want), "{want} missing from {names:?}");
+        }
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        for n in &f.nodes {
+            // Every binary is a workspace package's.
+            let pkg = if n.binary == "sononav" { "sononav".to_string() } else { n.binary.clone() };
+            assert!(root.join("nodes").join(&pkg).join("src/main.rs").exists(), "{}: no package {pkg}", n.name);
+        }
+        let sim = f.nodes.iter().find(|n| n.name == "sim_probe").unwrap();
+        assert_eq!(sim.params["mode"], serde_yaml::Value::String("robot".into()));
+        assert_eq!(f.env["ROS_AUTOMATIC_DISCOVERY_RANGE"], "LOCALHOST");
     }
 }
