@@ -78,7 +78,24 @@ pub struct TwistStamped {
     pub twist: Twist,
 }
 
+/// parent_from_child, as tf2 means it: the translation and rotation of `child_frame_id` in
+/// `header.frame_id`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    pub translation: Vector3,
+    pub rotation: Quaternion,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    pub header: Header,
+    pub child_frame_id: String,
+    pub transform: Transform,
+}
+
 crate::ros_message!(Point, "geometry_msgs", "Point");
+crate::ros_message!(Transform, "geometry_msgs", "Transform");
+crate::ros_message!(TransformStamped, "geometry_msgs", "TransformStamped");
 crate::ros_message!(Vector3, "geometry_msgs", "Vector3");
 crate::ros_message!(Quaternion, "geometry_msgs", "Quaternion");
 crate::ros_message!(Pose, "geometry_msgs", "Pose");

@@ -17,6 +17,7 @@ pub mod schema;
 pub mod sensor_msgs;
 pub mod sononav_msgs;
 pub mod std_msgs;
+pub mod tf2_msgs;
 pub mod topics;
 
 pub use cdr::{CdrError, decode, encode};

@@ -8,6 +8,8 @@ pub enum QosClass {
     SensorData,
     /// Reliable, keep last 10 (commands, poses, status, results).
     Reliable,
+    /// Reliable, transient local, keep last 1 (`/tf_static`, `/robot_description`).
+    Latched,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,6 +37,11 @@ pub const SONONAV_TOPICS: &[TopicSpec] = &[
     t("/scan/status", "sononav_msgs/msg/ScanStatus", QosClass::Reliable),
     t("/lbr/command/wrench", "lbr_fri_idl/msg/LBRWrenchCommand", QosClass::Reliable),
     t("/lbr/state", "lbr_fri_idl/msg/LBRState", QosClass::Reliable),
+    // Visualization (robot state as tf2 and rviz expect it).
+    t("/tf", "tf2_msgs/msg/TFMessage", QosClass::Reliable),
+    t("/tf_static", "tf2_msgs/msg/TFMessage", QosClass::Latched),
+    t("/joint_states", "sensor_msgs/msg/JointState", QosClass::Reliable),
+    t("/robot_description", "std_msgs/msg/String", QosClass::Latched),
 ];
 
 /// The table entry of a topic name.

@@ -1,5 +1,5 @@
 //! impedance_command + sim_probe in robot mode over loopback DDS: the measured probe pose
-//! converges to each target within 1 mm / 1°; when the robot's state stops, the command
+//! converges to each target within 1 mm / 1°; the tf2 chain equals /probe/pose at its stamp; when the robot's state stops, the command
 //! node holds and says so on /scan/status within the timeout.
 
 use sim_probe::node::{from_msg, to_msg};
@@ -9,6 +9,7 @@ use sononav_integration_tests::{loopback_env, workspace_bin};
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sononav_msgs::ScanStatus;
 use sononav_msgs::std_msgs::Header;
+use sononav_msgs::tf2_msgs::TFMessage;
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -68,6 +69,8 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
         me.subscription::<sononav_msgs::std_msgs::StringMsg>("/robot_description", qos::latched()).unwrap();
     let joint_states =
         me.subscription::<sononav_msgs::sensor_msgs::JointState>("/joint_states", qos::reliable()).unwrap();
+    let tf = me.subscription::<TFMessage>("/tf", qos::reliable_depth(400)).unwrap();
+    let tf_static = me.subscription::<TFMessage>("/tf_static", qos::latched()).unwrap();
 
     let kin = ProbeKinematics::new(ph.skin.clone());
     let shifted = kin.on_skin(&Pose::new(psl.rotation, [t[0], t[1] + 0.010, 0.0]));
@@ -127,6 +130,34 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
     assert_eq!(js.name, (1..=7).map(|i| format!("lbr_A{i}")).collect::<Vec<_>>());
     let q: [f64; 7] = js.position.clone().try_into().unwrap();
     assert!(chain.within_limits(&q));
+    // tf2: lbr_link_0 → … → lbr_link_7 (/tf) → lbr_link_ee → probe (/tf_static) equals
+    // /probe/pose at the same stamp.
+    let fixed = tokio::time::timeout(Duration::from_secs(10), tf_static.recv()).await.expect("/tf_static");
+    let pose_msg = tokio::time::timeout(Duration::from_secs(5), poses.recv()).await.expect("/probe/pose");
+    let stamp = pose_msg.header.stamp;
+    let moving = tokio::time::timeout(Duration::from_secs(5), async {
+        loop {
+            let m = tf.recv().await;
+            if m.transforms.first().is_some_and(|t| t.header.stamp == stamp) {
+                return m;
+            }
+        }
+    })
+    .await
+    .expect("a /tf message stamped as /probe/pose");
+    let mut frame = "lbr_link_0".to_string();
+    let mut chain_pose = Pose::new(Mat3::IDENTITY, [0.0; 3]);
+    for t in moving.transforms.iter().chain(&fixed.transforms) {
+        assert_eq!(t.header.frame_id, frame, "the tree is one chain");
+        let (v, q) = (t.transform.translation, t.transform.rotation);
+        let link =
+            Pose::from_position_quat([v.x, v.y, v.z], sim_probe::Quat { w: q.w, x: q.x, y: q.y, z: q.z }).unwrap();
+        chain_pose = chain_pose.compose(&link);
+        frame = t.child_frame_id.clone();
+    }
+    assert_eq!(frame, "probe");
+    let (d, th) = chain_pose.distance(&from_msg(&pose_msg.pose).unwrap());
+    assert!(d <= 1e-6 && th <= 1e-6, "TF chain vs /probe/pose: {d} m, {th} rad");
     // Each accepted target was also offered to Cartesian-pose drivers.
     let mut forwarded = vec![];
     while let Some(p) = cartesian.try_recv() {

@@ -36,6 +36,11 @@ pub fn qos_yaml(reliable: bool, depth: usize) -> String {
     )
 }
 
+/// rosbag2's offered QoS of a latched (reliable, transient local, keep last 1) publisher.
+pub fn qos_yaml_latched() -> String {
+    qos_yaml(true, 1).replace("durability: 2", "durability: 1")
+}
+
 #[derive(Debug, Clone, Default)]
 struct TopicStats {
     type_name: String,

@@ -9,11 +9,13 @@ use anyhow::Context;
 use impedance_command::{CommandConfig, Commander, Reject, Tick};
 use serde::{Deserialize, Serialize};
 use sononav_kinematics::{Chain, Pose, Quat};
+use sononav_msgs::geometry_msgs::TransformStamped;
 use sononav_msgs::geometry_msgs::{self, PoseStamped};
 use sononav_msgs::lbr_fri_idl::{LBRState, LBRWrenchCommand};
 use sononav_msgs::sensor_msgs::JointState;
 use sononav_msgs::sononav_msgs::ScanStatus;
 use sononav_msgs::std_msgs::{Header, StringMsg};
+use sononav_msgs::tf2_msgs::TFMessage;
 use sononav_runtime::{RosArgs, RosNode, Shutdown, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -74,6 +76,30 @@ async fn main() -> anyhow::Result<()> {
     let description = node.publisher::<StringMsg>("/robot_description", qos::latched())?;
     description.publish(StringMsg { data: urdf_text })?;
     let joint_states = node.publisher::<JointState>("/joint_states", qos::reliable())?;
+    // tf2: the fixed links once (latched), the joints with every state (stamped as /probe/pose).
+    let tf = node.publisher::<TFMessage>("/tf", qos::reliable())?;
+    let tf_static = node.publisher::<TFMessage>("/tf_static", qos::latched())?;
+    let tf_of = |list: Vec<(String, String, Pose)>, stamp: sononav_msgs::builtin_interfaces::Time| TFMessage {
+        transforms: list
+            .into_iter()
+            .map(|(parent, child, p)| {
+                let q = p.quat();
+                TransformStamped {
+                    header: Header::new(stamp, parent),
+                    child_frame_id: child,
+                    transform: geometry_msgs::Transform {
+                        translation: geometry_msgs::Vector3 {
+                            x: p.translation[0],
+                            y: p.translation[1],
+                            z: p.translation[2],
+                        },
+                        rotation: geometry_msgs::Quaternion { x: q.x, y: q.y, z: q.z, w: q.w },
+                    },
+                }
+            })
+            .collect(),
+    };
+    tf_static.publish(tf_of(core.chain.static_transforms(), node.now()))?;
     let cartesian = if cfg.cartesian_target_topic.is_empty() {
         None
     } else {
@@ -109,6 +135,7 @@ async fn main() -> anyhow::Result<()> {
                             velocity: vec![],
                             effort: vec![],
                         });
+                        let _ = tf.publish(tf_of(core.chain.joint_transforms(&s.measured_joint_position), now));
                         if let Some(p) = core.measured_pose() {
                             let _ = pose.publish(PoseStamped { header: Header::new(now, cfg.world_frame.clone()), pose: to_msg(&p) });
                         }

@@ -12,6 +12,8 @@ pub type Joints = [f64; DOF];
 #[derive(Debug, Clone, PartialEq)]
 pub struct Joint {
     pub name: String,
+    /// The link it moves.
+    pub child: String,
     /// parent_from_joint at q = 0.
     pub origin: Pose,
     /// Unit axis in the joint frame.
@@ -35,6 +37,7 @@ pub struct Chain {
     pub flange_link: String,
     /// flange_from_probe: the probe calibration.
     pub calibration: Pose,
+    pub probe_link: String,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -101,6 +104,7 @@ impl Chain {
                     let a = [j.axis.xyz[0], j.axis.xyz[1], j.axis.xyz[2]];
                     joints.push(Joint {
                         name: j.name.clone(),
+                        child: j.child.link.clone(),
                         origin: pending.compose(&origin(&j.origin)),
                         axis: crate::geom::normalize(a),
                         lower: j.limit.lower,
@@ -136,7 +140,14 @@ impl Chain {
                 format!("{flange} is not on the chain past the arm"),
             ));
         };
-        Ok(Chain { base: base.into(), joints, flange: flange_pose, flange_link: flange.into(), calibration })
+        Ok(Chain {
+            base: base.into(),
+            joints,
+            flange: flange_pose,
+            flange_link: flange.into(),
+            calibration,
+            probe_link: probe.into(),
+        })
     }
 
     /// The sononav default: `urdf/iiwa7_probe.urdf` as shipped (embedded at build time).
@@ -168,6 +179,30 @@ impl Chain {
             t = t.compose(&Pose::new(Mat3::from_axis_angle(j.axis, q[i]), [0.0; 3]));
         }
         (t.compose(&self.flange), axes)
+    }
+
+    /// The moving part of the tf2 tree at `q`: (parent, child, parent_from_child) per joint.
+    pub fn joint_transforms(&self, q: &Joints) -> Vec<(String, String, Pose)> {
+        let mut parent = self.base.clone();
+        self.joints
+            .iter()
+            .zip(q)
+            .map(|(j, qi)| {
+                let t = j.origin.compose(&Pose::new(Mat3::from_axis_angle(j.axis, *qi), [0.0; 3]));
+                let out = (parent.clone(), j.child.clone(), t);
+                parent = j.child.clone();
+                out
+            })
+            .collect()
+    }
+
+    /// The fixed part: last arm link → flange → probe.
+    pub fn static_transforms(&self) -> Vec<(String, String, Pose)> {
+        let last = self.joints.last().map_or(self.base.clone(), |j| j.child.clone());
+        vec![
+            (last, self.flange_link.clone(), self.flange),
+            (self.flange_link.clone(), self.probe_link.clone(), self.calibration),
+        ]
     }
 
     /// base_from_flange.

@@ -129,3 +129,22 @@ fn ik_round_trip_on_1000_random_reachable_poses() {
     assert!(c.ik(&nan, &[0.0; 7], &p).is_err());
     assert!(norm([worst_m, 0.0, 0.0]) < 1.0);
 }
+
+#[test]
+fn the_tf_tree_composes_to_forward_kinematics() {
+    let c = chain();
+    let q = [0.3, -0.7, 0.2, 1.1, -0.4, 0.9, -1.3];
+    let moving = c.joint_transforms(&q);
+    let fixed = c.static_transforms();
+    assert_eq!(moving[0].0, "lbr_link_0");
+    assert_eq!(moving.last().unwrap().1, "lbr_link_7");
+    assert_eq!((fixed[1].0.as_str(), fixed[1].1.as_str()), ("lbr_link_ee", "probe"));
+    // Parent/child names chain up, and the product is the probe's FK.
+    let all: Vec<_> = moving.iter().chain(&fixed).collect();
+    for w in all.windows(2) {
+        assert_eq!(w[0].1, w[1].0);
+    }
+    let p = all.iter().fold(sononav_kinematics::geom::Pose::IDENTITY, |t, (_, _, x)| t.compose(x));
+    let (d, a) = p.distance(&c.fk(&q));
+    assert!(d < 1e-12 && a < 1e-9, "{d} m, {a} rad");
+}

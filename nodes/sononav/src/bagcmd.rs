@@ -60,8 +60,12 @@ pub async fn record(
     let mut subs = vec![];
     for t in topics {
         let schema = sononav_msgs::schema::ros2msg_schema(&t.type_name)?;
-        let reliable = t.qos == QosClass::Reliable;
-        writer.add_topic(&t.name, &t.type_name, &schema, &qos_yaml(reliable, if reliable { 10 } else { 5 }))?;
+        let offered = match t.qos {
+            QosClass::SensorData => qos_yaml(false, 5),
+            QosClass::Reliable => qos_yaml(true, 10),
+            QosClass::Latched => sononav_bag::qos_yaml_latched(),
+        };
+        writer.add_topic(&t.name, &t.type_name, &schema, &offered)?;
         subs.push(node.raw_subscription(&t.name, &t.type_name, profile(t.qos))?);
     }
     eprintln!("recording {} topic(s) to {} (Ctrl-C stops)", topics.len(), out.display());
@@ -164,7 +168,7 @@ pub async fn play(path: &Path, o: &PlayOptions) -> anyhow::Result<()> {
     }
     // Let reliable writers deliver what is queued before the process ends.
     for (p, class) in pubs.values() {
-        if *class == QosClass::Reliable {
+        if *class != QosClass::SensorData {
             p.wait_for_acknowledgments(Duration::from_secs(2));
         }
     }

@@ -8,6 +8,7 @@ pub fn profile(q: QosClass) -> sononav_runtime::ros2_client::QosProfile {
     match q {
         QosClass::SensorData => qos::sensor_data(),
         QosClass::Reliable => qos::reliable(),
+        QosClass::Latched => qos::latched(),
     }
 }
 

@@ -182,7 +182,7 @@ pub async fn publish(topic: &str, ty: &str, yaml: &str, rate: f64, count: usize)
         tick.tick().await;
         p.publish(RawMessage { payload: payload.clone() })?;
     }
-    if class == QosClass::Reliable {
+    if class != QosClass::SensorData {
         p.wait_for_acknowledgments(Duration::from_secs(2));
     }
     tokio::time::sleep(Duration::from_millis(200)).await;
