@@ -34,6 +34,16 @@ pub fn verify_image(img: &Image) -> Result<u32, String> {
     Ok(seq)
 }
 
+/// Kills and reaps a node process when dropped, so a failing test leaves no process behind.
+pub struct Reap(pub std::process::Child);
+
+impl Drop for Reap {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// Environment for a child process: loopback-only DDS on a test-unique domain.
 pub fn loopback_env(domain_id: u16) -> Vec<(&'static str, String)> {
     vec![

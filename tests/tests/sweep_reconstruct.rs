@@ -5,19 +5,10 @@
 
 use sim_probe::phantom::ViewsFile;
 use sim_probe::{ImagingParams, Slicer, StdView};
-use sononav_integration_tests::{loopback_env, workspace_bin};
+use sononav_integration_tests::{Reap, loopback_env, workspace_bin};
 use std::process::{Command, Stdio};
 
 const DOMAIN: u16 = 76;
-
-struct Reap(std::process::Child);
-
-impl Drop for Reap {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 #[test]
 fn a_robotic_sweep_reconstructs_into_a_patient_whose_views_match_the_original() {

@@ -4,7 +4,7 @@
 //! message's timestamp), skips the bad one and reconnects. Relay mode turns a bgr8 topic into
 //! the same image.
 
-use sononav_integration_tests::{loopback_env, workspace_bin};
+use sononav_integration_tests::{Reap, loopback_env, workspace_bin};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::std_msgs::Header;
@@ -18,16 +18,6 @@ use us_image::process::{Frame, Params, process};
 
 const DOMAIN: u16 = 72;
 const RELAY_DOMAIN: u16 = 73;
-
-/// Kills the node if the test fails before stopping it.
-struct Reap(std::process::Child);
-
-impl Drop for Reap {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 fn frame(k: u8) -> IgtlImage {
     let (w, h) = (300u16, 240u16);
