@@ -38,11 +38,23 @@ proptest! {
     }
 
     #[test]
+    fn tf_messages_round_trip(h in header_strategy(), n in 0usize..9, x in -2.0f64..2.0) {
+        let t = |k: usize| TransformStamped {
+            header: h.clone(),
+            child_frame_id: format!("lbr_link_{k}"),
+            transform: Transform { translation: Vector3 { x, y: k as f64, z: -x }, rotation: Quaternion { x: 0.0, y: 0.0, z: 0.6, w: 0.8 } },
+        };
+        let m = sononav_msgs::tf2_msgs::TFMessage { transforms: (0..n).map(t).collect() };
+        prop_assert_eq!(decode::<sononav_msgs::tf2_msgs::TFMessage>(&encode(&m).unwrap()).unwrap(), m);
+    }
+
+    #[test]
     fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
         let _ = decode::<Image>(&bytes);
         let _ = decode::<JointState>(&bytes);
         let _ = decode::<ScanStatus>(&bytes);
         let _ = decode::<AcquireViewFeedback>(&bytes);
+        let _ = decode::<sononav_msgs::tf2_msgs::TFMessage>(&bytes);
     }
 }
 
