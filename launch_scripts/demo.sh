@@ -36,6 +36,7 @@ if [ ! -f "$OUT/phantom/phantom.mha" ]; then
     "$BIN/sononav" phantom --out "$OUT/phantom"
 fi
 export SONONAV_PHANTOM="$OUT/phantom/phantom.mha"
+export SONONAV_VIEWS="$OUT/phantom/views.yaml"
 export SONONAV_BAG="$OUT/scan.mcap"
 rm -f "$SONONAV_BAG" "$OUT/results.yaml"
 

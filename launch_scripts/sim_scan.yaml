@@ -46,6 +46,8 @@ nodes:
     binary: coordinator
     params:
       volume: "${SONONAV_PHANTOM}"
+      # Ground-truth views drawn on /viz/markers (a phantom's views.yaml; empty = none).
+      views: "${SONONAV_VIEWS:-}"
       # Impedance control leaves the probe up to ~1.3 mm off a tilted target (5 N / 2000 N/m).
       scan.arrive_mm: 1.5
       scan.arrive_deg: 1.0

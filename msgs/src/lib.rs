@@ -19,6 +19,7 @@ pub mod sononav_msgs;
 pub mod std_msgs;
 pub mod tf2_msgs;
 pub mod topics;
+pub mod visualization_msgs;
 
 pub use cdr::{CdrError, decode, encode};
 pub use schema::SchemaError;

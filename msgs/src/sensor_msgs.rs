@@ -128,5 +128,13 @@ mod serde_bytes_compat {
     }
 }
 
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CompressedImage {
+    pub header: Header,
+    pub format: String,
+    pub data: Vec<u8>,
+}
+
 crate::ros_message!(Image, "sensor_msgs", "Image");
+crate::ros_message!(CompressedImage, "sensor_msgs", "CompressedImage");
 crate::ros_message!(JointState, "sensor_msgs", "JointState");

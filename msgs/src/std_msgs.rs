@@ -21,5 +21,15 @@ pub struct StringMsg {
     pub data: String,
 }
 
+/// std_msgs/ColorRGBA (components in [0, 1]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ColorRGBA {
+    pub r: f32,
+    pub g: f32,
+    pub b: f32,
+    pub a: f32,
+}
+
 crate::ros_message!(Header, "std_msgs", "Header");
+crate::ros_message!(ColorRGBA, "std_msgs", "ColorRGBA");
 crate::ros_message!(StringMsg, "std_msgs", "String");

@@ -42,6 +42,7 @@ pub const SONONAV_TOPICS: &[TopicSpec] = &[
     t("/tf_static", "tf2_msgs/msg/TFMessage", QosClass::Latched),
     t("/joint_states", "sensor_msgs/msg/JointState", QosClass::Reliable),
     t("/robot_description", "std_msgs/msg/String", QosClass::Latched),
+    t("/viz/markers", "visualization_msgs/msg/MarkerArray", QosClass::Reliable),
 ];
 
 /// The table entry of a topic name.

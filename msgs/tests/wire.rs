@@ -49,12 +49,29 @@ proptest! {
     }
 
     #[test]
+    fn marker_arrays_round_trip(h in header_strategy(), n in 0usize..5, k in 0usize..6) {
+        use sononav_msgs::visualization_msgs::{Marker, MarkerArray};
+        let m = |i: usize| Marker {
+            header: h.clone(),
+            ns: "scan".into(),
+            id: i as i32,
+            r#type: Marker::LINE_STRIP,
+            points: (0..k).map(|j| Point { x: j as f64, y: 0.5, z: -1.0 }).collect(),
+            text: "x".repeat(i),
+            ..Default::default()
+        };
+        let a = MarkerArray { markers: (0..n).map(m).collect() };
+        prop_assert_eq!(decode::<MarkerArray>(&encode(&a).unwrap()).unwrap(), a);
+    }
+
+    #[test]
     fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
         let _ = decode::<Image>(&bytes);
         let _ = decode::<JointState>(&bytes);
         let _ = decode::<ScanStatus>(&bytes);
         let _ = decode::<AcquireViewFeedback>(&bytes);
         let _ = decode::<sononav_msgs::tf2_msgs::TFMessage>(&bytes);
+        let _ = decode::<sononav_msgs::visualization_msgs::MarkerArray>(&bytes);
     }
 }
 

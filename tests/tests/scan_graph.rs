@@ -19,6 +19,7 @@ use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus};
 
 use sononav_msgs::std_msgs::Header;
+use sononav_msgs::visualization_msgs::MarkerArray;
 use sononav_runtime::action::Msg;
 use sononav_runtime::ros2_client::action::GoalStatusEnum;
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
@@ -140,6 +141,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
         "coordinator",
         &[
             vol,
+            format!("views:={}", ph_dir.join("views.yaml").display()),
             "scan.arrive_mm:=1.5".into(),
             "scan.arrive_deg:=1.0".into(),
             "scan.settle_s:=0.1".into(),
@@ -153,6 +155,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     let status = me.subscription::<ScanStatus>("/scan/status", qos::reliable()).unwrap();
     let bad_pose = me.publisher::<PoseStamped>("/probe/pose", qos::reliable()).unwrap();
     let bad_image = me.publisher::<Image>("/us/image", qos::sensor_data()).unwrap();
+    let markers = me.subscription::<MarkerArray>("/viz/markers", qos::reliable()).unwrap();
     let found = tokio::time::timeout(Duration::from_secs(60), async {
         client.goal_client().wait_for_service(me.raw()).await;
         client.result_client().wait_for_service(me.raw()).await;
@@ -181,6 +184,17 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     assert!(rows[0]["position_error_mm"].as_f64().unwrap().is_finite());
     assert!(said.contains("| PSL |"), "the table is printed:\n{said}");
     assert!(std::fs::metadata(out.join("psl.png")).unwrap().len() > 1000, "the figure is written");
+
+    // The scan as markers: the imaging plane, the trail, the candidates, the 3 true views.
+    let mut seen = std::collections::BTreeMap::new();
+    while let Some(a) = markers.try_recv() {
+        for m in a.markers {
+            *seen.entry(m.ns).or_insert(0) += 1;
+        }
+    }
+    for ns in ["imaging_plane", "trajectory", "candidates", "ground_truth"] {
+        assert!(seen.contains_key(ns), "no {ns} marker in {seen:?}");
+    }
 
     // 2. Cancel through the action.
     let id = send(&client, 1, 120).await;

@@ -4,7 +4,8 @@
 //! In: `/probe/pose`, `/us/image` (only stamps and a coupling check), `/nav/q_values`,
 //! `/view/recognition`, `/scan/status` (the robot guard's refusals). Out: `/probe/target_pose`,
 //! `/scan/status` (on every change, on every step with the decision image's stamp — the policy
-//! node advances its frame stack on it — and at `status_hz`), the action's feedback and result.
+//! node advances its frame stack on it — and at `status_hz`), `/viz/markers`, the action's
+//! feedback and result.
 //! Parameters: the patient (`volume`, or the phantom's `phantom_seed`/`phantom_subject`, as
 //! sim_probe loads it), `tick_hz`, `status_hz`, `min_nonzero`, topics, and `scan.*` (the core's
 //! [`coordinator::Config`]: step limit, tolerances, timeouts, candidate threshold).
@@ -19,11 +20,13 @@ use sim_probe::phantom::PhantomSpec;
 use sim_probe::{Action, Pose, ProbeKinematics, StdView};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
+use sononav_msgs::geometry_msgs::{Point, Vector3};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{
     AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, NavigationQ, ScanStatus, ViewRecognition,
 };
-use sononav_msgs::std_msgs::Header;
+use sononav_msgs::std_msgs::{ColorRGBA, Header};
+use sononav_msgs::visualization_msgs::{Marker, MarkerArray};
 use sononav_runtime::action::{ActionServer, Msg};
 use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, qos};
 use std::rc::Rc;
@@ -49,6 +52,10 @@ struct Config {
     recognition_topic: String,
     status_topic: String,
     action: String,
+    /// `/viz/markers` (imaging plane, target, trajectory, candidates, ground-truth views).
+    markers_topic: String,
+    /// A phantom's views.yaml: its ground-truth views are drawn too (empty = none).
+    views: String,
     scan: coordinator::Config,
 }
 
@@ -70,6 +77,8 @@ impl Default for Config {
             recognition_topic: "/view/recognition".into(),
             status_topic: "/scan/status".into(),
             action: "/scan/acquire_view".into(),
+            markers_topic: "/viz/markers".into(),
+            views: String::new(),
             scan: coordinator::Config::default(),
         }
     }
@@ -118,9 +127,85 @@ struct Coordinator {
     goal: Option<Goal>,
     target: Publisher<PoseStamped>,
     status: Publisher<ScanStatus>,
+    markers: Publisher<MarkerArray>,
+    /// Decision poses of the current goal.
+    trail: Vec<Pose>,
+    truth: Vec<Pose>,
+}
+
+fn point(p: [f64; 3]) -> Point {
+    Point { x: p[0], y: p[1], z: p[2] }
+}
+
+/// A point given in the probe frame, in the world.
+fn at(p: &Pose, v: [f64; 3]) -> Point {
+    let r = p.rotation.apply(v);
+    point([0, 1, 2].map(|a| p.translation[a] + r[a]))
+}
+
+fn color(r: f32, g: f32, b: f32) -> ColorRGBA {
+    ColorRGBA { r, g, b, a: 1.0 }
 }
 
 impl Coordinator {
+    /// The scan as markers: imaging plane at the probe, target, trail, candidates, truth.
+    fn publish_markers(&self) {
+        let header = Header::new(self.node.now(), self.cfg.world_frame.clone());
+        let m = |id: i32, ns: &str, ty: i32, c: ColorRGBA, width: f64, points: Vec<Point>| Marker {
+            header: header.clone(),
+            ns: ns.into(),
+            id,
+            r#type: ty,
+            action: Marker::ADD,
+            pose: to_msg(&Pose::IDENTITY),
+            scale: Vector3 { x: width, y: width, z: width },
+            color: c,
+            points,
+            ..Default::default()
+        };
+        // Probe axis as a 20 mm arrow.
+        let arrow = |p: &Pose| vec![point(p.translation), at(p, [0.0, 0.0, 0.02])];
+        let mut out = vec![];
+        if let Some(p) = self.m.pose() {
+            let img = sim_probe::ImagingParams::default();
+            let (w, d) = ((img.width as f64 - 1.0) / 2.0 * img.pixel_m, (img.height as f64 - 1.0) * img.pixel_m);
+            let corners = [[0.0, -w, 0.0], [0.0, w, 0.0], [0.0, w, d], [0.0, -w, d], [0.0, -w, 0.0]];
+            out.push(m(
+                0,
+                "imaging_plane",
+                Marker::LINE_STRIP,
+                color(0.2, 0.8, 1.0),
+                0.001,
+                corners.iter().map(|c| at(&p, *c)).collect(),
+            ));
+        }
+        if self.m.state().is_active() {
+            out.push(m(1, "target", Marker::ARROW, color(1.0, 0.6, 0.0), 0.003, arrow(&self.m.target())));
+        }
+        out.push(m(
+            2,
+            "trajectory",
+            Marker::LINE_STRIP,
+            color(0.6, 0.6, 0.6),
+            0.001,
+            self.trail.iter().map(|p| point(p.translation)).collect(),
+        ));
+        out.push(m(
+            3,
+            "candidates",
+            Marker::SPHERE_LIST,
+            color(0.0, 0.9, 0.3),
+            0.004,
+            self.m.candidates().iter().map(|p| point(p.translation)).collect(),
+        ));
+        for (k, t) in self.truth.iter().enumerate() {
+            out.push(m(4 + k as i32, "ground_truth", Marker::ARROW, color(1.0, 0.1, 0.1), 0.003, arrow(t)));
+        }
+        if let Err(e) = self.markers.publish(MarkerArray { markers: out }) {
+            tracing::warn!("{e}");
+        }
+    }
+
     fn stamped(&self, p: &Pose) -> PoseStamped {
         PoseStamped { header: Header::new(self.node.now(), self.cfg.world_frame.clone()), pose: to_msg(p) }
     }
@@ -148,6 +233,7 @@ impl Coordinator {
     }
 
     fn heartbeat(&self) {
+        self.publish_markers();
         let s = self.m.state();
         let detail = if s == State::Holding { self.m.hold_reason().to_string() } else { format!("{s:?}") };
         self.publish_status(status_code(s), detail, None);
@@ -172,6 +258,8 @@ impl Coordinator {
                     self.publish_status(ScanStatus::STATE_HOLDING, reason, None);
                 }
                 Output::Feedback { step, pose, candidates } => {
+                    self.trail.push(pose);
+                    self.publish_markers();
                     // Stamped with the decision image: the policy node commits that frame.
                     let stamp = Time::from_nanos(self.m.decision_image());
                     self.publish_status(ScanStatus::STATE_NAVIGATING, format!("step {step}"), Some(stamp));
@@ -270,6 +358,7 @@ impl Coordinator {
                 return self.handle(Event::Cancel);
             }
         }
+        self.trail.clear();
         tracing::info!("acquiring {} (max {} steps)", view.name(), goal.max_steps);
         self.publish_status(ScanStatus::STATE_NAVIGATING, format!("acquiring {}", view.name()), None);
     }
@@ -341,6 +430,16 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
     let statuses = node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
     let target = node.publisher::<PoseStamped>(&cfg.target_topic, qos::reliable())?;
     let status = node.publisher::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
+    let markers = node.publisher::<MarkerArray>(&cfg.markers_topic, qos::reliable())?;
+    let truth = if cfg.views.is_empty() {
+        vec![]
+    } else {
+        let text = std::fs::read_to_string(&cfg.views)
+            .with_context(|| format!("reading {} (parameter `views`)", cfg.views))?;
+        let vf: sim_probe::phantom::ViewsFile =
+            serde_yaml::from_str(&text).with_context(|| format!("parsing {}", cfg.views))?;
+        vf.views.values().map(|e| e.to_pose()).collect::<Result<Vec<_>, _>>().context("a view pose")?
+    };
     let server = Rc::new(node.action_server::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
         &cfg.action,
         "sononav_msgs",
@@ -352,7 +451,8 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
     let mut beat = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.status_hz));
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     tracing::info!("action {} ready; targets on {}", cfg.action, target.topic());
-    let mut c = Coordinator { node, cfg, m, server: server.clone(), goal: None, target, status };
+    let mut c =
+        Coordinator { node, cfg, m, server: server.clone(), goal: None, target, status, markers, trail: vec![], truth };
     loop {
         tokio::select! {
             p = poses.recv() => c.on_pose(p),
