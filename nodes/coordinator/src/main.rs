@@ -128,6 +128,9 @@ struct Coordinator {
     target: Publisher<PoseStamped>,
     status: Publisher<ScanStatus>,
     markers: Publisher<MarkerArray>,
+    /// The patient's skin as points every 5 mm (sent with every 10th marker update).
+    skin: Vec<Point>,
+    beats: u64,
     /// Decision poses of the current goal.
     trail: Vec<Pose>,
     truth: Vec<Pose>,
@@ -148,8 +151,10 @@ fn color(r: f32, g: f32, b: f32) -> ColorRGBA {
 }
 
 impl Coordinator {
-    /// The scan as markers: imaging plane at the probe, target, trail, candidates, truth.
-    fn publish_markers(&self) {
+    /// The scan as markers: imaging plane at the probe, target, trail, candidates, truth, and
+    /// now and then the skin.
+    fn publish_markers(&mut self) {
+        self.beats += 1;
         let header = Header::new(self.node.now(), self.cfg.world_frame.clone());
         let m = |id: i32, ns: &str, ty: i32, c: ColorRGBA, width: f64, points: Vec<Point>| Marker {
             header: header.clone(),
@@ -201,6 +206,9 @@ impl Coordinator {
         for (k, t) in self.truth.iter().enumerate() {
             out.push(m(4 + k as i32, "ground_truth", Marker::ARROW, color(1.0, 0.1, 0.1), 0.003, arrow(t)));
         }
+        if self.beats % 10 == 1 {
+            out.push(m(10, "skin", Marker::POINTS, color(0.9, 0.75, 0.65), 0.002, self.skin.clone()));
+        }
         if let Err(e) = self.markers.publish(MarkerArray { markers: out }) {
             tracing::warn!("{e}");
         }
@@ -232,7 +240,7 @@ impl Coordinator {
         }
     }
 
-    fn heartbeat(&self) {
+    fn heartbeat(&mut self) {
         self.publish_markers();
         let s = self.m.state();
         let detail = if s == State::Holding { self.m.hold_reason().to_string() } else { format!("{s:?}") };
@@ -418,6 +426,14 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
         .map_err(anyhow::Error::msg)
         .context("loading the patient (parameter `volume`)")?;
     let bounds = loaded.skin.bounds();
+    let skin: Vec<Point> = {
+        let (bx, by) = bounds;
+        let n = |b: [f64; 2]| ((b[1] - b[0]) / 0.005) as usize + 1;
+        (0..n(bx))
+            .flat_map(|i| (0..n(by)).map(move |j| (bx[0] + i as f64 * 0.005, by[0] + j as f64 * 0.005)))
+            .map(|(x, y)| point([x, y, loaded.skin.height(x, y)]))
+            .collect()
+    };
     let patient = NodePatient { kin: ProbeKinematics::new(loaded.skin), bounds };
     let m = Machine::new(cfg.scan, patient).context("parameters scan.*")?;
     anyhow::ensure!(cfg.tick_hz > 0.0 && cfg.tick_hz <= 1000.0, "tick_hz {} must be in (0, 1000]", cfg.tick_hz);
@@ -451,8 +467,20 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
     let mut beat = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.status_hz));
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     tracing::info!("action {} ready; targets on {}", cfg.action, target.topic());
-    let mut c =
-        Coordinator { node, cfg, m, server: server.clone(), goal: None, target, status, markers, trail: vec![], truth };
+    let mut c = Coordinator {
+        node,
+        cfg,
+        m,
+        server: server.clone(),
+        goal: None,
+        target,
+        status,
+        markers,
+        skin,
+        beats: 0,
+        trail: vec![],
+        truth,
+    };
     loop {
         tokio::select! {
             p = poses.recv() => c.on_pose(p),
