@@ -132,7 +132,17 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
     assert!(chain.within_limits(&q));
     // tf2: lbr_link_0 → … → lbr_link_7 (/tf) → lbr_link_ee → probe (/tf_static) equals
     // /probe/pose at the same stamp.
-    let fixed = tokio::time::timeout(Duration::from_secs(10), tf_static.recv()).await.expect("/tf_static");
+    // (sim_probe latches lbr_link_0 → patient on /tf_static too.)
+    let fixed = tokio::time::timeout(Duration::from_secs(10), async {
+        loop {
+            let m = tf_static.recv().await;
+            if m.transforms.iter().any(|t| t.child_frame_id == "probe") {
+                return m;
+            }
+        }
+    })
+    .await
+    .expect("/tf_static with the probe");
     let pose_msg = tokio::time::timeout(Duration::from_secs(5), poses.recv()).await.expect("/probe/pose");
     let stamp = pose_msg.header.stamp;
     let moving = tokio::time::timeout(Duration::from_secs(5), async {

@@ -9,8 +9,9 @@ use serde::{Deserialize, Serialize};
 use sim_probe::node::{Event, Io, Output, SimProbe, TargetError, run};
 use sim_probe::phantom::PhantomSpec;
 use sim_probe::{ImagingParams, Pose, ProbeKinematics, Quat, SkinMap, Slicer};
-use sononav_msgs::geometry_msgs::PoseStamped;
+use sononav_msgs::geometry_msgs::{PoseStamped, Transform, TransformStamped, Vector3};
 use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::tf2_msgs::TFMessage;
 use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -75,11 +76,34 @@ fn patient(cfg: &Config) -> anyhow::Result<(sim_probe::Volume, SkinMap, Option<P
     Ok((volume, skin, initial))
 }
 
-fn build(cfg: &Config) -> anyhow::Result<SimProbe> {
+fn build(cfg: &Config) -> anyhow::Result<(SimProbe, TFMessage)> {
     let (volume, skin, initial) = patient(cfg)?;
     let slicer = Slicer::new(&volume);
-    Ok(SimProbe::new(slicer, ProbeKinematics::new(skin), ImagingParams::default(), initial)
-        .frames(&cfg.world_frame, &cfg.probe_frame))
+    let tf = patient_frame(cfg, &volume);
+    let sim = SimProbe::new(slicer, ProbeKinematics::new(skin), ImagingParams::default(), initial)
+        .frames(&cfg.world_frame, &cfg.probe_frame);
+    Ok((sim, tf))
+}
+
+/// world → `patient`: the volume's first voxel and axes in the world frame (for viewers; the
+/// volume's own geometry is in mm, this in m).
+fn patient_frame(cfg: &Config, v: &sim_probe::Volume) -> TFMessage {
+    let r = sim_probe::Mat3::from_columns(v.axes[0], v.axes[1], v.axes[2]);
+    let q = Pose::new(r, [0.0; 3]).quat();
+    let o = v.origin.map(|x| x / 1000.0);
+    TFMessage {
+        transforms: vec![TransformStamped {
+            header: sononav_msgs::std_msgs::Header::new(
+                sononav_msgs::builtin_interfaces::Time::default(),
+                cfg.world_frame.clone(),
+            ),
+            child_frame_id: "patient".into(),
+            transform: Transform {
+                translation: Vector3 { x: o[0], y: o[1], z: o[2] },
+                rotation: sononav_msgs::geometry_msgs::Quaternion { x: q.x, y: q.y, z: q.z, w: q.w },
+            },
+        }],
+    }
 }
 
 /// Robot mode: `/lbr/command/wrench` → simulated iiwa → `/lbr/state` at `state_rate_hz` and
@@ -95,6 +119,8 @@ async fn run_robot(mut node: RosNode, cfg: &Config) -> anyhow::Result<()> {
             kin.upright((bx[0] + bx[1]) / 2.0, (by[0] + by[1]) / 2.0, 0.0)
         }
     };
+    let tf_static = node.publisher::<TFMessage>("/tf_static", qos::latched())?;
+    tf_static.publish(patient_frame(cfg, &volume))?;
     let chain = sononav_kinematics::Chain::iiwa7_probe();
     let mut robot = sim_probe::robot::SimRobot::new(chain, kin, &start)?;
     match cfg.stiffness.as_slice() {
@@ -183,7 +209,9 @@ async fn main() -> anyhow::Result<()> {
         return run_robot(node, &cfg).await;
     }
     let mut node = node;
-    let mut sim = build(&cfg)?;
+    let (mut sim, patient_tf) = build(&cfg)?;
+    let tf_static = node.publisher::<TFMessage>("/tf_static", qos::latched())?;
+    tf_static.publish(patient_tf)?;
     let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz));
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let targets = node.subscription(&cfg.target_topic, qos::reliable())?;
