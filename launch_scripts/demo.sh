@@ -72,6 +72,7 @@ if [ -f "$OUT/results.yaml" ]; then
     "$BIN/sononav" acquire --from-bag "$SONONAV_BAG" --phantom "$OUT/phantom" --expect "$OUT/results.yaml" || status=1
 fi
 say "every message of the bag decoded by a third-party reader (mcap-ros2-support) with its schema"
-"$ROOT/.venv/bin/python" launch_scripts/mcap_decode_all.py "$SONONAV_BAG" || status=1
+"$ROOT/.venv/bin/python" launch_scripts/mcap_decode_all.py "$SONONAV_BAG" \
+    --require /tf /tf_static /joint_states /robot_description /viz/markers /us/image /scan/status || status=1
 say "figures: $OUT/psl.png $OUT/psap.png $OUT/tsp.png"
 exit "$status"

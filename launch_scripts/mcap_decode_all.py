@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Decodes every message of an MCAP bag with the schema stored in it, using the third-party
 `mcap` + `mcap-ros2-support` packages (an independent reader of what sononav wrote).
-Prints a count per topic and exits 1 if any message does not decode."""
+Prints a count per topic and exits 1 if any message does not decode, or if a topic named
+after `--require` has no message.
+
+    mcap_decode_all.py BAG.mcap [--require /tf /viz/markers …]"""
 import sys
 from collections import Counter
 
@@ -11,7 +14,9 @@ from mcap_ros2.decoder import DecoderFactory
 counts, failures = Counter(), Counter()
 factory = DecoderFactory()
 decoders = {}
-with open(sys.argv[1], "rb") as f:
+args = sys.argv[1:]
+required = args[args.index("--require") + 1:] if "--require" in args else []
+with open(args[0], "rb") as f:
     reader = make_reader(f)
     for schema, channel, message in reader.iter_messages():
         key = channel.id
@@ -26,4 +31,7 @@ with open(sys.argv[1], "rb") as f:
             failures[channel.topic] += 1
 for topic in sorted(set(counts) | set(failures)):
     print(f"{topic}: {counts[topic]} decoded, {failures[topic]} failed")
-sys.exit(1 if failures else 0)
+missing = [t for t in required if counts[t] == 0]
+for t in missing:
+    print(f"{t}: required but absent", file=sys.stderr)
+sys.exit(1 if failures or missing else 0)
