@@ -1,0 +1,4 @@
+net:
+  input: 75
+  width: 8
+view: TSP
