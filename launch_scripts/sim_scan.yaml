@@ -19,12 +19,18 @@ nodes:
     params:
       mode: robot
       volume: "${SONONAV_PHANTOM}"
+      # 100 Hz robot state (the real iiwa's FRI runs at 500 Hz on its own machine): this
+      # graph shares 2 cores among nine processes and a recorder.
+      state_rate_hz: 100.0
   # Target poses → joint-space impedance commands at 500 Hz; /probe/pose from the joints.
   # Repositioning jumps across the patient, so the guard allows 15 cm steps here.
   - name: impedance_command
     binary: impedance_command
     params:
       guard.max_step_m: 0.15
+      # A loaded 2-core machine delays the simulated state by more than the real robot's
+      # 0.1 s now and then; the hardware default stays 0.1 s.
+      guard.state_timeout_s: 0.25
   # The frame grabber's role: /us/image_raw → /us/image (mono8 150×150 at 0.5 mm).
   - name: us_image
     binary: us_image
@@ -53,6 +59,7 @@ nodes:
       scan.arrive_deg: 1.0
       scan.settle_s: 0.1
       scan.arrive_timeout_s: 8.0
+      scan.stale_s: 0.5
   # Everything on DESIGN.md §2's topic table into one MCAP bag.
   - name: recorder
     binary: sononav

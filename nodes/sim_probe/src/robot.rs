@@ -79,7 +79,11 @@ impl SimRobot {
             self.q[i] += a * (self.target[i] - self.q[i]);
         }
         let contact = self.probe_pose_of(&self.q);
-        if let Ok(m) = self.chain.ik(&contact, &self.measured, &IkParams::default()) {
+        // Seeded from the last contact joints, a few iterations track the contact pose; an
+        // unreachable one keeps the last joints instead of spinning 300 iterations at 200 Hz
+        // (which starved the node of time and stalled /lbr/state for seconds).
+        let quick = IkParams { max_iterations: 40, ..IkParams::default() };
+        if let Ok(m) = self.chain.ik(&contact, &self.measured, &quick) {
             self.measured = m;
         }
     }

@@ -236,8 +236,19 @@ async fn acquire_all(
     if found.is_err() {
         bail!("no /scan/acquire_view action server within {} s (is the coordinator running?)", a.wait);
     }
+    // The robot side must be up too: a goal without a fresh pose and image is refused.
+    let poses = node.subscription::<sononav_msgs::geometry_msgs::PoseStamped>("/probe/pose", qos::reliable())?;
+    let up = tokio::time::timeout(Duration::from_secs_f64(a.wait), async {
+        poses.recv().await;
+        images.recv().await;
+    })
+    .await;
+    if up.is_err() {
+        bail!("no /probe/pose and /us/image within {} s (is the robot side running?)", a.wait);
+    }
+    drop(poses);
     // Give discovery of the feedback topic a moment too.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    tokio::time::sleep(Duration::from_millis(1000)).await;
     let mut ring: VecDeque<(i64, Vec<u8>)> = VecDeque::new();
     let mut last_pose: Option<Pose> = None;
     let mut rows = vec![];
@@ -246,11 +257,23 @@ async fn acquire_all(
     for &view in views {
         let name = view.name().to_ascii_lowercase();
         let goal = AcquireViewGoal { view: view as u8, max_steps: a.max_steps };
-        let (id, resp) =
-            client.async_send_goal(Msg(goal)).await.map_err(|e| anyhow::anyhow!("sending the goal: {e:?}"))?;
-        if !resp.accepted {
-            bail!("the coordinator rejected the {name} goal (see its log and /scan/status)");
-        }
+        // A goal refused (inputs not fresh yet, or the coordinator still holding) is retried.
+        let mut tries = 0;
+        let id = loop {
+            let (id, resp) = client
+                .async_send_goal(Msg(goal.clone()))
+                .await
+                .map_err(|e| anyhow::anyhow!("sending the goal: {e:?}"))?;
+            if resp.accepted {
+                break id;
+            }
+            tries += 1;
+            if tries == 5 {
+                bail!("the coordinator rejected the {name} goal 5 times (see its log and /scan/status)");
+            }
+            eprintln!("[acquire] {name}: goal rejected, retrying in 2 s");
+            tokio::time::sleep(Duration::from_secs(2)).await;
+        };
         eprintln!("[acquire] {name}: goal accepted");
         let mut track = Track { start: last_pose, trajectory: vec![], rl_stop: None, final_image: None };
         let mut feedback = Box::pin(client.feedback_stream(id));

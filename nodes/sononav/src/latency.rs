@@ -1,7 +1,7 @@
 //! `sononav bench latency`: image → command latency of the running scan graph over loopback
 //! DDS at 30 Hz. Starts sim_probe (robot mode, 30 Hz images), impedance_command, us_image
-//! (relay), rl_policy, view_recognizer and the coordinator as processes, acquires PSL for
-//! `--steps` steps through the action, and for every step takes the decision image's stamp
+//! (relay), rl_policy, view_recognizer and the coordinator as processes, acquires `--view`
+//! for up to `--steps` steps through the action, and for every step takes the decision image's stamp
 //! (the coordinator's step status carries it) and the stamp of the target pose the step sent:
 //! the image's capture → the command out, through the relay, both agents and the coordinator.
 //! Baseline in the same run: the same work in one process without DDS (policy forward,
@@ -65,7 +65,7 @@ impl Drop for Graph {
     }
 }
 
-pub fn run(steps: u32, domain: u16) -> anyhow::Result<()> {
+pub fn run(steps: u32, domain: u16, view: u8) -> anyhow::Result<()> {
     let dir = std::env::temp_dir().join(format!("sononav_latency_{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     eprintln!("[latency] generating the default phantom");
@@ -119,7 +119,7 @@ pub fn run(steps: u32, domain: u16) -> anyhow::Result<()> {
         graph.procs.push((name.to_string(), child));
     }
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-    let (lat, received) = rt.block_on(measure(steps, domain))?;
+    let (lat, received) = rt.block_on(measure(steps, domain, view))?;
     let exits = graph.stop();
     let base = baseline(&ph, lat.len().max(30))?;
 
@@ -168,7 +168,7 @@ pub fn run(steps: u32, domain: u16) -> anyhow::Result<()> {
 }
 
 /// Per decision: target stamp − image stamp, and received − image stamp (ms).
-async fn measure(steps: u32, domain: u16) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
     let disc = DiscoveryConfig { domain_id: domain, localhost_only: true };
     let (mut me, ()) = RosNode::start_in(&disc, "sononav_latency", RosArgs::default(), &())?;
     let client = me.action_client::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
@@ -187,9 +187,9 @@ async fn measure(steps: u32, domain: u16) -> anyhow::Result<(Vec<f64>, Vec<f64>)
         bail!("the coordinator's action server did not appear within 60 s");
     }
     tokio::time::sleep(Duration::from_secs(2)).await;
-    eprintln!("[latency] acquiring PSL for {steps} steps");
+    eprintln!("[latency] acquiring view {view} for up to {steps} steps");
     let (id, resp) = client
-        .async_send_goal(Msg(AcquireViewGoal { view: 0, max_steps: steps }))
+        .async_send_goal(Msg(AcquireViewGoal { view, max_steps: steps }))
         .await
         .map_err(|e| anyhow::anyhow!("goal: {e:?}"))?;
     if !resp.accepted {

@@ -247,6 +247,9 @@ enum BenchCommand {
         /// ROS_DOMAIN_ID of the graph (loopback only).
         #[arg(long, default_value_t = 75)]
         domain: u16,
+        /// The view acquired while measuring (psl, psap, tsp).
+        #[arg(long, default_value = "psap")]
+        view: String,
     },
     /// Volume reconstruction frames/s on PLUS's spine sequence, against a per-pixel reference.
     Reconstruct {
@@ -416,11 +419,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 bench::bag(frames)?;
             }
             BenchCommand::Reconstruct { reps } => bench::reconstruct(reps)?,
-            BenchCommand::Latency { steps, domain } => {
+            BenchCommand::Latency { steps, domain, view } => {
                 if steps == 0 {
                     bail!("steps must be ≥ 1");
                 }
-                latency::run(steps, domain)?
+                let v: sononav_msgs::sononav_msgs::View = view.parse().map_err(anyhow::Error::msg)?;
+                latency::run(steps, domain, v as u8)?
             }
             BenchCommand::Slice { slices, small } => {
                 if slices == 0 {
