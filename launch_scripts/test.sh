@@ -19,5 +19,7 @@ echo "[test] cargo fmt --check"
 cargo fmt --all -- --check
 echo "[test] cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
+echo "[test] cargo build --workspace --bins (the integration tests start the node binaries)"
+cargo build --workspace --bins --quiet
 echo "[test] cargo test"
 cargo test --workspace --no-fail-fast "$@"
