@@ -227,14 +227,16 @@ async fn acquire_all(
     )?;
     let images = node.subscription::<Image>("/us/image", qos::sensor_data())?;
     let statuses = node.subscription::<ScanStatus>("/scan/status", qos::reliable())?;
-    let found = tokio::time::timeout(Duration::from_secs_f64(a.wait), async {
+    let found = tokio::time::timeout(Duration::from_secs_f64(a.wait.min(15.0)), async {
         let raw = node.raw();
         client.goal_client().wait_for_service(raw).await;
         client.result_client().wait_for_service(raw).await;
     })
     .await;
     if found.is_err() {
-        bail!("no /scan/acquire_view action server within {} s (is the coordinator running?)", a.wait);
+        // A match that discovery reported before the wait began can be missed; the goal
+        // requests below are retried, so carry on and let them find the server.
+        eprintln!("[acquire] the action server was not reported within 15 s; trying the goal anyway");
     }
     // The robot side must be up too: a goal without a fresh pose and image is refused.
     let poses = node.subscription::<sononav_msgs::geometry_msgs::PoseStamped>("/probe/pose", qos::reliable())?;
@@ -260,18 +262,18 @@ async fn acquire_all(
         // A goal refused (inputs not fresh yet, or the coordinator still holding) is retried.
         let mut tries = 0;
         let id = loop {
-            let (id, resp) = client
-                .async_send_goal(Msg(goal.clone()))
-                .await
-                .map_err(|e| anyhow::anyhow!("sending the goal: {e:?}"))?;
-            if resp.accepted {
-                break id;
-            }
+            // A request sent before the server is matched is lost: time out and send again.
+            let sent = tokio::time::timeout(Duration::from_secs(5), client.async_send_goal(Msg(goal.clone()))).await;
             tries += 1;
-            if tries == 5 {
-                bail!("the coordinator rejected the {name} goal 5 times (see its log and /scan/status)");
+            match sent {
+                Ok(Ok((id, resp))) if resp.accepted => break id,
+                Ok(Ok(_)) => eprintln!("[acquire] {name}: goal rejected, retrying in 2 s"),
+                Ok(Err(e)) => eprintln!("[acquire] {name}: sending the goal: {e:?}, retrying"),
+                Err(_) => eprintln!("[acquire] {name}: no answer to the goal within 5 s, retrying"),
             }
-            eprintln!("[acquire] {name}: goal rejected, retrying in 2 s");
+            if tries as f64 * 7.0 > a.wait.max(35.0) {
+                bail!("the {name} goal was not accepted after {tries} tries (is the coordinator running? see its log)");
+            }
             tokio::time::sleep(Duration::from_secs(2)).await;
         };
         eprintln!("[acquire] {name}: goal accepted");
