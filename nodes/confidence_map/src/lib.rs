@@ -20,7 +20,6 @@ pub mod roi;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
@@ -82,10 +81,17 @@ const W_FLOOR: f64 = 1.0e-5; // the official code's EPSILON = 10e-6
 pub struct ConfidenceSolver {
     height: usize,
     width: usize,
-    /// Lower triangle of L_UU in CSC over the interior pixels (rows 1..H−1), row-major order.
+    /// Lower triangle of P·L_UU·Pᵀ in CSC, P the fill-reducing ordering: the matrix is
+    /// assembled already permuted, so the numeric phase does no permutation of its own.
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
     values: Vec<f64>,
+    /// Position in `values` of each entry in assembly order (natural row-major pixels: the
+    /// diagonal, then the right, down-left, down and down-right neighbours).
+    slot: Vec<usize>,
+    /// `perm[u]` = eliminated position of interior pixel u (row-major).
+    perm: Vec<usize>,
+    x: Vec<f64>,
     symbolic: Option<SymbolicCholesky<usize>>,
 
     l_values: Vec<f64>,
@@ -162,6 +168,9 @@ impl ConfidenceSolver {
             col_ptr,
             row_idx,
             values,
+            slot: vec![],
+            perm: (0..n).collect(),
+            x: vec![0.0; n],
             symbolic: None,
             l_values: vec![],
             stack: MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
@@ -173,19 +182,28 @@ impl ConfidenceSolver {
             rhs: vec![0.0; n],
         };
         if n > 0 {
-            let a = SymbolicSparseColMatRef::new_checked(n, n, &solver.col_ptr, None, &solver.row_idx);
-            let (fwd, inv) = ordering::nested_dissection_with_leaf(ni, width, leaf);
-            let ord = match ordering {
-                Ordering::NestedDissection => SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n)),
-                Ordering::Amd => SymmetricOrdering::Amd,
-            };
             let params = CholeskySymbolicParams {
                 supernodal_flop_ratio_threshold: faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
                 supernodal_params: faer::sparse::linalg::SymbolicSupernodalParams { relax },
                 ..Default::default()
             };
-            let symbolic = factorize_symbolic_cholesky(a, Side::Lower, ord, params)
-                .map_err(|e| Error::Solver(format!("symbolic factorization: {e:?}")))?;
+            let symbolic_err = |e| Error::Solver(format!("symbolic factorization: {e:?}"));
+            let inv = match ordering {
+                Ordering::NestedDissection => ordering::nested_dissection_with_leaf(ni, width, leaf).1,
+                Ordering::Amd => {
+                    let a = SymbolicSparseColMatRef::new_checked(n, n, &solver.col_ptr, None, &solver.row_idx);
+                    let s = factorize_symbolic_cholesky(a, Side::Lower, SymmetricOrdering::Amd, params)
+                        .map_err(symbolic_err)?;
+                    let (_, inv) = s.perm().expect("AMD gives a permutation").arrays();
+                    inv.to_vec()
+                }
+            };
+            solver.permute_pattern(inv);
+            // faer's symbolic phase reads an unpermuted matrix as its upper triangle.
+            let (up_ptr, up_idx) = transpose_pattern(n, &solver.col_ptr, &solver.row_idx);
+            let a = SymbolicSparseColMatRef::new_checked(n, n, &up_ptr, None, &up_idx);
+            let symbolic = factorize_symbolic_cholesky(a, Side::Lower, SymmetricOrdering::Identity, params)
+                .map_err(symbolic_err)?;
             let req = faer::dyn_stack::StackReq::any_of(&[
                 symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
                 symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
@@ -195,6 +213,32 @@ impl ConfidenceSolver {
             solver.symbolic = Some(symbolic);
         }
         Ok(solver)
+    }
+
+    /// Replaces the natural pattern by that of P·A·Pᵀ (`perm[u]` = new index of u), keeping
+    /// where each natural entry goes.
+    fn permute_pattern(&mut self, perm: Vec<usize>) {
+        let n = perm.len();
+        let mut entries: Vec<(usize, usize, usize)> = Vec::with_capacity(self.row_idx.len());
+        for j in 0..n {
+            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
+                let (a, b) = (perm[self.row_idx[k]], perm[j]);
+                entries.push((a.min(b), a.max(b), k)); // (column, row) of the lower triangle
+            }
+        }
+        entries.sort_unstable();
+        self.slot = vec![0; entries.len()];
+        self.col_ptr = vec![0; n + 1];
+        self.row_idx = Vec::with_capacity(entries.len());
+        for (pos, &(col, row, k)) in entries.iter().enumerate() {
+            self.col_ptr[col + 1] += 1;
+            self.row_idx.push(row);
+            self.slot[k] = pos;
+        }
+        for j in 0..n {
+            self.col_ptr[j + 1] += self.col_ptr[j];
+        }
+        self.perm = perm;
     }
 
     pub fn height(&self) -> usize {
@@ -249,9 +293,14 @@ impl ConfidenceSolver {
                 Default::default(),
             )
             .map_err(|e| Error::Solver(format!("numeric factorization: {e:?}")))?;
-        let rhs = MatMut::from_column_major_slice_mut(&mut self.rhs, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(&mut self.stack));
-        out[w..(h - 1) * w].copy_from_slice(&self.rhs);
+        for (&p, &b) in self.perm.iter().zip(&self.rhs) {
+            self.x[p] = b;
+        }
+        let x = MatMut::from_column_major_slice_mut(&mut self.x, n, 1);
+        llt.solve_in_place_with_conj(Conj::No, x, Par::Seq, MemStack::new(&mut self.stack));
+        for (o, &p) in out[w..(h - 1) * w].iter_mut().zip(&self.perm) {
+            *o = self.x[p];
+        }
         Ok(())
     }
 
@@ -323,8 +372,10 @@ impl ConfidenceSolver {
             smax = smax.max(*g);
         }
         let d2 = smax + EPS;
-        for g in self.wv.iter_mut().chain(self.wh.iter_mut()).chain(self.wd1.iter_mut()).chain(self.wd2.iter_mut()) {
-            *g = (-p.beta * (*g / d2)).exp() + W_FLOOR;
+        for ws in [&mut self.wv, &mut self.wh, &mut self.wd1, &mut self.wd2] {
+            for g in ws.iter_mut() {
+                *g = (-p.beta * (*g / d2)).exp() + W_FLOOR;
+            }
         }
         Ok(())
     }
@@ -347,22 +398,22 @@ impl ConfidenceSolver {
                 let ur = if c + 1 < w { wd2[(r - 1) * (w - 1) + c] } else { 0.0 };
                 let dr = if c + 1 < w { wd1[r * (w - 1) + c] } else { 0.0 };
                 let dl = if c > 0 { wd2[r * (w - 1) + c - 1] } else { 0.0 };
-                self.values[k] = up + down + left + right + ul + ur + dr + dl;
+                self.values[self.slot[k]] = up + down + left + right + ul + ur + dr + dl;
                 k += 1;
                 self.rhs[ri * w + c] = if r == 1 { up + ul + ur } else { 0.0 };
                 if c + 1 < w {
-                    self.values[k] = -right;
+                    self.values[self.slot[k]] = -right;
                     k += 1;
                 }
                 if ri + 1 < ni {
                     if c > 0 {
-                        self.values[k] = -dl;
+                        self.values[self.slot[k]] = -dl;
                         k += 1;
                     }
-                    self.values[k] = -down;
+                    self.values[self.slot[k]] = -down;
                     k += 1;
                     if c + 1 < w {
-                        self.values[k] = -dr;
+                        self.values[self.slot[k]] = -dr;
                         k += 1;
                     }
                 }
@@ -370,6 +421,26 @@ impl ConfidenceSolver {
         }
         debug_assert_eq!(k, self.values.len());
     }
+}
+
+/// The CSC pattern of the transpose (sorted rows).
+fn transpose_pattern(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let mut ptr = vec![0; n + 1];
+    for &i in row_idx {
+        ptr[i + 1] += 1;
+    }
+    for j in 0..n {
+        ptr[j + 1] += ptr[j];
+    }
+    let mut next = ptr.clone();
+    let mut idx = vec![0; row_idx.len()];
+    for j in 0..n {
+        for &i in &row_idx[col_ptr[j]..col_ptr[j + 1]] {
+            idx[next[i]] = j;
+            next[i] += 1;
+        }
+    }
+    (ptr, idx)
 }
 
 /// One-shot convenience: the map of a row-major `height × width` image.
@@ -383,4 +454,20 @@ pub fn confidence_map<T: Copy + Into<f64>>(
         return Err(Error::Size { len: image.len(), height, width, need: height.saturating_mul(width) });
     }
     ConfidenceSolver::new(height, width)?.compute(image, params)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_orderings_give_the_same_map() {
+        let (h, w) = (23, 17);
+        let img: Vec<f64> = (0..h * w).map(|i| ((i * 7919) % 251) as f64).collect();
+        let p = Params::default();
+        let a = ConfidenceSolver::with_ordering(h, w, Ordering::NestedDissection).unwrap().compute(&img, &p).unwrap();
+        let b = ConfidenceSolver::with_ordering(h, w, Ordering::Amd).unwrap().compute(&img, &p).unwrap();
+        let d = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(d < 1e-12, "orderings differ by {d:e}");
+    }
 }

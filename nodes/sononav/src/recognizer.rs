@@ -68,6 +68,10 @@ pub struct EvalArgs {
     /// Write metrics.json, confusion.md and confusion.png here.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also split the backgrounds into look-alikes (SSIM with a view's reference above the
+    /// protocol's positive threshold, 0.5) and the rest, and score each part.
+    #[arg(long)]
+    pub look_alikes: bool,
     #[command(flatten)]
     pub data: DataArgs,
 }
@@ -177,7 +181,71 @@ pub fn evaluate_cmd(a: EvalArgs) -> anyhow::Result<()> {
     let net = Net::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
     let test = dataset(split, &a.data, Some(TEST_BACKGROUND_CAP))?;
     let c = train::confusion(&net, &test);
-    report(&c, &format!("{} test set, {} (MSF {})", split.name(), stem.display(), net.config.msf), a.out.as_deref())
+    report(&c, &format!("{} test set, {} (MSF {})", split.name(), stem.display(), net.config.msf), a.out.as_deref())?;
+    if a.look_alikes {
+        look_alikes(&net, &test, split, &a.data)?;
+    }
+    Ok(())
+}
+
+/// Backgrounds that look like a view: the phantom's vertebrae repeat at one pitch, so a pose one
+/// level away from a view can match its reference as well as the view's own samples do.
+fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyhow::Result<()> {
+    use view_recognizer::Class;
+    let threshold = Protocol::default().ssim_min;
+    let imaging = ImagingParams::default();
+    let specs = sim_probe::benchmark::volumes(split, data.seed, data.size()?);
+    let mut refs = vec![];
+    for spec in &specs {
+        let ph = sim_probe::Phantom::generate(spec).map_err(anyhow::Error::msg)?;
+        let slicer = sim_probe::Slicer::new(&ph.volume);
+        refs.push(ph.reference_images(&slicer, &imaging).map(|(_, img)| img));
+    }
+    let pred = train::predict(net, test, 64);
+    let (mut alike, mut rest) = (Confusion::default(), Confusion::default());
+    let mut alike_of = [0usize; 3];
+    for i in 0..test.len() {
+        let (t, p) = (test.labels[i], pred[i]);
+        if t != Class::Background {
+            rest.add(t, p);
+            continue;
+        }
+        let img = test.image(i);
+        let best = refs[test.volume[i] as usize]
+            .iter()
+            .map(|r| sim_probe::ssim::ssim(r, img, test.size, test.size))
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .expect("three views");
+        if best.1 > threshold {
+            alike_of[best.0] += 1;
+            alike.add(t, p);
+        } else {
+            rest.add(t, p);
+        }
+    }
+    let bg = |c: &Confusion| c.m[Class::Background as usize];
+    let (a, r) = (bg(&alike), bg(&rest));
+    println!("## Backgrounds that look like a view (SSIM with its reference > {threshold})\n");
+    println!(
+        "{} of {} backgrounds are look-alikes (of PSL {}, PSAP {}, TSP {}); predicted as a view: {} of them ({:.1} %), {} of the other {} ({:.1} %).\n",
+        a.iter().sum::<u64>(),
+        a.iter().sum::<u64>() + r.iter().sum::<u64>(),
+        alike_of[0],
+        alike_of[1],
+        alike_of[2],
+        a[..3].iter().sum::<u64>(),
+        100.0 * a[..3].iter().sum::<u64>() as f64 / a.iter().sum::<u64>().max(1) as f64,
+        r[..3].iter().sum::<u64>(),
+        r.iter().sum::<u64>(),
+        100.0 * r[..3].iter().sum::<u64>() as f64 / r.iter().sum::<u64>().max(1) as f64,
+    );
+    println!(
+        "macro F1 with the look-alikes left out (dropped, like the protocol's 10–20 mm band): {:.3}\n",
+        rest.macro_scores().f1
+    );
+    println!("{}", rest.markdown());
+    Ok(())
 }
 
 fn report(c: &Confusion, what: &str, out: Option<&Path>) -> anyhow::Result<()> {
