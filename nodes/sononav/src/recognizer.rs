@@ -196,10 +196,28 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
     let imaging = ImagingParams::default();
     let specs = sim_probe::benchmark::volumes(split, data.seed, data.size()?);
     let mut refs = vec![];
+    // SSIM of each view with itself moved half a pitch and one pitch along the spine.
+    let mut shifted = [[(f64::INFINITY, f64::NEG_INFINITY); 2]; 3];
     for spec in &specs {
         let ph = sim_probe::Phantom::generate(spec).map_err(anyhow::Error::msg)?;
         let slicer = sim_probe::Slicer::new(&ph.volume);
-        refs.push(ph.reference_images(&slicer, &imaging).map(|(_, img)| img));
+        let kin = sim_probe::ProbeKinematics::new(ph.skin.clone());
+        let r = ph.reference_images(&slicer, &imaging).map(|(_, img)| img);
+        let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
+        for (k, (_, pose)) in ph.views.iter().enumerate() {
+            for (j, f) in [0.5, 1.0].into_iter().enumerate() {
+                for sign in [-1.0, 1.0] {
+                    let d = sign * f * ph.anatomy.pitch / 1000.0;
+                    let mut q = *pose;
+                    q.translation[0] -= d * sn;
+                    q.translation[1] += d * cs;
+                    let s = sim_probe::ssim::ssim(&r[k], &slicer.slice(&kin.on_skin(&q), &imaging), 150, 150);
+                    let e = &mut shifted[k][j];
+                    *e = (e.0.min(s), e.1.max(s));
+                }
+            }
+        }
+        refs.push(r);
     }
     let pred = train::predict(net, test, 64);
     let (mut alike, mut rest) = (Confusion::default(), Confusion::default());
@@ -240,6 +258,12 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
         r.iter().sum::<u64>(),
         100.0 * r[..3].iter().sum::<u64>() as f64 / r.iter().sum::<u64>().max(1) as f64,
     );
+    println!("| view | SSIM with the reference, moved ½ pitch along the spine | moved 1 pitch |\n|---|---|---|");
+    for (k, v) in ["PSL", "PSAP", "TSP"].iter().enumerate() {
+        let [h, o] = shifted[k];
+        println!("| {v} | {:.2}–{:.2} | {:.2}–{:.2} |", h.0, h.1, o.0, o.1);
+    }
+    println!();
     println!(
         "macro F1 with the look-alikes left out (dropped, like the protocol's 10–20 mm band): {:.3}\n",
         rest.macro_scores().f1
