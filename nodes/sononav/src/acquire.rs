@@ -227,7 +227,8 @@ async fn acquire_all(
     )?;
     let images = node.subscription::<Image>("/us/image", qos::sensor_data())?;
     let statuses = node.subscription::<ScanStatus>("/scan/status", qos::reliable())?;
-    let found = tokio::time::timeout(Duration::from_secs_f64(a.wait.min(15.0)), async {
+    let server_wait = a.wait.min(15.0);
+    let found = tokio::time::timeout(Duration::from_secs_f64(server_wait), async {
         let raw = node.raw();
         client.goal_client().wait_for_service(raw).await;
         client.result_client().wait_for_service(raw).await;
@@ -236,7 +237,7 @@ async fn acquire_all(
     if found.is_err() {
         // A match that discovery reported before the wait began can be missed; the goal
         // requests below are retried, so carry on and let them find the server.
-        eprintln!("[acquire] the action server was not reported within 15 s; trying the goal anyway");
+        eprintln!("[acquire] the action server was not reported within {server_wait} s; trying the goal anyway");
     }
     // The robot side must be up too: a goal without a fresh pose and image is refused.
     let poses = node.subscription::<sononav_msgs::geometry_msgs::PoseStamped>("/probe/pose", qos::reliable())?;

@@ -211,7 +211,8 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
                     let mut q = *pose;
                     q.translation[0] -= d * sn;
                     q.translation[1] += d * cs;
-                    let s = sim_probe::ssim::ssim(&r[k], &slicer.slice(&kin.on_skin(&q), &imaging), 150, 150);
+                    let img = slicer.slice(&kin.on_skin(&q), &imaging);
+                    let s = sim_probe::ssim::ssim(&r[k], &img, imaging.width, imaging.height);
                     let e = &mut shifted[k][j];
                     *e = (e.0.min(s), e.1.max(s));
                 }
@@ -220,7 +221,8 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
         refs.push(r);
     }
     let pred = train::predict(net, test, 64);
-    let (mut alike, mut rest) = (Confusion::default(), Confusion::default());
+    // Predictions of the look-alike backgrounds; `rest` scores everything else.
+    let (mut alike, mut rest) = ([0u64; 4], Confusion::default());
     let mut alike_of = [0usize; 3];
     for i in 0..test.len() {
         let (t, p) = (test.labels[i], pred[i]);
@@ -237,26 +239,25 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
             .expect("three views");
         if best.1 > threshold {
             alike_of[best.0] += 1;
-            alike.add(t, p);
+            alike[p as usize] += 1;
         } else {
             rest.add(t, p);
         }
     }
-    let bg = |c: &Confusion| c.m[Class::Background as usize];
-    let (a, r) = (bg(&alike), bg(&rest));
+    let r = rest.m[Class::Background as usize];
+    // (backgrounds, of them predicted as a view) for the look-alikes and the others.
+    let split_counts = |row: &[u64; 4]| (row.iter().sum::<u64>(), row[..3].iter().sum::<u64>());
+    let ((na, va), (nr, vr)) = (split_counts(&alike), split_counts(&r));
+    let pct = |v: u64, n: u64| 100.0 * v as f64 / n.max(1) as f64;
     println!("## Backgrounds that look like a view (SSIM with its reference > {threshold})\n");
     println!(
-        "{} of {} backgrounds are look-alikes (of PSL {}, PSAP {}, TSP {}); predicted as a view: {} of them ({:.1} %), {} of the other {} ({:.1} %).\n",
-        a.iter().sum::<u64>(),
-        a.iter().sum::<u64>() + r.iter().sum::<u64>(),
+        "{na} of {} backgrounds are look-alikes (of PSL {}, PSAP {}, TSP {}); predicted as a view: {va} of them ({:.1} %), {vr} of the other {nr} ({:.1} %).\n",
+        na + nr,
         alike_of[0],
         alike_of[1],
         alike_of[2],
-        a[..3].iter().sum::<u64>(),
-        100.0 * a[..3].iter().sum::<u64>() as f64 / a.iter().sum::<u64>().max(1) as f64,
-        r[..3].iter().sum::<u64>(),
-        r.iter().sum::<u64>(),
-        100.0 * r[..3].iter().sum::<u64>() as f64 / r.iter().sum::<u64>().max(1) as f64,
+        pct(va, na),
+        pct(vr, nr),
     );
     println!("| view | SSIM with the reference, moved ½ pitch along the spine | moved 1 pitch |\n|---|---|---|");
     for (k, v) in ["PSL", "PSAP", "TSP"].iter().enumerate() {
