@@ -64,9 +64,14 @@ async fn parameters_rosout_and_sim_time_over_dds() {
         )
         .unwrap();
     let names = tokio::time::timeout(Duration::from_secs(30), async {
-        list.wait_for_service(&peer).await;
-        let id = list.async_send_request(ListParametersRequest { prefixes: vec![], depth: 0 }).await.unwrap();
-        list.async_receive_response(id).await.unwrap().result.names
+        // See get_parameters below: wait and ask with short timeouts, again until answered.
+        loop {
+            let _ = tokio::time::timeout(Duration::from_secs(3), list.wait_for_service(&peer)).await;
+            let id = list.async_send_request(ListParametersRequest { prefixes: vec![], depth: 0 }).await.unwrap();
+            if let Ok(r) = tokio::time::timeout(Duration::from_secs(3), list.async_receive_response(id)).await {
+                break r.unwrap().result.names;
+            }
+        }
     })
     .await
     .expect("list_parameters answered");
@@ -85,10 +90,16 @@ async fn parameters_rosout_and_sim_time_over_dds() {
         )
         .unwrap();
     let values = tokio::time::timeout(Duration::from_secs(30), async {
-        get.wait_for_service(&peer).await;
-        let req = GetParametersRequest { names: vec!["gain".into(), "limits.tilt_deg".into(), "mode".into()] };
-        let id = get.async_send_request(req).await.unwrap();
-        get.async_receive_response(id).await.unwrap().values
+        // ros2-client can miss a match reported before the wait, and a request sent before the
+        // match is lost: wait and ask with short timeouts, again until answered.
+        loop {
+            let _ = tokio::time::timeout(Duration::from_secs(3), get.wait_for_service(&peer)).await;
+            let req = GetParametersRequest { names: vec!["gain".into(), "limits.tilt_deg".into(), "mode".into()] };
+            let id = get.async_send_request(req).await.unwrap();
+            if let Ok(r) = tokio::time::timeout(Duration::from_secs(3), get.async_receive_response(id)).await {
+                break r.unwrap().values;
+            }
+        }
     })
     .await
     .expect("get_parameters answered");
