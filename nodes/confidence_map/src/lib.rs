@@ -20,11 +20,14 @@ pub mod roi;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::reborrow::ReborrowMut;
+use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+use faer::sparse::linalg::cholesky::supernodal::SupernodalLltRef;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side};
+use faer::{Accum, MatMut, MatRef, Par, Side};
 
 /// Parameters of the confidence map (DESIGN.md §6); `Default` = the paper's values.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -92,6 +95,8 @@ pub struct ConfidenceSolver {
     /// `perm[u]` = eliminated position of interior pixel u (row-major).
     perm: Vec<usize>,
     x: Vec<f64>,
+    /// Scratch for a supernode's pattern entries of x in the backward solve.
+    gathered: Vec<f64>,
     symbolic: Option<SymbolicCholesky<usize>>,
 
     l_values: Vec<f64>,
@@ -139,28 +144,7 @@ impl ConfidenceSolver {
         }
         let ni = height - 2; // interior rows
         let n = ni * width;
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::with_capacity(n * 5);
-        col_ptr.push(0);
-        for r in 0..ni {
-            for c in 0..width {
-                let u = r * width + c;
-                row_idx.push(u);
-                if c + 1 < width {
-                    row_idx.push(u + 1);
-                }
-                if r + 1 < ni {
-                    if c > 0 {
-                        row_idx.push(u + width - 1);
-                    }
-                    row_idx.push(u + width);
-                    if c + 1 < width {
-                        row_idx.push(u + width + 1);
-                    }
-                }
-                col_ptr.push(row_idx.len());
-            }
-        }
+        let (col_ptr, row_idx) = natural_pattern(ni, width, true);
         let values = vec![0.0; row_idx.len()];
         let mut solver = ConfidenceSolver {
             height,
@@ -169,8 +153,9 @@ impl ConfidenceSolver {
             row_idx,
             values,
             slot: vec![],
-            perm: (0..n).collect(),
-            x: vec![0.0; n],
+            perm: (0..=n).collect(),
+            x: vec![0.0; n + 1],
+            gathered: vec![0.0; n + 1],
             symbolic: None,
             l_values: vec![],
             stack: MemBuffer::new(faer::dyn_stack::StackReq::EMPTY),
@@ -188,26 +173,28 @@ impl ConfidenceSolver {
                 ..Default::default()
             };
             let symbolic_err = |e| Error::Solver(format!("symbolic factorization: {e:?}"));
-            let inv = match ordering {
+            let mut inv = match ordering {
                 Ordering::NestedDissection => ordering::nested_dissection_with_leaf(ni, width, leaf).1,
                 Ordering::Amd => {
-                    let a = SymbolicSparseColMatRef::new_checked(n, n, &solver.col_ptr, None, &solver.row_idx);
+                    let (ptr, idx) = natural_pattern(ni, width, false);
+                    let a = SymbolicSparseColMatRef::new_checked(n, n, &ptr, None, &idx);
                     let s = factorize_symbolic_cholesky(a, Side::Lower, SymmetricOrdering::Amd, params)
                         .map_err(symbolic_err)?;
                     let (_, inv) = s.perm().expect("AMD gives a permutation").arrays();
                     inv.to_vec()
                 }
             };
+            inv.push(n); // the source node is eliminated last
             solver.permute_pattern(inv);
             // faer's symbolic phase reads an unpermuted matrix as its upper triangle.
-            let (up_ptr, up_idx) = transpose_pattern(n, &solver.col_ptr, &solver.row_idx);
-            let a = SymbolicSparseColMatRef::new_checked(n, n, &up_ptr, None, &up_idx);
+            let (up_ptr, up_idx) = transpose_pattern(n + 1, &solver.col_ptr, &solver.row_idx);
+            let a = SymbolicSparseColMatRef::new_checked(n + 1, n + 1, &up_ptr, None, &up_idx);
             let symbolic = factorize_symbolic_cholesky(a, Side::Lower, SymmetricOrdering::Identity, params)
                 .map_err(symbolic_err)?;
-            let req = faer::dyn_stack::StackReq::any_of(&[
-                symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-                symbolic.solve_in_place_scratch::<f64>(1, Par::Seq),
-            ]);
+            if !matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_)) {
+                return Err(Error::Solver("the symbolic factorization is not supernodal".into()));
+            }
+            let req = symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
             solver.l_values = vec![0.0; symbolic.len_val()];
             solver.stack = MemBuffer::new(req);
             solver.symbolic = Some(symbolic);
@@ -276,28 +263,62 @@ impl ConfidenceSolver {
         out[..w].fill(1.0);
         out[(h - 1) * w..].fill(0.0);
         let Some(symbolic) = self.symbolic.as_ref() else { return Ok(()) };
-        let n = self.rhs.len();
+        let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() else { unreachable!("checked in new") };
+        let n = self.rhs.len() + 1; // with the source node
         let a = SparseColMatRef::new(
             SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
             &self.values,
         );
-        let stack = MemStack::new(&mut self.stack);
-        let llt = symbolic
+        symbolic
             .factorize_numeric_llt(
                 &mut self.l_values,
                 a,
                 Side::Lower,
                 LltRegularization::default(),
                 Par::Seq,
-                stack,
+                MemStack::new(&mut self.stack),
                 Default::default(),
             )
             .map_err(|e| Error::Solver(format!("numeric factorization: {e:?}")))?;
-        for (&p, &b) in self.perm.iter().zip(&self.rhs) {
-            self.x[p] = b;
+        let llt = SupernodalLltRef::new(sn, &self.l_values);
+        // The source's row of the factor is y = L⁻¹·rhs: the forward solve came with the
+        // factorization. Only Lᵀ·x = y remains (the source's own entry of x is 0).
+        self.x.fill(0.0);
+        for k in 0..sn.n_supernodes() {
+            let s = llt.supernode(k);
+            let (start, m) = (s.start(), s.val());
+            let source = if s.pattern().last() == Some(&(n - 1)) {
+                m.nrows() - 1
+            } else if start + m.ncols() == n {
+                n - 1 - start // the source is this supernode's own last column
+            } else {
+                continue;
+            };
+            for j in 0..m.ncols().min(n - 1 - start) {
+                self.x[start + j] = m[(source, j)];
+            }
         }
-        let x = MatMut::from_column_major_slice_mut(&mut self.x, n, 1);
-        llt.solve_in_place_with_conj(Conj::No, x, Par::Seq, MemStack::new(&mut self.stack));
+        for k in (0..sn.n_supernodes()).rev() {
+            let s = llt.supernode(k);
+            let (start, m, pattern) = (s.start(), s.val(), s.pattern());
+            let size = m.ncols();
+            let (top, bottom) = m.split_at_row(size);
+            let tmp = &mut self.gathered[..pattern.len()];
+            for (t, &r) in tmp.iter_mut().zip(pattern) {
+                *t = self.x[r];
+            }
+            let mut xs = MatMut::from_column_major_slice_mut(&mut self.x[start..start + size], size, 1);
+            // x_s ← L_ssᵀ⁻¹·(x_s − L_bottomᵀ·x[pattern])
+            faer::linalg::matmul::matmul(
+                xs.rb_mut(),
+                Accum::Add,
+                bottom.transpose(),
+                MatRef::from_column_major_slice(tmp, pattern.len(), 1),
+                -1.0,
+                Par::Seq,
+            );
+            faer::linalg::triangular_solve::solve_upper_triangular_in_place(top.transpose(), xs, Par::Seq);
+        }
         for (o, &p) in out[w..(h - 1) * w].iter_mut().zip(&self.perm) {
             *o = self.x[p];
         }
@@ -384,6 +405,9 @@ impl ConfidenceSolver {
     fn assemble(&mut self) {
         let (h, w) = (self.height, self.width);
         let ni = h - 2;
+        if ni == 0 {
+            return; // only the two boundary rows: nothing to solve
+        }
         let (wv, wh, wd1, wd2) = (&self.wv, &self.wh, &self.wd1, &self.wd2);
         let mut k = 0;
         for ri in 0..ni {
@@ -417,10 +441,56 @@ impl ConfidenceSolver {
                         k += 1;
                     }
                 }
+                if ri == 0 {
+                    self.values[self.slot[k]] = up + ul + ur;
+                    k += 1;
+                }
             }
         }
+        // The source's diagonal: SPD needs β > rhsᵀ·L_UU⁻¹·rhs = rhsᵀ·x ≤ Σ rhs (0 ≤ x ≤ 1).
+        let total: f64 = self.rhs[..w].iter().sum();
+        self.values[self.slot[k]] = 2.0 * total + 1.0;
+        k += 1;
         debug_assert_eq!(k, self.values.len());
     }
+}
+
+/// Lower triangle of L_UU for `ni` interior rows of `width` pixels in natural (row-major)
+/// order, CSC. With `source`, one more node n = ni·width joins it, adjacent to the first
+/// interior row with the right-hand side as its entries: its row of the Cholesky factor is
+/// then y = L⁻¹·rhs, the forward solve done by the factorization itself.
+fn natural_pattern(ni: usize, width: usize, source: bool) -> (Vec<usize>, Vec<usize>) {
+    let n = ni * width;
+    let mut col_ptr = Vec::with_capacity(n + 2);
+    let mut row_idx = Vec::with_capacity(n * 5 + width + 1);
+    col_ptr.push(0);
+    for r in 0..ni {
+        for c in 0..width {
+            let u = r * width + c;
+            row_idx.push(u);
+            if c + 1 < width {
+                row_idx.push(u + 1);
+            }
+            if r + 1 < ni {
+                if c > 0 {
+                    row_idx.push(u + width - 1);
+                }
+                row_idx.push(u + width);
+                if c + 1 < width {
+                    row_idx.push(u + width + 1);
+                }
+            }
+            if source && r == 0 {
+                row_idx.push(n);
+            }
+            col_ptr.push(row_idx.len());
+        }
+    }
+    if source {
+        row_idx.push(n);
+        col_ptr.push(row_idx.len());
+    }
+    (col_ptr, row_idx)
 }
 
 /// The CSC pattern of the transpose (sorted rows).
@@ -459,6 +529,39 @@ pub fn confidence_map<T: Copy + Into<f64>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The random-walk equations hold at every interior pixel: deg·x_u = Σ w·x_neighbour, with
+    /// the boundary rows fixed (checks the bordered forward solve and the backward solve).
+    #[test]
+    fn interior_pixels_satisfy_the_random_walk_equations() {
+        for (h, w) in [(40, 31), (3, 5), (17, 1), (64, 64)] {
+            let img: Vec<f64> = (0..h * w).map(|i| ((i * 7919 + 13) % 251) as f64).collect();
+            let mut s = ConfidenceSolver::new(h, w).unwrap();
+            let x = s.compute(&img, &Params::default()).unwrap();
+            let (wv, wh, wd1, wd2) = (&s.wv, &s.wh, &s.wd1, &s.wd2);
+            let mut worst: f64 = 0.0;
+            for r in 1..h - 1 {
+                for c in 0..w {
+                    let mut terms =
+                        vec![(wv[(r - 1) * w + c], x[(r - 1) * w + c]), (wv[r * w + c], x[(r + 1) * w + c])];
+                    if c > 0 {
+                        terms.push((wh[r * (w - 1) + c - 1], x[r * w + c - 1]));
+                        terms.push((wd1[(r - 1) * (w - 1) + c - 1], x[(r - 1) * w + c - 1]));
+                        terms.push((wd2[r * (w - 1) + c - 1], x[(r + 1) * w + c - 1]));
+                    }
+                    if c + 1 < w {
+                        terms.push((wh[r * (w - 1) + c], x[r * w + c + 1]));
+                        terms.push((wd2[(r - 1) * (w - 1) + c], x[(r - 1) * w + c + 1]));
+                        terms.push((wd1[r * (w - 1) + c], x[(r + 1) * w + c + 1]));
+                    }
+                    let deg: f64 = terms.iter().map(|t| t.0).sum();
+                    let flow: f64 = terms.iter().map(|t| t.0 * t.1).sum();
+                    worst = worst.max((deg * x[r * w + c] - flow).abs() / deg);
+                }
+            }
+            assert!(worst < 1e-12, "{h}×{w}: relative residual {worst:e}");
+        }
+    }
 
     #[test]
     fn both_orderings_give_the_same_map() {

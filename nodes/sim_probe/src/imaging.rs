@@ -77,21 +77,40 @@ const BRICK_BYTES: usize = 128;
 const BY: usize = B + 1;
 const BZ: usize = (B + 1) * (B + 1);
 
-/// A volume prepared for fast slicing: 8-bit voxels with a one-voxel zero border, stored in
-/// overlapping 4×4×4 bricks (125 bytes each) so that an oblique plane touches few cache lines
-/// and the eight neighbours of a sample sit at fixed offsets.
+/// A volume prepared for fast slicing: 8-bit voxels with a one-voxel zero border, in the
+/// layout the row kernel in use reads.
 #[derive(Debug, Clone)]
 pub struct Slicer {
-    bricks: Vec<u8>,
+    data: Layout,
     /// Padded dims (voxels).
     n: [usize; 3],
-    /// Bricks per axis.
-    nb: [usize; 3],
     /// index = rows of `index_from_world` (voxel per mm) and the offset, for the padded grid.
     index_rows: [[f64; 3]; 3],
     index_offset: [f64; 3],
-    /// AVX2 + FMA available and every index fits an i32: use the gather path.
-    simd: bool,
+    /// The vector path in use (the scalar loop finishes what it leaves).
+    path: Path,
+}
+
+/// Which row kernel samples the pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Path {
+    Scalar,
+    /// 8 pixels per step on bricks, four 32-bit gathers of x-neighbour pairs.
+    Avx2,
+    /// 16 pixels per step on cells, one 64-bit gather per pixel fetches all eight neighbours.
+    Avx512,
+}
+
+#[derive(Debug, Clone)]
+enum Layout {
+    /// Overlapping 4×4×4 bricks (125 bytes each, two cache lines): an oblique plane touches
+    /// few cache lines and the eight neighbours of a sample sit at fixed offsets.
+    Bricks { bytes: Vec<u8>, nb: [usize; 3] },
+    /// One 32-bit cell per padded voxel (x, y, z), z fastest: the bytes of voxels (x, y),
+    /// (x+1, y), (x, y+1), (x+1, y+1) at that z. Cells z and z + 1 are adjacent, so one 8-byte
+    /// read gives a sample's whole 2×2×2 neighbourhood (4 bytes per voxel). The probe looks
+    /// down, so an image column runs along z through one cache line per 16 rows.
+    Cells(Vec<u32>),
 }
 
 impl Slicer {
@@ -107,39 +126,48 @@ impl Slicer {
                 v8[(i - 1) + nx * ((j - 1) + ny * (k - 1))]
             }
         };
-        let nb = [0, 1, 2].map(|a| (n[a] - 1).div_ceil(B));
-        // 4 trailing bytes: the gather path reads 32-bit words at byte offsets.
-        let mut bricks = vec![0u8; nb[0] * nb[1] * nb[2] * BRICK_BYTES + 4];
-        for bz in 0..nb[2] {
-            for by in 0..nb[1] {
-                for bx in 0..nb[0] {
-                    let base = (bx + nb[0] * (by + nb[1] * bz)) * BRICK_BYTES;
-                    for lz in 0..=B {
-                        for ly in 0..=B {
-                            for lx in 0..=B {
-                                bricks[base + lx + BY * ly + BZ * lz] = at(B * bx + lx, B * by + ly, B * bz + lz);
-                            }
-                        }
-                    }
-                }
-            }
-        }
         // padded index = A·(p_mm − origin) + 1, A rows = axis / spacing.
         let rows = [0, 1, 2].map(|a| crate::geom::scale(volume.axes[a], 1.0 / volume.spacing[a]));
         let offset = [0, 1, 2].map(|a| 1.0 - crate::geom::dot(rows[a], volume.origin));
-        let simd = simd::available() && bricks.len() < (i32::MAX as usize);
-        Slicer { bricks, n, nb, index_rows: rows, index_offset: offset, simd }
+        // The AVX-512 index arithmetic packs x and y in 16-bit halves; cell indices are i32.
+        let cells_fit = n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize;
+        let (path, data) = if cells_fit && simd::avx512_available() {
+            (Path::Avx512, Layout::Cells(cells(n, at)))
+        } else {
+            let (bytes, nb) = bricks(n, at);
+            let path = if bytes.len() < i32::MAX as usize && simd::available() { Path::Avx2 } else { Path::Scalar };
+            (path, Layout::Bricks { bytes, nb })
+        };
+        Slicer { data, n, index_rows: rows, index_offset: offset, path }
     }
 
     /// Forces the portable scalar path (for comparison and tests).
     pub fn without_simd(mut self) -> Slicer {
-        self.simd = false;
+        self.path = Path::Scalar;
         self
     }
 
-    /// Whether the AVX2 path is in use.
+    /// Uses at most the AVX2 path (for comparison and tests): the bricked layout.
+    pub fn without_avx512(mut self) -> Slicer {
+        if let Layout::Cells(c) = &self.data {
+            let n = self.n;
+            let (bytes, nb) = bricks(n, |i, j, k| c[k + n[2] * (i + n[0] * j)] as u8);
+            self.data = Layout::Bricks { bytes, nb };
+            if self.path == Path::Avx512 {
+                self.path = if bytes_fit(&self.data) && simd::available() { Path::Avx2 } else { Path::Scalar };
+            }
+        }
+        self
+    }
+
+    /// Whether a vector path is in use.
     pub fn uses_simd(&self) -> bool {
-        self.simd
+        self.path != Path::Scalar
+    }
+
+    /// The row kernel in use.
+    pub fn path(&self) -> Path {
+        self.path
     }
 
     /// Padded continuous index of a world point in metres.
@@ -158,34 +186,56 @@ impl Slicer {
         let dc = [0, 1, 2].map(|a| along_c[a] - origin[a]);
         let dr = [0, 1, 2].map(|a| along_r[a] - origin[a]);
         let lim = [0, 1, 2].map(|a| (self.n[a] - 1) as f64);
-        let (nbx, nby) = (self.nb[0], self.nb[1]);
+        let inv = dc.map(|v| if v.abs() < 1e-12 { 0.0 } else { 1.0 / v });
+        let d = dc.map(|v| v as f32);
+        let row16 = if self.path == Path::Avx512 { simd::Row16::new(d, self.n) } else { None };
         for (r, row) in out.chunks_exact_mut(w).enumerate() {
             let s = [0, 1, 2].map(|a| origin[a] + r as f64 * dr[a]);
-            let (c0, c1) = inside_range(s, dc, lim, w);
+            let (c0, c1) = inside_range(s, dc, inv, lim, w);
             row[..c0].fill(0);
             row[c1..].fill(0);
             if c0 >= c1 {
                 continue;
             }
-            let (sx, sy, sz) = (s[0] as f32, s[1] as f32, s[2] as f32);
-            let (dx, dy, dz) = (dc[0] as f32, dc[1] as f32, dc[2] as f32);
-            let vol = &self.bricks[..];
-            let mut c0 = c0;
-            if self.simd {
-                c0 = simd::row(vol, [sx, sy, sz], [dx, dy, dz], [nbx, nby], c0, c1, row);
-            }
+            let s = s.map(|v| v as f32);
+            let (c0, corners): (usize, &dyn Fn(usize, usize, usize) -> [f32; 8]) = match &self.data {
+                Layout::Bricks { bytes, nb } => {
+                    let c0 = if self.path == Path::Scalar {
+                        c0
+                    } else {
+                        simd::row(bytes, s, d, [nb[0], nb[1]], c0, c1, row)
+                    };
+                    (c0, &move |ix, iy, iz| {
+                        let brick = (ix / B) + nb[0] * ((iy / B) + nb[1] * (iz / B));
+                        let i = brick * BRICK_BYTES + (ix % B) + BY * (iy % B) + BZ * (iz % B);
+                        [0, 1, BY, BY + 1, BZ, BZ + 1, BZ + BY, BZ + BY + 1].map(|o| bytes[i + o] as f32)
+                    })
+                }
+                Layout::Cells(cells) => {
+                    let n = self.n;
+                    let c0 = match &row16 {
+                        Some(k) => k.row(cells, s, c0, c1, row),
+                        None => c0,
+                    };
+                    (c0, &move |ix, iy, iz| {
+                        let i = iz + n[2] * (ix + n[0] * iy);
+                        let q = cells[i] as u64 | (cells[i + 1] as u64) << 32;
+                        std::array::from_fn(|k| (q >> (8 * k)) as u8 as f32)
+                    })
+                }
+            };
+            // The scalar path, and the columns the vector kernels leave.
             for (c, px) in row.iter_mut().enumerate().take(c1).skip(c0) {
                 let cf = c as f32;
-                let (x, y, z) = (sx + cf * dx, sy + cf * dy, sz + cf * dz);
+                let (x, y, z) = (s[0] + cf * d[0], s[1] + cf * d[1], s[2] + cf * d[2]);
                 let (ix, iy, iz) = (x as usize, y as usize, z as usize);
                 let (fx, fy, fz) = (x - ix as f32, y - iy as f32, z - iz as f32);
-                let brick = (ix / B) + nbx * ((iy / B) + nby * (iz / B));
-                let i = brick * BRICK_BYTES + (ix % B) + BY * (iy % B) + BZ * (iz % B);
-                let l = |o: usize| vol[i + o] as f32;
-                let c00 = l(0) + fx * (l(1) - l(0));
-                let c10 = l(BY) + fx * (l(BY + 1) - l(BY));
-                let c01 = l(BZ) + fx * (l(BZ + 1) - l(BZ));
-                let c11 = l(BZ + BY) + fx * (l(BZ + BY + 1) - l(BZ + BY));
+                // Corners in the order (x, y, z) = 000, 100, 010, 110, 001, 101, 011, 111.
+                let l = corners(ix, iy, iz);
+                let c00 = l[0] + fx * (l[1] - l[0]);
+                let c10 = l[2] + fx * (l[3] - l[2]);
+                let c01 = l[4] + fx * (l[5] - l[4]);
+                let c11 = l[6] + fx * (l[7] - l[6]);
                 let a = c00 + fy * (c10 - c00);
                 let b = c01 + fy * (c11 - c01);
                 *px = (a + fz * (b - a) + 0.5) as u8;
@@ -207,6 +257,72 @@ impl Slicer {
     }
 }
 
+/// Asks Linux to back a large, still untouched buffer with 2 MiB pages: a slice reads
+/// scattered cells over the whole volume, and with 4 KiB pages most of those reads would
+/// also miss the TLB. Advisory only; nothing changes where it is refused.
+fn huge_pages<T>(buf: &mut [T]) {
+    #[cfg(target_os = "linux")]
+    #[allow(unsafe_code)]
+    {
+        const HUGE: usize = 2 << 20;
+        let (start, len) = (buf.as_mut_ptr() as usize, std::mem::size_of_val(buf));
+        let first = start.div_ceil(HUGE) * HUGE;
+        let end = (start + len) / HUGE * HUGE;
+        if end > first {
+            // SAFETY: the range lies inside `buf`, which we own; MADV_HUGEPAGE changes only
+            // how the kernel backs those pages, never their contents.
+            unsafe { libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE) };
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = buf;
+}
+
+fn bytes_fit(data: &Layout) -> bool {
+    matches!(data, Layout::Bricks { bytes, .. } if bytes.len() < i32::MAX as usize)
+}
+
+/// The bricked layout of padded dims `n` (see [`Layout::Bricks`]).
+fn bricks(n: [usize; 3], at: impl Fn(usize, usize, usize) -> u8) -> (Vec<u8>, [usize; 3]) {
+    let nb = [0, 1, 2].map(|a| (n[a] - 1).div_ceil(B));
+    // 4 trailing bytes: the AVX2 path reads 32-bit words at byte offsets.
+    let mut bytes = vec![0u8; nb[0] * nb[1] * nb[2] * BRICK_BYTES + 4];
+    for bz in 0..nb[2] {
+        for by in 0..nb[1] {
+            for bx in 0..nb[0] {
+                let base = (bx + nb[0] * (by + nb[1] * bz)) * BRICK_BYTES;
+                for lz in 0..=B {
+                    for ly in 0..=B {
+                        for lx in 0..=B {
+                            let (i, j, k) = (B * bx + lx, B * by + ly, B * bz + lz);
+                            if i < n[0] && j < n[1] && k < n[2] {
+                                bytes[base + lx + BY * ly + BZ * lz] = at(i, j, k);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (bytes, nb)
+}
+
+/// The cell layout of padded dims `n` (see [`Layout::Cells`]), one spare cell at the end.
+fn cells(n: [usize; 3], at: impl Fn(usize, usize, usize) -> u8) -> Vec<u32> {
+    let mut c = vec![0u32; n[0] * n[1] * n[2] + 1];
+    huge_pages(&mut c);
+    let get = |i: usize, j: usize, k: usize| if i < n[0] && j < n[1] { at(i, j, k) as u32 } else { 0 };
+    for j in 0..n[1] {
+        for i in 0..n[0] {
+            let col = n[2] * (i + n[0] * j);
+            for k in 0..n[2] {
+                c[col + k] = get(i, j, k) | get(i + 1, j, k) << 8 | get(i, j + 1, k) << 16 | get(i + 1, j + 1, k) << 24;
+            }
+        }
+    }
+    c
+}
+
 /// The AVX2 path: 8 pixels at a time, each x-neighbour pair fetched by one 32-bit gather.
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
@@ -216,6 +332,147 @@ mod simd {
 
     pub fn available() -> bool {
         std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+
+    pub fn avx512_available() -> bool {
+        std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512bw")
+            && std::is_x86_feature_detected!("avx512dq")
+            && std::is_x86_feature_detected!("avx512vbmi")
+    }
+
+    /// The AVX-512 row kernel on the cell layout, set up once per slice (direction `d` along
+    /// a row, padded dims `n`).
+    #[derive(Clone, Copy)]
+    pub struct Row16 {
+        /// Permute indices that turn two gathers (pixels 0–7, 8–15) into one corner's f32s.
+        p: [__m512i; 8],
+        xy_mul: __m512i,
+        nz: __m512i,
+        d: [__m512; 3],
+        step: [__m512; 3],
+        n: [usize; 3],
+    }
+
+    impl Row16 {
+        /// None without AVX-512 (F, BW, DQ, VBMI) or when `n` does not fit its index arithmetic
+        /// (x and y below 2¹⁵, cells indexable by i32).
+        pub fn new(d: [f32; 3], n: [usize; 3]) -> Option<Row16> {
+            let fits = n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize;
+            // SAFETY: the features were detected.
+            (avx512_available() && fits).then(|| unsafe { Row16::setup(d, n) })
+        }
+
+        #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+        unsafe fn setup(d: [f32; 3], n: [usize; 3]) -> Row16 {
+            // Each corner becomes the f32 32768 + v in one permute: the voxel byte lands in
+            // mantissa bits 8–15 of 0x4700_0000 (32768.0), whose other bytes come from the
+            // index vector itself (mask-2 form). The lerps keep the offset (their weights sum
+            // to 1), and at 32768 + 255 an f32 still resolves 1/256 of a grey level.
+            let pick = |o: u8| {
+                let mut b = [0u8; 64];
+                for p in 0..16 {
+                    b[4 * p + 1] = if p < 8 { 8 * p as u8 + o } else { 64 + 8 * (p as u8 - 8) + o };
+                    b[4 * p + 3] = 0x47;
+                }
+                // SAFETY: 64 bytes read from a 64-byte array.
+                unsafe { _mm512_loadu_si512(b.as_ptr() as *const _) }
+            };
+            Row16 {
+                p: [0, 1, 2, 3, 4, 5, 6, 7].map(pick),
+                // (x, y) packed in 16-bit halves, times (1, n_x), summed: x + n_x·y.
+                xy_mul: _mm512_set1_epi32(1 | ((n[0] as i32) << 16)),
+                nz: _mm512_set1_epi32(n[2] as i32),
+                d: d.map(|v| _mm512_set1_ps(v)),
+                step: d.map(|v| _mm512_set1_ps(16.0 * v)),
+                n,
+            }
+        }
+
+        /// Samples columns [c0, c1) of the row starting at padded index `s`, 16 at a time
+        /// (when there are at least 16); returns where the scalar remainder starts. Callers
+        /// pass only columns that `inside_range` accepted.
+        pub fn row(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+            let n = self.n;
+            assert!(c1 <= out.len() && cells.len() > n[0] * n[1] * n[2]);
+            // SAFETY: `new` checked the features. Every cell index the kernel forms is
+            // ⌊z⌋ + n_z·(⌊x⌋ + n_x·⌊y⌋) with 0 ≤ ⌊·⌋ ≤ n − 1 (accepted columns, truncation
+            // towards zero), at most n_x·n_y·n_z − 1, so it and the cell after it lie inside
+            // `cells`.
+            unsafe { self.row_avx512(cells, s, c0, c1, out) }
+        }
+
+        #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+        unsafe fn row_avx512(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+            if c1 < c0 + 16 {
+                return c0;
+            }
+            let base = cells.as_ptr() as *const i64;
+            let lane =
+                _mm512_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0);
+            // Opaque to the optimiser, which would otherwise rewrite the permutes as slower
+            // shuffle sequences.
+            let p = std::hint::black_box(self.p);
+            const BYTE1: u64 = 0x2222_2222_2222_2222;
+            let offset_half = _mm512_set1_ps(32768.0 - 0.5);
+            let (xy_mul, nz, d, step) = (self.xy_mul, self.nz, self.d, self.step);
+            let s = s.map(|v| _mm512_set1_ps(v));
+            let at = |c: usize| {
+                let cf = _mm512_add_ps(_mm512_set1_ps(c as f32), lane);
+                [0, 1, 2].map(|a| _mm512_fmadd_ps(cf, d[a], s[a]))
+            };
+            // Block k covers columns [start(k), start(k) + 16); the last overlaps the one
+            // before instead of leaving a scalar tail.
+            let blocks = (c1 - c0).div_ceil(16);
+            let start = |k: usize| (c0 + 16 * k).min(c1 - 16);
+            // Stage 1: fractions and the gathers of the block at `pos`.
+            let fetch = |[x, y, z]: [__m512; 3]| {
+                // Coordinates are ≥ 0 here, so truncation is floor and the reduction
+                // x − ⌊x⌋ is the fraction.
+                let (xi, yi, zi) = (_mm512_cvttps_epi32(x), _mm512_cvttps_epi32(y), _mm512_cvttps_epi32(z));
+                const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
+                let f = [_mm512_reduce_ps::<FLOOR>(x), _mm512_reduce_ps::<FLOOR>(y), _mm512_reduce_ps::<FLOOR>(z)];
+                let xy = _mm512_madd_epi16(_mm512_or_si512(xi, _mm512_slli_epi32::<16>(yi)), xy_mul);
+                let idx = _mm512_add_epi32(_mm512_mullo_epi32(xy, nz), zi);
+                let (lo, hi) = (_mm512_castsi512_si256(idx), _mm512_extracti64x4_epi64::<1>(idx));
+                // SAFETY: see `row`: cells idx and idx + 1 lie inside `cells`.
+                let g = unsafe { (_mm512_i32gather_epi64::<4>(lo, base), _mm512_i32gather_epi64::<4>(hi, base)) };
+                (g, f)
+            };
+            // Stage 2: the trilinear blend of the fetched corners, as 16 bytes.
+            let blend = |((g_lo, g_hi), [fx, fy, fz]): ((__m512i, __m512i), [__m512; 3])| {
+                let corner = |k: usize| _mm512_castsi512_ps(_mm512_mask2_permutex2var_epi8(g_lo, p[k], BYTE1, g_hi));
+                let lerp = |f: __m512, a: __m512, b: __m512| _mm512_fmadd_ps(f, _mm512_sub_ps(b, a), a);
+                let c00 = lerp(fx, corner(0), corner(1));
+                let c10 = lerp(fx, corner(2), corner(3));
+                let c01 = lerp(fx, corner(4), corner(5));
+                let c11 = lerp(fx, corner(6), corner(7));
+                let v = lerp(fz, lerp(fy, c00, c10), lerp(fy, c01, c11));
+                // 16 × i32 → 16 × u8 with unsigned saturation.
+                _mm512_cvtusepi32_epi8(_mm512_cvttps_epi32(_mm512_sub_ps(v, offset_half)))
+            };
+            // Software-pipelined: the next block's gathers are in flight while this one
+            // blends. Positions advance by 16 columns; the overlapping last block restarts.
+            let mut pos = at(c0);
+            let mut cur = fetch(pos);
+            for k in 0..blocks {
+                let next = if k + 1 < blocks {
+                    pos = if k + 2 < blocks {
+                        [0, 1, 2].map(|a| _mm512_add_ps(pos[a], step[a]))
+                    } else {
+                        at(start(k + 1))
+                    };
+                    fetch(pos)
+                } else {
+                    cur
+                };
+                let b8 = blend(cur);
+                // SAFETY: start(k) + 16 ≤ c1 ≤ out.len().
+                unsafe { _mm_storeu_si128(out.as_mut_ptr().add(start(k)) as *mut __m128i, b8) };
+                cur = next;
+            }
+            c1
+        }
     }
 
     /// Samples columns [c0, c1) of one row (when there are at least 8); returns where the
@@ -314,6 +571,18 @@ mod simd {
     pub fn available() -> bool {
         false
     }
+    pub fn avx512_available() -> bool {
+        false
+    }
+    pub struct Row16;
+    impl Row16 {
+        pub fn new(_: [f32; 3], _: [usize; 3]) -> Option<Row16> {
+            None
+        }
+        pub fn row(&self, _: &[u32], _: [f32; 3], c0: usize, _: usize, _: &mut [u8]) -> usize {
+            c0
+        }
+    }
     pub fn row(_: &[u8], _: [f32; 3], _: [f32; 3], _: [usize; 2], c0: usize, _: usize, _: &mut [u8]) -> usize {
         c0
     }
@@ -321,7 +590,7 @@ mod simd {
 
 /// Columns c in [c0, c1) whose samples s + c·d lie in [0, lim) on every axis, with a margin
 /// so that floor + 1 stays inside the padded grid.
-fn inside_range(s: [f64; 3], d: [f64; 3], lim: [f64; 3], w: usize) -> (usize, usize) {
+fn inside_range(s: [f64; 3], d: [f64; 3], inv: [f64; 3], lim: [f64; 3], w: usize) -> (usize, usize) {
     const EPS: f64 = 1e-4;
     let (mut lo, mut hi) = (0.0f64, w as f64);
     for a in 0..3 {
@@ -332,7 +601,8 @@ fn inside_range(s: [f64; 3], d: [f64; 3], lim: [f64; 3], w: usize) -> (usize, us
             }
             continue;
         }
-        let (t0, t1) = ((a0 - s[a]) / d[a], (a1 - s[a]) / d[a]);
+        // Reciprocals (once per slice) instead of divisions; EPS covers their rounding.
+        let (t0, t1) = ((a0 - s[a]) * inv[a], (a1 - s[a]) * inv[a]);
         let (t0, t1) = if t0 < t1 { (t0, t1) } else { (t1, t0) };
         lo = lo.max(t0.ceil());
         hi = hi.min(t1.floor() + 1.0);

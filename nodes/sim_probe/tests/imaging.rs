@@ -40,7 +40,7 @@ fn linear_function_is_reproduced_at_pixel_centres() {
     let f = |p: [f64; 3]| 128.0 + 0.9 * (p[0] - 40.0) - 0.7 * (p[1] + 5.0) + 0.5 * (p[2] - 30.0);
     let v = filled([120, 110, 100], true, f);
     let params = ImagingParams { width: 64, height: 48, pixel_m: 0.0004, fan: None };
-    let slicers = [Slicer::new(&v), Slicer::new(&v).without_simd()];
+    let slicers = [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).without_simd()];
     let mut rng = Rng::new(1);
     let mut checked = 0;
     for _ in 0..40 {
@@ -101,7 +101,7 @@ fn identity_pose_slice_is_the_voxel_row_it_lies_on() {
     let params = ImagingParams::default();
     // Column c at y = c · 0.5 mm and row r at z = (10 + r) · 0.5 mm, in the plane x = 7 · 0.5 mm.
     let pose = Pose::new(Mat3::IDENTITY, [0.0035, 74.5 * 0.0005, 0.005]);
-    for s in [Slicer::new(&v), Slicer::new(&v).without_simd()] {
+    for s in [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).without_simd()] {
         let img = s.slice(&pose, &params);
         for r in 0..150 {
             for c in 0..150 {
@@ -139,11 +139,11 @@ fn fast_and_reference_agree_on_random_poses() {
     let r = Mat3::from_axis_angle([1.0, -0.5, 0.2], 0.8);
     v.axes = [r.col(0), r.col(1), r.col(2)];
     let params = ImagingParams { width: 150, height: 150, pixel_m: 0.0003, fan: None };
-    let (fast, scalar) = (Slicer::new(&v), Slicer::new(&v).without_simd());
+    let slicers = [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).without_simd()];
     for _ in 0..50 {
         let pose = random_pose_inside(&mut rng, &v);
         let want = slice_reference(&v, &pose, &params);
-        for img in [fast.slice(&pose, &params), scalar.slice(&pose, &params)] {
+        for img in slicers.iter().map(|s| s.slice(&pose, &params)) {
             let worst = img.iter().zip(&want).map(|(a, b)| (*a as i32 - *b as i32).abs()).max().unwrap();
             assert!(worst <= 1, "differs by {worst}");
         }

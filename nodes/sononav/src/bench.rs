@@ -249,7 +249,7 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
     let params = ImagingParams::default();
     let kin = ProbeKinematics::new(ph.skin.clone());
     let fast = Slicer::new(&ph.volume);
-    let simd = fast.uses_simd();
+    let avx2 = fast.clone().without_avx512();
     let scalar = fast.clone().without_simd();
     let mut rng = Rng::new(11);
     let start = ph.view(sim_probe::StdView::Psl);
@@ -292,17 +292,21 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
     };
     let nref = (n / 20).clamp(50, 2000);
     println!(
-        "150×150 slices/s, one core ({} volume {:?}, {} AVX2)",
+        "150×150 slices/s, one core ({} volume {:?}, {:?} path)",
         if small { "small" } else { "full" },
         ph.volume.dims,
-        if simd { "with" } else { "without" }
+        fast.path()
     );
-    println!("{:<14} {:>12} {:>12} {:>12} {:>9}", "poses", "sononav", "scalar path", "per-pixel", "ratio");
+    println!(
+        "{:<14} {:>12} {:>12} {:>12} {:>12} {:>9}",
+        "poses", "sononav", "AVX2 path", "scalar path", "per-pixel", "ratio"
+    );
     for (name, poses) in [("action walk", &walk), ("random", &random)] {
         let f = rate(poses, &fast, n, &mut out);
+        let a = rate(poses, &avx2, n / 2, &mut out);
         let s = rate(poses, &scalar, n / 4, &mut out);
         let r = reference(poses, nref);
-        println!("{name:<14} {f:>12.0} {s:>12.0} {r:>12.0} {:>8.1}×", f / r);
+        println!("{name:<14} {f:>12.0} {a:>12.0} {s:>12.0} {r:>12.0} {:>8.1}×", f / r);
     }
     Ok(())
 }
