@@ -20,14 +20,13 @@ pub mod roi;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::reborrow::ReborrowMut;
 use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
 use faer::sparse::linalg::cholesky::supernodal::SupernodalLltRef;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
 };
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Accum, MatMut, MatRef, Par, Side};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
+use faer::{Par, Side};
 
 /// Parameters of the confidence map (DESIGN.md §6); `Default` = the paper's values.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -94,6 +93,8 @@ pub struct ConfidenceSolver {
     slot: Vec<usize>,
     /// `perm[u]` = eliminated position of interior pixel u (row-major).
     perm: Vec<usize>,
+    /// The same pattern, validated once (faer checks a borrowed pattern on every use).
+    checked: Option<SymbolicSparseColMat<usize>>,
     x: Vec<f64>,
     /// Scratch for a supernode's pattern entries of x in the backward solve.
     gathered: Vec<f64>,
@@ -154,6 +155,7 @@ impl ConfidenceSolver {
             values,
             slot: vec![],
             perm: (0..=n).collect(),
+            checked: None,
             x: vec![0.0; n + 1],
             gathered: vec![0.0; n + 1],
             symbolic: None,
@@ -195,6 +197,13 @@ impl ConfidenceSolver {
                 return Err(Error::Solver("the symbolic factorization is not supernodal".into()));
             }
             let req = symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default());
+            solver.checked = Some(SymbolicSparseColMat::new_checked(
+                n + 1,
+                n + 1,
+                solver.col_ptr.clone(),
+                None,
+                solver.row_idx.clone(),
+            ));
             solver.l_values = vec![0.0; symbolic.len_val()];
             solver.stack = MemBuffer::new(req);
             solver.symbolic = Some(symbolic);
@@ -262,13 +271,10 @@ impl ConfidenceSolver {
         // Boundary rows.
         out[..w].fill(1.0);
         out[(h - 1) * w..].fill(0.0);
-        let Some(symbolic) = self.symbolic.as_ref() else { return Ok(()) };
+        let (Some(symbolic), Some(pattern)) = (self.symbolic.as_ref(), self.checked.as_ref()) else { return Ok(()) };
         let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() else { unreachable!("checked in new") };
         let n = self.rhs.len() + 1; // with the source node
-        let a = SparseColMatRef::new(
-            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
-            &self.values,
-        );
+        let a = SparseColMatRef::new(pattern.as_ref(), &self.values);
         symbolic
             .factorize_numeric_llt(
                 &mut self.l_values,
@@ -298,26 +304,26 @@ impl ConfidenceSolver {
                 self.x[start + j] = m[(source, j)];
             }
         }
+        // Lᵀ·x = y, supernode by supernode from the last: each panel is column-major with
+        // its diagonal block on top, so x_j takes two dot products with a contiguous column
+        // (small panels make faer's general kernels mostly dispatch overhead here).
+        let col_ptr = sn.col_ptr_for_val();
         for k in (0..sn.n_supernodes()).rev() {
             let s = llt.supernode(k);
-            let (start, m, pattern) = (s.start(), s.val(), s.pattern());
-            let size = m.ncols();
-            let (top, bottom) = m.split_at_row(size);
+            let (start, size, pattern) = (s.start(), s.val().ncols(), s.pattern());
+            let vals = &self.l_values[col_ptr[k]..col_ptr[k + 1]];
+            let nrows = size + pattern.len();
             let tmp = &mut self.gathered[..pattern.len()];
             for (t, &r) in tmp.iter_mut().zip(pattern) {
                 *t = self.x[r];
             }
-            let mut xs = MatMut::from_column_major_slice_mut(&mut self.x[start..start + size], size, 1);
-            // x_s ← L_ssᵀ⁻¹·(x_s − L_bottomᵀ·x[pattern])
-            faer::linalg::matmul::matmul(
-                xs.rb_mut(),
-                Accum::Add,
-                bottom.transpose(),
-                MatRef::from_column_major_slice(tmp, pattern.len(), 1),
-                -1.0,
-                Par::Seq,
-            );
-            faer::linalg::triangular_solve::solve_upper_triangular_in_place(top.transpose(), xs, Par::Seq);
+            let xs = &mut self.x[start..start + size];
+            for j in (0..size).rev() {
+                let col = &vals[j * nrows..(j + 1) * nrows];
+                let (head, tail) = xs.split_at_mut(j + 1);
+                let acc = dot(&col[size..], tmp) + dot(&col[j + 1..size], tail);
+                head[j] = (head[j] - acc) / col[j];
+            }
         }
         for (o, &p) in out[w..(h - 1) * w].iter_mut().zip(&self.perm) {
             *o = self.x[p];
@@ -344,59 +350,46 @@ impl ConfidenceSolver {
             lo = lo.min(v);
             hi = hi.max(v);
         }
-        let range = hi - lo + EPS;
+        // Reciprocals instead of per-element divisions: the map moves by ~1e-16, far inside
+        // the 1e-6 agreement with the official code.
+        let inv_range = 1.0 / (hi - lo + EPS);
         for r in 0..h {
             // numpy linspace(0, 1, H)[r] = r * (1 / (H − 1)) — the step is computed first.
             let depth = if h > 1 { r as f64 * (1.0 / (h - 1) as f64) } else { 0.0 };
             let att = 1.0 - (-p.alpha * depth).exp();
             for c in 0..w {
                 let i = r * w + c;
-                self.img[i] = ((image[i].into() - lo) / range) * att;
+                self.img[i] = ((image[i].into() - lo) * inv_range) * att;
             }
         }
+        // Absolute differences by edge kind, branch-free per row so the loops vectorise, with
+        // the maxima of the vertical and of the penalised kinds.
         let img = &self.img;
-        let mut gmax: f64 = 0.0;
+        let (mut vmax, mut omax) = ([0.0f64; 8], [0.0f64; 8]);
         for r in 0..h {
-            for c in 0..w {
-                let a = img[r * w + c];
-                if c + 1 < w {
-                    let g = (a - img[r * w + c + 1]).abs();
-                    self.wh[r * (w - 1) + c] = g;
-                    gmax = gmax.max(g);
-                }
-                if r + 1 < h {
-                    let g = (a - img[(r + 1) * w + c]).abs();
-                    self.wv[r * w + c] = g;
-                    gmax = gmax.max(g);
-                    if c + 1 < w {
-                        let g = (a - img[(r + 1) * w + c + 1]).abs();
-                        self.wd1[r * (w - 1) + c] = g;
-                        gmax = gmax.max(g);
-                    }
-                    if c > 0 {
-                        let g = (a - img[(r + 1) * w + c - 1]).abs();
-                        self.wd2[r * (w - 1) + c - 1] = g;
-                        gmax = gmax.max(g);
-                    }
-                }
+            let row = &img[r * w..(r + 1) * w];
+            absdiff_into(&row[..w - 1], &row[1..], &mut self.wh[r * (w - 1)..(r + 1) * (w - 1)], &mut omax);
+            if r + 1 < h {
+                let next = &img[(r + 1) * w..(r + 2) * w];
+                absdiff_into(row, next, &mut self.wv[r * w..(r + 1) * w], &mut vmax);
+                let d = r * (w - 1)..(r + 1) * (w - 1);
+                absdiff_into(&row[..w - 1], &next[1..], &mut self.wd1[d.clone()], &mut omax);
+                absdiff_into(&row[1..], &next[..w - 1], &mut self.wd2[d], &mut omax);
             }
         }
-        // First normalisation (the diagonal's zeros make the minimum 0), then the penalty.
-        let d1 = gmax + EPS;
-        let mut smax: f64 = 0.0;
+        let (vmax, omax) = (vmax.iter().fold(0.0f64, |a, &b| a.max(b)), omax.iter().fold(0.0f64, |a, &b| a.max(b)));
+        // First normalisation (the diagonal's zeros make the minimum 0), then the penalty; the
+        // second normalisation's maximum follows from the raw maxima, since rounding is
+        // monotone, so one pass per kind computes w = exp(−β·s/max s) + 1e-5.
+        let inv_d1 = 1.0 / (vmax.max(omax) + EPS);
+        let smax = (vmax * inv_d1).max(if w > 1 { omax * inv_d1 + p.gamma } else { 0.0 });
+        let inv_d2 = 1.0 / (smax + EPS);
+        let beta = p.beta;
         for g in self.wv.iter_mut() {
-            *g /= d1;
-            smax = smax.max(*g);
+            *g = exp_nonpositive(-beta * ((*g * inv_d1) * inv_d2)) + W_FLOOR;
         }
         for g in self.wh.iter_mut().chain(self.wd1.iter_mut()).chain(self.wd2.iter_mut()) {
-            *g = *g / d1 + p.gamma;
-            smax = smax.max(*g);
-        }
-        let d2 = smax + EPS;
-        for ws in [&mut self.wv, &mut self.wh, &mut self.wd1, &mut self.wd2] {
-            for g in ws.iter_mut() {
-                *g = (-p.beta * (*g / d2)).exp() + W_FLOOR;
-            }
+            *g = exp_nonpositive(-beta * ((*g * inv_d1 + p.gamma) * inv_d2)) + W_FLOOR;
         }
         Ok(())
     }
@@ -454,6 +447,87 @@ impl ConfidenceSolver {
         debug_assert_eq!(k, self.values.len());
     }
 }
+
+/// a·b with 8 partial sums (so it vectorises).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 8];
+    let mut k = 0;
+    while k + 8 <= n {
+        for l in 0..8 {
+            acc[l] += a[k + l] * b[k + l];
+        }
+        k += 8;
+    }
+    let mut sum = ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7]));
+    for l in k..n {
+        sum += a[l] * b[l];
+    }
+    sum
+}
+
+/// out = |a − b| elementwise, folding the maxima into 8 lanes.
+#[inline]
+fn absdiff_into(a: &[f64], b: &[f64], out: &mut [f64], max: &mut [f64; 8]) {
+    let n = out.len().min(a.len()).min(b.len());
+    let (a, b, out) = (&a[..n], &b[..n], &mut out[..n]);
+    let mut k = 0;
+    while k + 8 <= n {
+        for l in 0..8 {
+            let g = (a[k + l] - b[k + l]).abs();
+            out[k + l] = g;
+            max[l] = if g > max[l] { g } else { max[l] };
+        }
+        k += 8;
+    }
+    for l in k..n {
+        let g = (a[l] - b[l]).abs();
+        out[l] = g;
+        max[0] = max[0].max(g);
+    }
+}
+
+/// exp(x) for x ≤ 0 within 2 ulp, as straight-line arithmetic that vectorises (libm's exp
+/// does not): x = n·ln2 + r with |r| ≤ ln2/2 (Cody–Waite split of ln2), e^r by its Taylor
+/// series to r¹³ (truncation < 4e-18), 2ⁿ put into the exponent bits. Below −708 the result
+/// is clamped to e^−708 ≈ 3e-308, which the weights' 1e-5 floor absorbs.
+#[inline(always)]
+fn exp_nonpositive(x: f64) -> f64 {
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5·2⁵²: adding it rounds to an integer
+    // fdlibm's split of ln 2: the high part has 21 trailing zero bits, so n·LN2_HI is exact.
+    const LN2_HI: f64 = f64::from_bits(0x3FE6_2E42_FEE0_0000);
+    const LN2_LO: f64 = f64::from_bits(0x3DEA_39EF_3579_3C76);
+    let x = if x < -708.0 { -708.0 } else { x };
+    let t = x * std::f64::consts::LOG2_E + SHIFT;
+    let n = t - SHIFT;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let mut p = INV_FACTORIAL[13];
+    for &c in INV_FACTORIAL[..13].iter().rev() {
+        p = p * r + c;
+    }
+    let n = t.to_bits() as i64 - SHIFT.to_bits() as i64;
+    p * f64::from_bits(((n + 1023) as u64) << 52)
+}
+
+/// 1/k! for k = 0…13.
+const INV_FACTORIAL: [f64; 14] = [
+    1.0,
+    1.0,
+    0.5,
+    0.16666666666666666,
+    0.041666666666666664,
+    0.008333333333333333,
+    0.001388888888888889,
+    0.0001984126984126984,
+    2.48015873015873e-05,
+    2.7557319223985893e-06,
+    2.755731922398589e-07,
+    2.505210838544172e-08,
+    2.08767569878681e-09,
+    1.6059043836821613e-10,
+];
 
 /// Lower triangle of L_UU for `ni` interior rows of `width` pixels in natural (row-major)
 /// order, CSC. With `source`, one more node n = ni·width joins it, adjacent to the first
@@ -561,6 +635,20 @@ mod tests {
             }
             assert!(worst < 1e-12, "{h}×{w}: relative residual {worst:e}");
         }
+    }
+
+    #[test]
+    fn vectorisable_exp_is_within_2_ulp_of_libm() {
+        let mut worst: f64 = 0.0;
+        for i in 0..=200_000 {
+            let x = -708.0 * (i as f64 / 200_000.0).powi(3);
+            let (a, b) = (exp_nonpositive(x), x.exp());
+            worst = worst.max((a - b).abs() / b);
+        }
+        assert!(worst <= 2.0 * f64::EPSILON, "relative error {worst:e}");
+        assert_eq!(exp_nonpositive(0.0), 1.0);
+        assert_eq!(exp_nonpositive(-0.0), 1.0);
+        assert!(exp_nonpositive(-1e300) < 1e-300 && exp_nonpositive(f64::NEG_INFINITY) >= 0.0);
     }
 
     #[test]
