@@ -189,7 +189,24 @@ impl Slicer {
         let inv = dc.map(|v| if v.abs() < 1e-12 { 0.0 } else { 1.0 / v });
         let d = dc.map(|v| v as f32);
         let row16 = if self.path == Path::Avx512 { simd::Row16::new(d, self.n) } else { None };
+        // Software prefetch into L2, every EVERY-th row for the row AHEAD further down (and,
+        // from row 0, the rows before it): a tilted plane crosses a new cell column every row
+        // or two, and the hardware prefetchers cannot follow 150 interleaved columns. Tuned on
+        // `sononav bench slice`: random poses (cold caches) ~17 k → ~21 k slices/s, the
+        // action walk unchanged.
+        const AHEAD: usize = 24;
+        const EVERY: usize = 4;
         for (r, row) in out.chunks_exact_mut(w).enumerate() {
+            if let (Some(k), Layout::Cells(cells)) = (&row16, &self.data) {
+                let first = if r == 0 { EVERY } else { AHEAD };
+                if r % EVERY == 0 {
+                    for ra in (r + first..=r + AHEAD).step_by(EVERY).filter(|&ra| ra < h) {
+                        let sa = [0, 1, 2].map(|a| origin[a] + ra as f64 * dr[a]);
+                        let (a0, a1) = inside_range(sa, dc, inv, lim, w);
+                        k.prefetch(cells, sa.map(|v| v as f32), a0, a1);
+                    }
+                }
+            }
             let s = [0, 1, 2].map(|a| origin[a] + r as f64 * dr[a]);
             let (c0, c1) = inside_range(s, dc, inv, lim, w);
             row[..c0].fill(0);
@@ -379,13 +396,49 @@ mod simd {
                 unsafe { _mm512_loadu_si512(b.as_ptr() as *const _) }
             };
             Row16 {
-                p: [0, 1, 2, 3, 4, 5, 6, 7].map(pick),
+                // Opaque to the optimiser, which would otherwise rewrite the permutes as
+                // slower shuffle sequences.
+                p: std::hint::black_box([0, 1, 2, 3, 4, 5, 6, 7].map(pick)),
                 // (x, y) packed in 16-bit halves, times (1, n_x), summed: x + n_x·y.
                 xy_mul: _mm512_set1_epi32(1 | ((n[0] as i32) << 16)),
                 nz: _mm512_set1_epi32(n[2] as i32),
                 d: d.map(|v| _mm512_set1_ps(v)),
                 step: d.map(|v| _mm512_set1_ps(16.0 * v)),
                 n,
+            }
+        }
+
+        /// Prefetches the cells of columns [c0, c1) (whole blocks of 16) of a later row into
+        /// L2.
+        pub fn prefetch(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize) {
+            if c1 < c0 + 16 {
+                return;
+            }
+            // SAFETY: `new` checked the features; a prefetch never faults, whatever the
+            // address (the addresses are computed with wrapping arithmetic).
+            unsafe { self.prefetch_avx512(cells, s, c0, c1) }
+        }
+
+        #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+        unsafe fn prefetch_avx512(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize) {
+            let base = cells.as_ptr() as *const i8;
+            let lane =
+                _mm512_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0);
+            let s = s.map(|v| _mm512_set1_ps(v));
+            let mut c = c0;
+            while c + 16 <= c1 {
+                let cf = _mm512_add_ps(_mm512_set1_ps(c as f32), lane);
+                let [x, y, z] = [0, 1, 2].map(|a| _mm512_fmadd_ps(cf, self.d[a], s[a]));
+                let (xi, yi, zi) = (_mm512_cvttps_epi32(x), _mm512_cvttps_epi32(y), _mm512_cvttps_epi32(z));
+                let xy = _mm512_madd_epi16(_mm512_or_si512(xi, _mm512_slli_epi32::<16>(yi)), self.xy_mul);
+                let idx = _mm512_add_epi32(_mm512_mullo_epi32(xy, self.nz), zi);
+                let mut ib = [0u32; 16];
+                // SAFETY: 64 bytes written into a 64-byte array.
+                unsafe { _mm512_storeu_si512(ib.as_mut_ptr() as *mut _, idx) };
+                for &i in &ib {
+                    _mm_prefetch::<_MM_HINT_T1>(base.wrapping_add(4 * i as usize));
+                }
+                c += 16;
             }
         }
 
@@ -410,9 +463,7 @@ mod simd {
             let base = cells.as_ptr() as *const i64;
             let lane =
                 _mm512_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0);
-            // Opaque to the optimiser, which would otherwise rewrite the permutes as slower
-            // shuffle sequences.
-            let p = std::hint::black_box(self.p);
+            let p = self.p;
             const BYTE1: u64 = 0x2222_2222_2222_2222;
             let offset_half = _mm512_set1_ps(32768.0 - 0.5);
             let (xy_mul, nz, d, step) = (self.xy_mul, self.nz, self.d, self.step);
