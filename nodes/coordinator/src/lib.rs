@@ -42,10 +42,11 @@ pub type Nanos = i64;
 const NS: f64 = 1e9;
 
 /// What the coordinator needs of the patient: the probe move of an action (skin following,
-/// tilt limit) and a random pose on the patient for repositioning.
+/// tilt limit) and a random pose on the patient for repositioning from the probe's pose
+/// `from` (a robot may bound how far one command can go).
 pub trait Patient {
     fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome);
-    fn random_pose(&self, rng: &mut Rng) -> Pose;
+    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Pose;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -681,7 +682,7 @@ impl<P: Patient> Machine<P> {
             return self.send(now, last, State::GoingToCandidate, out);
         }
         if self.steps < self.max_steps {
-            let p = self.patient.random_pose(&mut self.rng);
+            let p = self.patient.random_pose(&reached, &mut self.rng);
             return self.send(now, p, State::Repositioning, out);
         }
         let msg = format!("no {} candidate within {} steps", self.view.name(), self.max_steps);

@@ -96,8 +96,32 @@ impl Patient for NodePatient {
     fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, sim_probe::Outcome) {
         self.kin.apply(pose, action, trans_m, rot_rad)
     }
-    fn random_pose(&self, rng: &mut Rng) -> Pose {
-        self.kin.random_upright(self.bounds, rng)
+    /// A random upright pose on the patient, pulled towards `from` until one command reaches
+    /// it: impedance_command's guard refuses steps beyond 0.08 m / 45° by default, and a
+    /// refusal aborts the goal. The in-process evaluation (`sononav evaluate`) has no guard
+    /// and keeps the unbounded draw.
+    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Pose {
+        const MAX_M: f64 = 0.06;
+        const MAX_DEG: f64 = 40.0;
+        let target = self.kin.random_upright(self.bounds, rng);
+        // Yaw of an upright pose: its lateral axis is (−sin ψ, cos ψ, 0).
+        let yaw = |p: &Pose| {
+            let a = p.rotation.col(1);
+            (-a[0]).atan2(a[1])
+        };
+        let (y0, y1) = (yaw(from), yaw(&target));
+        let dyaw = (y1 - y0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let (p0, p1) = (from.translation, target.translation);
+        let mut s = 1.0;
+        loop {
+            let p = self.kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), y0 + s * dyaw);
+            let (d, th) = from.distance(&p);
+            // Small enough s gives `from` itself, uprighted: within its ≤ 30° tilt.
+            if (d <= MAX_M && th.to_degrees() <= MAX_DEG) || s < 1e-3 {
+                return p;
+            }
+            s *= 0.5;
+        }
     }
 }
 
@@ -514,4 +538,36 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
 async fn main() -> anyhow::Result<()> {
     let (node, cfg) = RosNode::start("coordinator", RosArgs::from_env()?, &Config::default())?;
     tokio::task::LocalSet::new().run_until(run(node, cfg)).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim_probe::phantom::{Phantom, PhantomSize};
+
+    /// Repositioning targets stay within one guard-accepted command of the probe (0.06 m /
+    /// 40° against the guard's default 0.08 m / 45°), upright on the skin.
+    #[test]
+    fn repositioning_targets_are_one_command_away() {
+        let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+        let bounds = ph.skin.bounds();
+        let patient = NodePatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds };
+        let mut rng = Rng::new(3);
+        let mut moved = 0;
+        for _ in 0..300 {
+            let mut from = patient.kin.random_upright(bounds, &mut rng);
+            for _ in 0..5 {
+                let a = Action::ALL[(rng.next_u64() % 10) as usize];
+                from = patient.kin.apply(&from, a, 0.002, 5f64.to_radians()).0;
+            }
+            let p = patient.random_pose(&from, &mut rng);
+            let (d, th) = from.distance(&p);
+            assert!(d <= 0.06 + 1e-9 && th.to_degrees() <= 40.0 + 1e-9, "{d} m / {}°", th.to_degrees());
+            let [x, y, z] = p.translation;
+            assert!((z - patient.kin.upright(x, y, 0.0).translation[2]).abs() < 1e-9, "on the skin");
+            assert!((p.rotation.col(2)[2] + 1.0).abs() < 1e-9, "upright");
+            moved += usize::from(d > 0.005 || th.to_degrees() > 5.0);
+        }
+        assert!(moved > 200, "repositioning still moves the probe ({moved} of 300)");
+    }
 }

@@ -18,7 +18,7 @@ impl Patient for Flat {
         let n = Pose::new(n.rotation.orthonormalized(), [n.translation[0], n.translation[1], 0.0]);
         if n.tilt() > 30f64.to_radians() + 1e-12 { (*pose, Outcome::TiltLimited) } else { (n, Outcome::Moved) }
     }
-    fn random_pose(&self, rng: &mut Rng) -> Pose {
+    fn random_pose(&self, _from: &Pose, rng: &mut Rng) -> Pose {
         upright(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), rng.range(0.0, 360.0))
     }
 }

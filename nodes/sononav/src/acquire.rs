@@ -322,6 +322,18 @@ async fn acquire_all(
             }
         };
         let stamp = res.image_stamp.to_nanos();
+        // The result and the image it names travel on different topics: the image can arrive
+        // just after the result, so wait briefly for it before scoring without an SSIM.
+        let _ = tokio::time::timeout(Duration::from_secs(2), async {
+            while stamp != 0 && !ring.iter().any(|(s, _)| *s == stamp) {
+                let img = images.recv().await;
+                if ring.len() == 120 {
+                    ring.pop_front();
+                }
+                ring.push_back((img.header.stamp.to_nanos(), img.data));
+            }
+        })
+        .await;
         track.final_image = ring.iter().rev().find(|(s, _)| *s == stamp).map(|(_, d)| d.clone());
         let fin = from_msg(&res.final_pose.pose).ok();
         last_pose = fin.or(last_pose);

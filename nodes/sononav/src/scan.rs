@@ -29,7 +29,7 @@ impl Patient for EnvPatient {
     fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome) {
         self.kin.apply(pose, action, trans_m, rot_rad)
     }
-    fn random_pose(&self, rng: &mut Rng) -> Pose {
+    fn random_pose(&self, _from: &Pose, rng: &mut Rng) -> Pose {
         self.kin.random_upright(self.bounds, rng)
     }
 }
