@@ -355,15 +355,12 @@ mod simd {
         std::is_x86_feature_detected!("avx512f")
             && std::is_x86_feature_detected!("avx512bw")
             && std::is_x86_feature_detected!("avx512dq")
-            && std::is_x86_feature_detected!("avx512vbmi")
     }
 
     /// The AVX-512 row kernel on the cell layout, set up once per slice (direction `d` along
     /// a row, padded dims `n`).
     #[derive(Clone, Copy)]
     pub struct Row16 {
-        /// Permute indices that turn two gathers (pixels 0–7, 8–15) into one corner's f32s.
-        p: [__m512i; 8],
         xy_mul: __m512i,
         nz: __m512i,
         d: [__m512; 3],
@@ -372,7 +369,7 @@ mod simd {
     }
 
     impl Row16 {
-        /// None without AVX-512 (F, BW, DQ, VBMI) or when `n` does not fit its index arithmetic
+        /// None without AVX-512 (F, BW, DQ) or when `n` does not fit its index arithmetic
         /// (x and y below 2¹⁵, cells indexable by i32).
         pub fn new(d: [f32; 3], n: [usize; 3]) -> Option<Row16> {
             let fits = n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize;
@@ -380,25 +377,9 @@ mod simd {
             (avx512_available() && fits).then(|| unsafe { Row16::setup(d, n) })
         }
 
-        #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+        #[target_feature(enable = "avx512f,avx512bw,avx512dq")]
         unsafe fn setup(d: [f32; 3], n: [usize; 3]) -> Row16 {
-            // Each corner becomes the f32 32768 + v in one permute: the voxel byte lands in
-            // mantissa bits 8–15 of 0x4700_0000 (32768.0), whose other bytes come from the
-            // index vector itself (mask-2 form). The lerps keep the offset (their weights sum
-            // to 1), and at 32768 + 255 an f32 still resolves 1/256 of a grey level.
-            let pick = |o: u8| {
-                let mut b = [0u8; 64];
-                for p in 0..16 {
-                    b[4 * p + 1] = if p < 8 { 8 * p as u8 + o } else { 64 + 8 * (p as u8 - 8) + o };
-                    b[4 * p + 3] = 0x47;
-                }
-                // SAFETY: 64 bytes read from a 64-byte array.
-                unsafe { _mm512_loadu_si512(b.as_ptr() as *const _) }
-            };
             Row16 {
-                // Opaque to the optimiser, which would otherwise rewrite the permutes as
-                // slower shuffle sequences.
-                p: std::hint::black_box([0, 1, 2, 3, 4, 5, 6, 7].map(pick)),
                 // (x, y) packed in 16-bit halves, times (1, n_x), summed: x + n_x·y.
                 xy_mul: _mm512_set1_epi32(1 | ((n[0] as i32) << 16)),
                 nz: _mm512_set1_epi32(n[2] as i32),
@@ -419,7 +400,7 @@ mod simd {
             unsafe { self.prefetch_avx512(cells, s, c0, c1) }
         }
 
-        #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+        #[target_feature(enable = "avx512f,avx512bw,avx512dq")]
         unsafe fn prefetch_avx512(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize) {
             let base = cells.as_ptr() as *const i8;
             let lane =
@@ -455,7 +436,7 @@ mod simd {
             unsafe { self.row_avx512(cells, s, c0, c1, out) }
         }
 
-        #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vbmi")]
+        #[target_feature(enable = "avx512f,avx512bw,avx512dq")]
         unsafe fn row_avx512(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) -> usize {
             if c1 < c0 + 16 {
                 return c0;
@@ -463,8 +444,6 @@ mod simd {
             let base = cells.as_ptr() as *const i64;
             let lane =
                 _mm512_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0);
-            let p = self.p;
-            const BYTE1: u64 = 0x2222_2222_2222_2222;
             let offset_half = _mm512_set1_ps(32768.0 - 0.5);
             let (xy_mul, nz, d, step) = (self.xy_mul, self.nz, self.d, self.step);
             let s = s.map(|v| _mm512_set1_ps(v));
@@ -492,7 +471,31 @@ mod simd {
             };
             // Stage 2: the trilinear blend of the fetched corners, as 16 bytes.
             let blend = |((g_lo, g_hi), [fx, fy, fz]): ((__m512i, __m512i), [__m512; 3])| {
-                let corner = |k: usize| _mm512_castsi512_ps(_mm512_mask2_permutex2var_epi8(g_lo, p[k], BYTE1, g_hi));
+                // Cells at z (the even dwords of the gathered qwords) and at z + 1 (the odd
+                // ones), 16 pixels each: one dword permute per z instead of one byte permute
+                // per corner, which keeps the shuffle port free.
+                let even = _mm512_setr_epi32(0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30);
+                let odd = _mm512_setr_epi32(1, 3, 5, 7, 9, 11, 13, 15, 17, 19, 21, 23, 25, 27, 29, 31);
+                let (z0, z1) =
+                    (_mm512_permutex2var_epi32(g_lo, even, g_hi), _mm512_permutex2var_epi32(g_lo, odd, g_hi));
+                // Each corner becomes the f32 32768 + v: its byte moved to mantissa bits 8–15
+                // and or-ed with 0x4700_0000 (32768.0) in one ternary-logic op. The lerps keep
+                // the offset (their weights sum to 1), and at 32768 + 255 an f32 still
+                // resolves 1/256 of a grey level.
+                let (byte1, e) = (_mm512_set1_epi32(0xFF00), _mm512_set1_epi32(0x4700_0000));
+                // (x & byte1) | e
+                let f32_of = |x: __m512i| _mm512_castsi512_ps(_mm512_ternarylogic_epi32::<0xEA>(x, byte1, e));
+                // Bytes 0–3 of a cell: (x, y), (x+1, y), (x, y+1), (x+1, y+1).
+                let split = |c: __m512i| {
+                    [
+                        f32_of(_mm512_slli_epi32::<8>(c)),
+                        f32_of(c),
+                        f32_of(_mm512_srli_epi32::<8>(c)),
+                        f32_of(_mm512_srli_epi32::<16>(c)),
+                    ]
+                };
+                let (a, b) = (split(z0), split(z1));
+                let corner = |k: usize| if k < 4 { a[k] } else { b[k - 4] };
                 let lerp = |f: __m512, a: __m512, b: __m512| _mm512_fmadd_ps(f, _mm512_sub_ps(b, a), a);
                 let c00 = lerp(fx, corner(0), corner(1));
                 let c10 = lerp(fx, corner(2), corner(3));
