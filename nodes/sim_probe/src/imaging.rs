@@ -129,9 +129,7 @@ impl Slicer {
         // padded index = A·(p_mm − origin) + 1, A rows = axis / spacing.
         let rows = [0, 1, 2].map(|a| crate::geom::scale(volume.axes[a], 1.0 / volume.spacing[a]));
         let offset = [0, 1, 2].map(|a| 1.0 - crate::geom::dot(rows[a], volume.origin));
-        // The AVX-512 index arithmetic packs x and y in 16-bit halves; cell indices are i32.
-        let cells_fit = n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize;
-        let (path, data) = if cells_fit && simd::avx512_available() {
+        let (path, data) = if cells_fit(n) && simd::avx512_available() {
             (Path::Avx512, Layout::Cells(cells(n, at)))
         } else {
             let (bytes, nb) = bricks(n, at);
@@ -196,19 +194,23 @@ impl Slicer {
         // action walk unchanged.
         const AHEAD: usize = 24;
         const EVERY: usize = 4;
+        // Each row's start and inside columns, once (the prefetch looks at rows ahead).
+        let rows: Vec<([f64; 3], (usize, usize))> = (0..h)
+            .map(|r| {
+                let s = [0, 1, 2].map(|a| origin[a] + r as f64 * dr[a]);
+                (s, inside_range(s, dc, inv, lim, w))
+            })
+            .collect();
         for (r, row) in out.chunks_exact_mut(w).enumerate() {
             if let (Some(k), Layout::Cells(cells)) = (&row16, &self.data) {
                 let first = if r == 0 { EVERY } else { AHEAD };
                 if r % EVERY == 0 {
-                    for ra in (r + first..=r + AHEAD).step_by(EVERY).filter(|&ra| ra < h) {
-                        let sa = [0, 1, 2].map(|a| origin[a] + ra as f64 * dr[a]);
-                        let (a0, a1) = inside_range(sa, dc, inv, lim, w);
+                    for &(sa, (a0, a1)) in rows.iter().take(r + AHEAD + 1).skip(r + first).step_by(EVERY) {
                         k.prefetch(cells, sa.map(|v| v as f32), a0, a1);
                     }
                 }
             }
-            let s = [0, 1, 2].map(|a| origin[a] + r as f64 * dr[a]);
-            let (c0, c1) = inside_range(s, dc, inv, lim, w);
+            let (s, (c0, c1)) = rows[r];
             row[..c0].fill(0);
             row[c1..].fill(0);
             if c0 >= c1 {
@@ -295,6 +297,12 @@ fn huge_pages<T>(buf: &mut [T]) {
     let _ = buf;
 }
 
+/// Whether padded dims `n` suit the AVX-512 kernel's index arithmetic: x and y packed in
+/// 16-bit halves, cell indices in i32.
+fn cells_fit(n: [usize; 3]) -> bool {
+    n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize
+}
+
 fn bytes_fit(data: &Layout) -> bool {
     matches!(data, Layout::Bricks { bytes, .. } if bytes.len() < i32::MAX as usize)
 }
@@ -340,7 +348,8 @@ fn cells(n: [usize; 3], at: impl Fn(usize, usize, usize) -> u8) -> Vec<u32> {
     c
 }
 
-/// The AVX2 path: 8 pixels at a time, each x-neighbour pair fetched by one 32-bit gather.
+/// The vector paths: AVX2 on bricks (8 pixels at a time, each x-neighbour pair fetched by one
+/// 32-bit gather) and AVX-512 on cells ([`simd::Row16`]).
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod simd {
@@ -372,9 +381,8 @@ mod simd {
         /// None without AVX-512 (F, BW, DQ) or when `n` does not fit its index arithmetic
         /// (x and y below 2¹⁵, cells indexable by i32).
         pub fn new(d: [f32; 3], n: [usize; 3]) -> Option<Row16> {
-            let fits = n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize;
             // SAFETY: the features were detected.
-            (avx512_available() && fits).then(|| unsafe { Row16::setup(d, n) })
+            (avx512_available() && super::cells_fit(n)).then(|| unsafe { Row16::setup(d, n) })
         }
 
         #[target_feature(enable = "avx512f,avx512bw,avx512dq")]
@@ -633,6 +641,7 @@ mod simd {
         pub fn new(_: [f32; 3], _: [usize; 3]) -> Option<Row16> {
             None
         }
+        pub fn prefetch(&self, _: &[u32], _: [f32; 3], _: usize, _: usize) {}
         pub fn row(&self, _: &[u32], _: [f32; 3], c0: usize, _: usize, _: &mut [u8]) -> usize {
             c0
         }
