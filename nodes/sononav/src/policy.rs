@@ -138,7 +138,7 @@ pub struct EvalArgs {
     pub seed: u64,
     #[arg(long, default_value = "full")]
     pub size: String,
-    /// Write results.md and results.json here.
+    /// Write results.md, results.json and cases.csv (every episode) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -234,7 +234,26 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         std::fs::write(dir.join("results.md"), &table)?;
         let json = serde_json_like(&rows);
         std::fs::write(dir.join("results.json"), json)?;
-        eprintln!("wrote {}/results.{{md,json}}", dir.display());
+        // Every episode, for the distributions behind the means.
+        let mut csv = String::from("method,view,volume,start,position_mm,orientation_deg,ssim,steps\n");
+        for (m, cases) in &all_cases {
+            let mut start = std::collections::HashMap::new();
+            for c in cases {
+                let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
+                csv += &format!(
+                    "{m},{},{},{k},{:.3},{:.3},{:.4},{}\n",
+                    c.view.name(),
+                    c.volume,
+                    c.d_mm,
+                    c.theta_deg,
+                    c.ssim,
+                    c.steps
+                );
+                *k += 1;
+            }
+        }
+        std::fs::write(dir.join("cases.csv"), csv)?;
+        eprintln!("wrote {}/results.{{md,json}} and cases.csv", dir.display());
     }
     Ok(())
 }
