@@ -59,6 +59,9 @@ pub struct TrainArgs {
     /// Override the number of self-generated updates.
     #[arg(long)]
     pub updates: Option<usize>,
+    /// Override how many of the benchmark's 25 training volumes are used.
+    #[arg(long)]
+    pub volumes: Option<usize>,
     #[arg(long)]
     pub resume: bool,
     #[arg(long, default_value_t = 0)]
@@ -77,8 +80,15 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(u) = a.updates {
         cfg.updates = u;
     }
+    if let Some(v) = a.volumes {
+        cfg.volumes = v;
+    }
     cfg.seed = a.seed;
     cfg.validate().map_err(anyhow::Error::msg)?;
+    let available = volumes(Split::Train, a.seed, size(&a.size)?).len();
+    if cfg.volumes > available {
+        bail!("--volumes {}: the benchmark has {available} training volumes", cfg.volumes);
+    }
     let phs = phantoms(Split::Train, a.seed, size(&a.size)?, cfg.volumes)?;
     std::fs::create_dir_all(&a.out)?;
     std::fs::write(a.out.join("train_config.yaml"), serde_yaml::to_string(&cfg)?)?;
