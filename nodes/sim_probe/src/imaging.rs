@@ -187,13 +187,17 @@ impl Slicer {
         let inv = dc.map(|v| if v.abs() < 1e-12 { 0.0 } else { 1.0 / v });
         let d = dc.map(|v| v as f32);
         let row16 = if self.path == Path::Avx512 { simd::Row16::new(d, self.n) } else { None };
-        // Software prefetch into L2, every EVERY-th row for the row AHEAD further down (and,
+        // Software prefetch into L2 of the row AHEAD further down, every `every`-th row (and,
         // from row 0, the rows before it): a tilted plane crosses a new cell column every row
-        // or two, and the hardware prefetchers cannot follow 150 interleaved columns. Tuned on
-        // `sononav bench slice`: random poses (cold caches) ~17 k → ~21 k slices/s, the
-        // action walk unchanged.
+        // or two, and the hardware prefetchers cannot follow 150 interleaved columns. A pixel
+        // column enters a new cache line (16 cells along z) every 16 rows of z travel and at
+        // every x or y cell border, so near-upright planes prefetch every 6th or 8th row,
+        // the others every 4th. Tuned on `sononav bench slice` (BENCHMARKS.md): random poses
+        // with cold caches ~17 k → ~20 k slices/s; the adaptive interval added ~3 % to every
+        // pose set.
         const AHEAD: usize = 24;
-        const EVERY: usize = 4;
+        let lines_per_row = dr[0].abs() + dr[1].abs() + dr[2].abs() / 16.0;
+        let every = [8, 6].into_iter().find(|&e| e as f64 * lines_per_row <= 1.0).unwrap_or(4);
         // Each row's start and inside columns, once (the prefetch looks at rows ahead).
         let rows: Vec<([f64; 3], (usize, usize))> = (0..h)
             .map(|r| {
@@ -203,9 +207,9 @@ impl Slicer {
             .collect();
         for (r, row) in out.chunks_exact_mut(w).enumerate() {
             if let (Some(k), Layout::Cells(cells)) = (&row16, &self.data) {
-                let first = if r == 0 { EVERY } else { AHEAD };
-                if r % EVERY == 0 {
-                    for &(sa, (a0, a1)) in rows.iter().take(r + AHEAD + 1).skip(r + first).step_by(EVERY) {
+                let first = if r == 0 { every } else { AHEAD };
+                if r % every == 0 {
+                    for &(sa, (a0, a1)) in rows.iter().take(r + AHEAD + 1).skip(r + first).step_by(every) {
                         k.prefetch(cells, sa.map(|v| v as f32), a0, a1);
                     }
                 }
