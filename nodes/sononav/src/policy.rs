@@ -28,7 +28,12 @@ fn size(s: &str) -> anyhow::Result<PhantomSize> {
 
 /// Generates the first `n` volumes of a split, with a progress bar.
 pub fn phantoms(split: Split, seed: u64, size: PhantomSize, n: usize) -> anyhow::Result<Vec<Phantom>> {
-    let specs: Vec<_> = volumes(split, seed, size).into_iter().take(n).collect();
+    phantoms_from(split, seed, size, 0, n)
+}
+
+/// Generates `n` volumes of a split after skipping the first `skip`, with a progress bar.
+pub fn phantoms_from(split: Split, seed: u64, size: PhantomSize, skip: usize, n: usize) -> anyhow::Result<Vec<Phantom>> {
+    let specs: Vec<_> = volumes(split, seed, size).into_iter().skip(skip).take(n).collect();
     let bar = indicatif::ProgressBar::new(specs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("generating {msg} volumes [{bar:30}] {pos}/{len} ({eta})")?
@@ -131,7 +136,9 @@ pub struct EvalArgs {
     /// or supervised (random and supervised are always added as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
-    /// intra (new sessions of training subjects) or inter (unseen subjects).
+    /// intra (new sessions of training subjects), inter (unseen subjects) or val (the
+    /// training volumes the cpu preset does not train on: for choosing among trained policies
+    /// without looking at the test sets).
     #[arg(long, default_value = "inter")]
     pub setting: String,
     /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
@@ -154,10 +161,11 @@ pub struct EvalArgs {
 }
 
 pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
-    let split: Split = a.setting.parse().map_err(anyhow::Error::msg)?;
-    if split == Split::Train {
-        bail!("--setting: intra or inter");
-    }
+    let (split, skip) = match a.setting.as_str() {
+        "val" => (Split::Train, DqnConfig::cpu(true).volumes),
+        "intra" | "inter" => (a.setting.parse().map_err(anyhow::Error::msg)?, 0),
+        s => bail!("--setting {s:?}: intra, inter or val"),
+    };
     let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
     let mut methods: Vec<String> = a.method.clone();
     for m in ["supervised", "random"] {
@@ -165,7 +173,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
             methods.push(m.into());
         }
     }
-    let phs = phantoms(split, a.seed, size(&a.size)?, usize::MAX)?;
+    let phs = phantoms_from(split, a.seed, size(&a.size)?, skip, usize::MAX)?;
     let mut rows = vec![];
     let mut all_cases = vec![];
     let mut recognizer: Option<anyhow::Result<view_recognizer::node::Recognizer>> = None;
@@ -234,7 +242,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
     let table = markdown(&rows);
     println!(
         "## Table III protocol, {} setting ({} volumes × {} starts per view)\n",
-        split.name(),
+        a.setting,
         phs.len(),
         a.starts
     );
