@@ -67,6 +67,9 @@ pub struct TrainArgs {
     /// Override how many of the benchmark's 25 training volumes are used.
     #[arg(long)]
     pub volumes: Option<usize>,
+    /// Override the weight of the large-margin term towards the supervised policy (cpu: 2).
+    #[arg(long)]
+    pub margin_weight: Option<f64>,
     #[arg(long)]
     pub resume: bool,
     #[arg(long, default_value_t = 0)]
@@ -87,6 +90,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = a.volumes {
         cfg.volumes = v;
+    }
+    if let Some(w) = a.margin_weight {
+        cfg.margin_weight = w;
     }
     cfg.seed = a.seed;
     cfg.validate().map_err(anyhow::Error::msg)?;
