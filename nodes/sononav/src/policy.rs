@@ -32,7 +32,13 @@ pub fn phantoms(split: Split, seed: u64, size: PhantomSize, n: usize) -> anyhow:
 }
 
 /// Generates `n` volumes of a split after skipping the first `skip`, with a progress bar.
-pub fn phantoms_from(split: Split, seed: u64, size: PhantomSize, skip: usize, n: usize) -> anyhow::Result<Vec<Phantom>> {
+pub fn phantoms_from(
+    split: Split,
+    seed: u64,
+    size: PhantomSize,
+    skip: usize,
+    n: usize,
+) -> anyhow::Result<Vec<Phantom>> {
     let specs: Vec<_> = volumes(split, seed, size).into_iter().skip(skip).take(n).collect();
     let bar = indicatif::ProgressBar::new(specs.len() as u64);
     bar.set_style(
@@ -246,12 +252,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         all_cases.push((m.clone(), cases));
     }
     let table = markdown(&rows);
-    println!(
-        "## Table III protocol, {} setting ({} volumes × {} starts per view)\n",
-        a.setting,
-        phs.len(),
-        a.starts
-    );
+    println!("## Table III protocol, {} setting ({} volumes × {} starts per view)\n", a.setting, phs.len(), a.starts);
     println!("{table}");
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)?;
