@@ -193,7 +193,7 @@ impl Slicer {
         // column enters a new cache line (16 cells along z) every 16 rows of z travel and at
         // every x or y cell border, so near-upright planes prefetch every 6th or 8th row,
         // the others every 4th. Tuned on `sononav bench slice` (BENCHMARKS.md): random poses
-        // with cold caches ~17 k → ~20 k slices/s; the adaptive interval added ~3 % to every
+        // with cold caches ~17 k → ~20 k slices/s; the adaptive interval added 2–7 % to every
         // pose set.
         const AHEAD: usize = 24;
         let lines_per_row = dr[0].abs() + dr[1].abs() + dr[2].abs() / 16.0;
