@@ -175,8 +175,10 @@ pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
 
 /// Trains a policy for `view` on `phantoms`; writes into `out`: `train.csv`, `curves.png`,
 /// `checkpoint.safetensors` + `checkpoint.yaml` every `log_every` updates, and
-/// `policy.safetensors` + `policy.yaml`. The replay memory is not checkpointed: a resumed run
-/// refills it before updating again.
+/// `policy.safetensors` + `policy.yaml`; with `snapshot_every` = Some(n), also the policy
+/// after every n-th update as `snapshots/<update>/<view>_<asr|noasr>.*` (the layout
+/// `sononav evaluate --policies` reads), for choosing among them on a validation set. The
+/// replay memory is not checkpointed: a resumed run refills it before updating again.
 pub fn train(
     cfg: &DqnConfig,
     view: StdView,
@@ -184,7 +186,11 @@ pub fn train(
     out: &Path,
     resume: bool,
     progress: bool,
+    snapshot_every: Option<usize>,
 ) -> Result<Vec<LogRow>, String> {
+    if snapshot_every == Some(0) {
+        return Err("snapshot_every must be ≥ 1".into());
+    }
     cfg.validate()?;
     if phantoms.is_empty() {
         return Err("no training volumes".into());
@@ -324,6 +330,12 @@ pub fn train(
         bar.inc(1);
         if st.update.is_multiple_of(cfg.target_every) {
             target_vs.copy(&vs).map_err(|e| e.to_string())?;
+        }
+        if snapshot_every.is_some_and(|n| st.update.is_multiple_of(n)) {
+            let dir = out.join("snapshots").join(st.update.to_string());
+            std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            let name = format!("{}_{}", view.name().to_ascii_lowercase(), if cfg.env.asr { "asr" } else { "noasr" });
+            save_policy(&vs, cfg.net, view, &dir.join(name))?;
         }
         let mean = |f: fn(&(f64, f64)) -> f64| {
             if returns.is_empty() { f64::NAN } else { returns.iter().map(f).sum::<f64>() / returns.len() as f64 }
@@ -475,7 +487,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("dqn_tiny_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         let cfg = tiny();
-        let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false).unwrap();
+        let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, Some(4)).unwrap();
         assert_eq!(rows.last().unwrap().update, 8);
         assert!(rows.iter().all(|r| r.loss.is_finite()));
         for f in [
@@ -488,13 +500,22 @@ mod tests {
         ] {
             assert!(dir.join(f).exists(), "{f}");
         }
+        // Snapshots after updates 4 and 8; the last is the final policy, byte for byte.
+        for u in [4, 8] {
+            let stem = dir.join(format!("snapshots/{u}/psl_asr"));
+            assert_eq!(Policy::load(&stem, Device::Cpu).unwrap().meta.view, StdView::Psl, "{u}");
+        }
+        let bytes = |p: &Path| std::fs::read(p).unwrap();
+        assert_eq!(bytes(&dir.join("snapshots/8/psl_asr.safetensors")), bytes(&dir.join("policy.safetensors")));
+        assert!(!dir.join("snapshots/2").exists());
+        assert!(train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false, Some(0)).is_err());
         // Resuming a finished run does no more updates and keeps the log.
-        let again = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false).unwrap();
+        let again = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false, None).unwrap();
         assert!(again.is_empty());
         let mut other = cfg.clone();
         other.gamma = 0.5;
         assert!(
-            train(&other, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false)
+            train(&other, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false, None)
                 .unwrap_err()
                 .contains("other settings")
         );

@@ -65,6 +65,8 @@ enum Command {
     TrainPolicy(policy::TrainArgs),
     /// The Table III protocol on the intra- or inter-subject test volumes.
     Evaluate(policy::EvalArgs),
+    /// Rank training snapshots of a policy on the validation split; copy the best.
+    SelectPolicy(policy::SelectArgs),
     /// Tracked frames → a volume: a PLUS sequence with its device-set XML, or a sweep bag.
     Reconstruct(sweep::ReconstructArgs),
     /// A raster sweep over the patient through /probe/target_pose, recorded to a bag.
@@ -319,6 +321,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainRecognizer(a) => recognizer::train_cmd(a)?,
         Command::TrainPolicy(a) => policy::train(a)?,
         Command::Evaluate(a) => policy::evaluate(a)?,
+        Command::SelectPolicy(a) => policy::select(a)?,
         Command::RoiAnalysis(a) => policy::roi_analysis(a)?,
         Command::Acquire(a) => acquire::run(a)?,
         Command::Reconstruct(a) => sweep::reconstruct_cmd(a)?,

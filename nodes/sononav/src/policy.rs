@@ -78,8 +78,17 @@ pub struct TrainArgs {
     pub margin_weight: Option<f64>,
     #[arg(long)]
     pub resume: bool,
+    /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
+    /// --policies` folder), to choose among them with `evaluate --setting val`.
+    #[arg(long)]
+    pub snapshot_every: Option<usize>,
+    /// The benchmark's seed (which volumes are generated).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Seed of the training itself (initial weights, exploration, episode starts, batches);
+    /// default: the benchmark's seed.
+    #[arg(long)]
+    pub train_seed: Option<u64>,
     #[arg(long, default_value = "full")]
     pub size: String,
 }
@@ -100,7 +109,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(w) = a.margin_weight {
         cfg.margin_weight = w;
     }
-    cfg.seed = a.seed;
+    cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
     let available = volumes(Split::Train, a.seed, size(&a.size)?).len();
     if cfg.volumes > available {
@@ -119,7 +128,8 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         cfg.updates
     );
     let t = Instant::now();
-    let rows = rl_policy::dqn::train(&cfg, view, &phs, &a.out, a.resume, true).map_err(anyhow::Error::msg)?;
+    let rows = rl_policy::dqn::train(&cfg, view, &phs, &a.out, a.resume, true, a.snapshot_every)
+        .map_err(anyhow::Error::msg)?;
     if let Some(r) = rows.last() {
         eprintln!(
             "done in {:.0} s: last loss {:.4}, mean return {:.2}, final distance {:.1} mm; policy in {}",
@@ -148,9 +158,10 @@ pub struct EvalArgs {
     /// or supervised (random and supervised are always added as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
-    /// intra (new sessions of training subjects), inter (unseen subjects) or val (the
-    /// training volumes the cpu preset does not train on: for choosing among trained policies
-    /// without looking at the test sets).
+    /// intra (new sessions of training subjects), inter (unseen subjects), val (10 further new
+    /// sessions of the cpu preset's training subjects, disjoint from the test sets: for
+    /// choosing among trained policies) or train-rest (the 15 training volumes the cpu preset
+    /// does not train on, mostly subjects it has not seen).
     #[arg(long, default_value = "inter")]
     pub setting: String,
     /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
@@ -174,9 +185,9 @@ pub struct EvalArgs {
 
 pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
     let (split, skip) = match a.setting.as_str() {
-        "val" => (Split::Train, DqnConfig::cpu(true).volumes),
-        "intra" | "inter" => (a.setting.parse().map_err(anyhow::Error::msg)?, 0),
-        s => bail!("--setting {s:?}: intra, inter or val"),
+        "train-rest" => (Split::Train, DqnConfig::cpu(true).volumes),
+        "intra" | "inter" | "val" => (a.setting.parse().map_err(anyhow::Error::msg)?, 0),
+        s => bail!("--setting {s:?}: intra, inter, val or train-rest"),
     };
     let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
     let mut methods: Vec<String> = a.method.clone();
@@ -279,6 +290,102 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         }
         std::fs::write(dir.join("cases.csv"), csv)?;
         eprintln!("wrote {}/results.{{md,json}} and cases.csv", dir.display());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct SelectArgs {
+    #[arg(long)]
+    pub view: String,
+    /// Policies trained without the shadow reward (the `rl` method).
+    #[arg(long)]
+    pub no_asr: bool,
+    /// Training runs made with `train-policy --snapshot-every N`; each RUN/snapshots/<update>/
+    /// is a candidate.
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Only snapshots from this update on.
+    #[arg(long, default_value_t = 0)]
+    pub from: usize,
+    #[arg(long, default_value_t = 3)]
+    pub starts: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "full")]
+    pub size: String,
+    /// Copy the best candidate's <view>_<asr|noasr>.{safetensors,yaml} into this folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// Ranks training snapshots by the Table III protocol on the validation split (never a test
+/// split): mean final position error, with the random policy on the same starts as reference.
+pub fn select(a: SelectArgs) -> anyhow::Result<()> {
+    let view = parse_view(&a.view)?;
+    let asr = !a.no_asr;
+    let name = format!("{}_{}", view.name().to_ascii_lowercase(), if asr { "asr" } else { "noasr" });
+    let mut candidates = vec![];
+    for run in &a.runs {
+        let dir = run.join("snapshots");
+        let entries =
+            std::fs::read_dir(&dir).with_context(|| format!("{}: train with --snapshot-every N", dir.display()))?;
+        for e in entries {
+            let e = e?;
+            let Some(update) = e.file_name().to_str().and_then(|s| s.parse::<usize>().ok()) else { continue };
+            if update >= a.from && e.path().join(format!("{name}.safetensors")).exists() {
+                candidates.push((run.clone(), update, e.path().join(&name)));
+            }
+        }
+    }
+    candidates.sort_by(|x, y| (&x.0, x.1).cmp(&(&y.0, y.1)));
+    if candidates.is_empty() {
+        bail!("no {name} snapshots from update {} in {:?}", a.from, a.runs);
+    }
+    let phs = phantoms(Split::Val, a.seed, size(&a.size)?, usize::MAX)?;
+    let env = EnvConfig { asr: false, ..DqnConfig::cpu(asr).env };
+    let mean =
+        |c: &[rl_policy::evaluate::Case]| rl_policy::evaluate::mean_std(&c.iter().map(|c| c.d_mm).collect::<Vec<_>>());
+    let random =
+        mean(&evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Random).map_err(anyhow::Error::msg)?).0;
+    let bar = indicatif::ProgressBar::new(candidates.len() as u64);
+    bar.set_style(indicatif::ProgressStyle::with_template("validating [{bar:30}] {pos}/{len} snapshots ({eta})")?);
+    let mut rows = vec![];
+    for (run, update, stem) in candidates {
+        let policy = Policy::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
+        if policy.meta.view != view {
+            bail!("{} is a {} policy, not {}", stem.display(), policy.meta.view.name(), view.name());
+        }
+        let env = EnvConfig { obs_size: policy.meta.net.input, ..env };
+        let mut f = |obs: &[u8]| policy.act(obs).0;
+        let cases =
+            evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f)).map_err(anyhow::Error::msg)?;
+        let (m, sd) = mean(&cases);
+        bar.println(format!("{} update {update}: {m:.2} ± {sd:.2} mm", run.display()));
+        rows.push((m, sd, run, update, stem));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    rows.sort_by(|x, y| x.0.total_cmp(&y.0));
+    println!(
+        "## {} {} on the validation split ({} volumes × {} starts; random policy {random:.2} mm)\n",
+        view.name(),
+        if asr { "rl+asr" } else { "rl" },
+        phs.len(),
+        a.starts
+    );
+    println!("| run | update | position error (mm) | ratio to random |\n|---|---|---|---|");
+    for (m, sd, run, update, _) in &rows {
+        println!("| {} | {update} | {m:.2} ± {sd:.2} | {:.3} |", run.display(), m / random);
+    }
+    if let Some(out) = &a.out {
+        let best = &rows[0].4;
+        std::fs::create_dir_all(out)?;
+        for ext in ["safetensors", "yaml"] {
+            std::fs::copy(best.with_extension(ext), out.join(&name).with_extension(ext))
+                .with_context(|| format!("copying {}", best.display()))?;
+        }
+        eprintln!("copied {} to {}", best.display(), out.display());
     }
     Ok(())
 }
