@@ -270,7 +270,8 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         std::fs::write(dir.join("results.md"), &table)?;
         let json = serde_json_like(&rows);
         std::fs::write(dir.join("results.json"), json)?;
-        // Every episode, for the distributions behind the means.
+        // Every episode, for the distributions behind the means; `volume` is the index in
+        // the benchmark's split (10–24 for train-rest).
         let mut csv = String::from("method,view,volume,start,position_mm,orientation_deg,ssim,steps\n");
         for (m, cases) in &all_cases {
             let mut start = std::collections::HashMap::new();
@@ -279,7 +280,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                 csv += &format!(
                     "{m},{},{},{k},{:.3},{:.3},{:.4},{}\n",
                     c.view.name(),
-                    c.volume,
+                    c.volume + skip,
                     c.d_mm,
                     c.theta_deg,
                     c.ssim,
