@@ -152,6 +152,17 @@ pub fn shipped_policy(view: StdView, asr: bool) -> PathBuf {
     ))
 }
 
+/// The Table III protocol's draw: starts per volume, benchmark seed, volume size.
+#[derive(clap::Args)]
+pub struct ProtocolArgs {
+    #[arg(long, default_value_t = 3)]
+    pub starts: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "full")]
+    pub size: String,
+}
+
 #[derive(clap::Args)]
 pub struct EvalArgs {
     /// rl, rl+asr, rl+dl, rl+asr+dl (the dual-agent method through the coordinator core), random
@@ -172,12 +183,8 @@ pub struct EvalArgs {
     pub recognizer: Option<PathBuf>,
     #[arg(long, value_delimiter = ',', default_value = "psl,psap,tsp")]
     pub views: Vec<String>,
-    #[arg(long, default_value_t = 3)]
-    pub starts: usize,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    #[arg(long, default_value = "full")]
-    pub size: String,
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
     /// Write results.md, results.json and cases.csv (every episode) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -196,7 +203,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
             methods.push(m.into());
         }
     }
-    let phs = phantoms_from(split, a.seed, size(&a.size)?, skip, usize::MAX)?;
+    let phs = phantoms_from(split, a.protocol.seed, size(&a.protocol.size)?, skip, usize::MAX)?;
     let mut rows = vec![];
     let mut all_cases = vec![];
     let mut recognizer: Option<anyhow::Result<view_recognizer::node::Recognizer>> = None;
@@ -209,16 +216,16 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                     &phs,
                     view,
                     EnvConfig { asr: false, ..Default::default() },
-                    a.starts,
-                    a.seed,
+                    a.protocol.starts,
+                    a.protocol.seed,
                     &mut Mover::Random,
                 ),
                 "supervised" => evaluate_view(
                     &phs,
                     view,
                     EnvConfig { asr: false, ..Default::default() },
-                    a.starts,
-                    a.seed,
+                    a.protocol.starts,
+                    a.protocol.seed,
                     &mut Mover::Supervised,
                 ),
                 "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" => {
@@ -246,11 +253,12 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                         let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref()));
                         let rec = rec.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
                         let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
-                        let cc = coordinator::Config { use_recognizer: true, seed: a.seed, ..Default::default() };
+                        let cc =
+                            coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
                         let mut agents = crate::scan::Agents { policy: &mut f, recognizer: &mut r };
-                        crate::scan::evaluate_view(&phs, view, env, cc, a.starts, a.seed, &mut agents)
+                        crate::scan::evaluate_view(&phs, view, env, cc, a.protocol.starts, a.protocol.seed, &mut agents)
                     } else {
-                        evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f))
+                        evaluate_view(&phs, view, env, a.protocol.starts, a.protocol.seed, &mut Mover::Policy(&mut f))
                     }
                 }
                 other => bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, random or supervised"),
@@ -263,7 +271,12 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         all_cases.push((m.clone(), cases));
     }
     let table = markdown(&rows);
-    println!("## Table III protocol, {} setting ({} volumes × {} starts per view)\n", a.setting, phs.len(), a.starts);
+    println!(
+        "## Table III protocol, {} setting ({} volumes × {} starts per view)\n",
+        a.setting,
+        phs.len(),
+        a.protocol.starts
+    );
     println!("{table}");
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)?;
@@ -309,12 +322,8 @@ pub struct SelectArgs {
     /// Only snapshots from this update on.
     #[arg(long, default_value_t = 0)]
     pub from: usize,
-    #[arg(long, default_value_t = 3)]
-    pub starts: usize,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    #[arg(long, default_value = "full")]
-    pub size: String,
+    #[command(flatten)]
+    pub protocol: ProtocolArgs,
     /// Copy the best candidate's <view>_<asr|noasr>.{safetensors,yaml} into this folder.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -343,12 +352,15 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     if candidates.is_empty() {
         bail!("no {name} snapshots from update {} in {:?}", a.from, a.runs);
     }
-    let phs = phantoms(Split::Val, a.seed, size(&a.size)?, usize::MAX)?;
+    let phs = phantoms(Split::Val, a.protocol.seed, size(&a.protocol.size)?, usize::MAX)?;
     let env = EnvConfig { asr: false, ..DqnConfig::cpu(asr).env };
     let mean =
         |c: &[rl_policy::evaluate::Case]| rl_policy::evaluate::mean_std(&c.iter().map(|c| c.d_mm).collect::<Vec<_>>());
-    let random =
-        mean(&evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Random).map_err(anyhow::Error::msg)?).0;
+    let random = mean(
+        &evaluate_view(&phs, view, env, a.protocol.starts, a.protocol.seed, &mut Mover::Random)
+            .map_err(anyhow::Error::msg)?,
+    )
+    .0;
     let bar = indicatif::ProgressBar::new(candidates.len() as u64);
     bar.set_style(indicatif::ProgressStyle::with_template("validating [{bar:30}] {pos}/{len} snapshots ({eta})")?);
     let mut rows = vec![];
@@ -359,8 +371,8 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
         }
         let env = EnvConfig { obs_size: policy.meta.net.input, ..env };
         let mut f = |obs: &[u8]| policy.act(obs).0;
-        let cases =
-            evaluate_view(&phs, view, env, a.starts, a.seed, &mut Mover::Policy(&mut f)).map_err(anyhow::Error::msg)?;
+        let cases = evaluate_view(&phs, view, env, a.protocol.starts, a.protocol.seed, &mut Mover::Policy(&mut f))
+            .map_err(anyhow::Error::msg)?;
         let (m, sd) = mean(&cases);
         bar.println(format!("{} update {update}: {m:.2} ± {sd:.2} mm", run.display()));
         rows.push((m, sd, run, update, stem));
@@ -373,7 +385,7 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
         view.name(),
         if asr { "rl+asr" } else { "rl" },
         phs.len(),
-        a.starts
+        a.protocol.starts
     );
     println!("| run | update | position error (mm) | ratio to random |\n|---|---|---|---|");
     for (m, sd, run, update, _) in &rows {
