@@ -334,8 +334,7 @@ pub fn train(
         if snapshot_every.is_some_and(|n| st.update.is_multiple_of(n)) {
             let dir = out.join("snapshots").join(st.update.to_string());
             std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            let name = format!("{}_{}", view.name().to_ascii_lowercase(), if cfg.env.asr { "asr" } else { "noasr" });
-            save_policy(&vs, cfg.net, view, &dir.join(name))?;
+            save_policy(&vs, cfg.net, view, &dir.join(policy_name(view, cfg.env.asr)))?;
         }
         let mean = |f: fn(&(f64, f64)) -> f64| {
             if returns.is_empty() { f64::NAN } else { returns.iter().map(f).sum::<f64>() / returns.len() as f64 }
@@ -392,6 +391,11 @@ pub fn train(
     bar.finish_and_clear();
     save_policy(&vs, cfg.net, view, &out.join("policy"))?;
     Ok(rows)
+}
+
+/// The file stem of a view's policy: `<view>_<asr|noasr>` (shipped, snapshots, `--policies`).
+pub fn policy_name(view: StdView, asr: bool) -> String {
+    format!("{}_{}", view.name().to_ascii_lowercase(), if asr { "asr" } else { "noasr" })
 }
 
 /// What a policy file says about itself.

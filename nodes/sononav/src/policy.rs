@@ -1,7 +1,7 @@
 //! `sononav train-policy`, `sononav evaluate`, `sononav roi-analysis` and `sononav bench env|policy`.
 
 use anyhow::{Context, bail};
-use rl_policy::dqn::{DqnConfig, Policy};
+use rl_policy::dqn::{DqnConfig, Policy, policy_name};
 use rl_policy::env::{EnvConfig, NavEnv};
 use rl_policy::evaluate::{Mover, evaluate_view, markdown, summarize};
 use sim_probe::benchmark::{Split, volumes};
@@ -79,7 +79,7 @@ pub struct TrainArgs {
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
-    /// --policies` folder), to choose among them with `evaluate --setting val`.
+    /// --policies` folder), to choose among them with `select-policy`.
     #[arg(long)]
     pub snapshot_every: Option<usize>,
     /// The benchmark's seed (which volumes are generated).
@@ -145,11 +145,16 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
 
 /// Where shipped policies live: `models/rl_policy/<view>_<asr|noasr>`.
 pub fn shipped_policy(view: StdView, asr: bool) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy").join(format!(
-        "{}_{}",
-        view.name().to_ascii_lowercase(),
-        if asr { "asr" } else { "noasr" }
-    ))
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy").join(policy_name(view, asr))
+}
+
+/// Loads the policy at `stem` and checks that it was trained for `view`.
+fn load_policy(stem: &Path, view: StdView) -> anyhow::Result<Policy> {
+    let policy = Policy::load(stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
+    if policy.meta.view != view {
+        bail!("{} is a {} policy, not {}", stem.display(), policy.meta.view.name(), view.name());
+    }
+    Ok(policy)
 }
 
 /// The Table III protocol's draw: starts per volume, benchmark seed, volume size.
@@ -231,21 +236,12 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                 "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" => {
                     let asr = m.contains("asr");
                     let stem = match &a.policies {
-                        Some(d) => d.join(format!(
-                            "{}_{}",
-                            view.name().to_ascii_lowercase(),
-                            if asr { "asr" } else { "noasr" }
-                        )),
+                        Some(d) => d.join(policy_name(view, asr)),
                         None => shipped_policy(view, asr),
                     };
-                    let policy = Policy::load(&stem, tch::Device::cuda_if_available())
-                        .map_err(anyhow::Error::msg)
-                        .with_context(|| {
-                            format!("policy for {} ({m}); train one with `sononav train-policy`", view.name())
-                        })?;
-                    if policy.meta.view != view {
-                        bail!("{} is a {} policy, not {}", stem.display(), policy.meta.view.name(), view.name());
-                    }
+                    let policy = load_policy(&stem, view).with_context(|| {
+                        format!("policy for {} ({m}); train one with `sononav train-policy`", view.name())
+                    })?;
                     let cfg = DqnConfig::cpu(asr);
                     let env = EnvConfig { obs_size: policy.meta.net.input, asr: false, ..cfg.env };
                     let mut f = |obs: &[u8]| policy.act(obs).0;
@@ -334,7 +330,7 @@ pub struct SelectArgs {
 pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     let view = parse_view(&a.view)?;
     let asr = !a.no_asr;
-    let name = format!("{}_{}", view.name().to_ascii_lowercase(), if asr { "asr" } else { "noasr" });
+    let name = policy_name(view, asr);
     let mut candidates = vec![];
     for run in &a.runs {
         let dir = run.join("snapshots");
@@ -365,10 +361,7 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     bar.set_style(indicatif::ProgressStyle::with_template("validating [{bar:30}] {pos}/{len} snapshots ({eta})")?);
     let mut rows = vec![];
     for (run, update, stem) in candidates {
-        let policy = Policy::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
-        if policy.meta.view != view {
-            bail!("{} is a {} policy, not {}", stem.display(), policy.meta.view.name(), view.name());
-        }
+        let policy = load_policy(&stem, view)?;
         let env = EnvConfig { obs_size: policy.meta.net.input, ..env };
         let mut f = |obs: &[u8]| policy.act(obs).0;
         let cases = evaluate_view(&phs, view, env, a.protocol.starts, a.protocol.seed, &mut Mover::Policy(&mut f))
