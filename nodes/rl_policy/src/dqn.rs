@@ -5,7 +5,7 @@
 
 use crate::env::{EnvConfig, FRAMES, NavEnv};
 use crate::replay::Replay;
-use crate::sonoqnet::{NetConfig, SonoQNet, to_input};
+use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, to_input};
 use serde::{Deserialize, Serialize};
 use sim_probe::noise::Rng;
 use sim_probe::{Action, Phantom, StdView};
@@ -167,8 +167,11 @@ struct State {
 /// Greedy action of one observation.
 pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
     let s = net.config.input;
-    let q = tch::no_grad(|| net.forward_t(&to_input(obs, 1, s, device), false)).to_device(Device::Cpu).view([-1]);
-    let q = Vec::<f32>::try_from(q).expect("10 Q-values");
+    argmax_q(tch::no_grad(|| net.forward_t(&to_input(obs, 1, s, device), false)))
+}
+
+fn argmax_q(q: Tensor) -> (usize, Vec<f32>) {
+    let q = Vec::<f32>::try_from(q.to_device(Device::Cpu).view([-1])).expect("10 Q-values");
     let a = (0..q.len()).max_by(|&i, &j| q[i].total_cmp(&q[j])).expect("10 actions");
     (a, q)
 }
@@ -413,10 +416,12 @@ pub fn save_policy(vs: &nn::VarStore, net: NetConfig, view: StdView, stem: &Path
         .map_err(|e| e.to_string())
 }
 
-/// A trained policy: its variables, net and metadata.
+/// A trained policy: its variables, net, inference net and metadata.
 pub struct Policy {
     pub vs: nn::VarStore,
     pub net: SonoQNet,
+    /// `net` frozen at load; `act` runs it.
+    pub frozen: FrozenQNet,
     pub meta: PolicyMeta,
 }
 
@@ -429,11 +434,14 @@ impl Policy {
         let net = SonoQNet::new(&vs.root(), meta.net).map_err(|e| format!("{}: {e}", y.display()))?;
         let w = stem.with_extension("safetensors");
         vs.load(&w).map_err(|e| format!("{}: {e}", w.display()))?;
-        Ok(Policy { vs, net, meta })
+        let frozen = net.freeze();
+        Ok(Policy { vs, net, frozen, meta })
     }
 
+    /// Greedy action and the 10 Q-values of one observation.
     pub fn act(&self, obs: &[u8]) -> (usize, Vec<f32>) {
-        greedy(&self.net, obs, self.vs.device())
+        let s = self.meta.net.input;
+        argmax_q(self.frozen.forward(&to_input(obs, 1, s, self.vs.device())))
     }
 }
 

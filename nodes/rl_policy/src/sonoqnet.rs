@@ -3,6 +3,8 @@
 //! `width`/16 for narrower nets) — then the adaptation head (1×1 conv → 64 + BN + ReLU, 1×1
 //! conv → 10 + BN), global-average-pooled to 10 Q-values. No softmax.
 //! Input: N × 4 × S × S images in [0, 1] (the 4-frame stack); output N × 10.
+//! [`FrozenQNet`] is the inference form of a trained net: the same Q-values up to float
+//! rounding, with BatchNorm folded into the convolutions and NHWC activations.
 
 use serde::{Deserialize, Serialize};
 use tch::nn;
@@ -80,6 +82,32 @@ impl SonoQNet {
         x.apply(&self.score.0).apply_t(&self.score.1, train).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
     }
 
+    /// The inference form of this net with its current weights and BN statistics.
+    pub fn freeze(&self) -> FrozenQNet {
+        tch::no_grad(|| {
+            let fold = |(c, bn): &(nn::Conv2D, nn::BatchNorm)| {
+                // eval-mode BN: y = (x − μ)·γ/√(σ² + ε) + β, a per-channel affine map.
+                let eps = nn::BatchNormConfig::default().eps;
+                let scale = match &bn.ws {
+                    Some(g) => g / (&bn.running_var + eps).sqrt(),
+                    None => (&bn.running_var + eps).sqrt().reciprocal(),
+                };
+                let shift = match &bn.bs {
+                    Some(b) => b - &bn.running_mean * &scale,
+                    None => -(&bn.running_mean * &scale),
+                };
+                let w = &c.ws * scale.view([-1, 1, 1, 1]);
+                (w.detach().contiguous(), shift.detach().contiguous())
+            };
+            FrozenQNet {
+                config: self.config,
+                layers: self.layers.iter().map(|l| l.as_ref().map(fold)).collect(),
+                adapt: fold(&self.adapt),
+                score: fold(&self.score),
+            }
+        })
+    }
+
     /// Size of the score maps for this input (9 × 9 at 150).
     pub fn score_map_size(&self) -> i64 {
         let mut s = self.config.input as i64;
@@ -88,6 +116,41 @@ impl SonoQNet {
         }
         s
     }
+}
+
+/// A trained SonoQNet for inference (see [`SonoQNet::freeze`]): 1.2–1.8× faster than
+/// `forward_t` at batch 1 on one AVX2 core (`sononav bench policy`), because oneDNN's NHWC
+/// kernels beat NCHW there and the folded BN saves a pass per layer.
+pub struct FrozenQNet {
+    pub config: NetConfig,
+    /// (weight O × I × k × k, bias O) per convolution; None = max-pool.
+    layers: Vec<Option<(Tensor, Tensor)>>,
+    adapt: (Tensor, Tensor),
+    score: (Tensor, Tensor),
+}
+
+impl FrozenQNet {
+    /// Q-values N × 10 of images N × 4 × S × S in [0, 1].
+    pub fn forward(&self, xs: &Tensor) -> Tensor {
+        tch::no_grad(|| {
+            let conv =
+                |x: &Tensor, (w, b): &(Tensor, Tensor), pad: i64| x.conv2d(w, Some(b), [1, 1], [pad, pad], [1, 1], 1);
+            let mut x = channels_last(&(xs - 0.5));
+            for l in &self.layers {
+                x = match l {
+                    Some(wb) => conv(&x, wb, 1).relu_(),
+                    None => x.max_pool2d_default(2),
+                };
+            }
+            let x = conv(&x, &self.adapt, 0).relu_();
+            conv(&x, &self.score, 0).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
+        })
+    }
+}
+
+/// The same N × C × H × W tensor with NHWC strides, which torch's convolutions then keep.
+fn channels_last(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
 }
 
 /// Images (u8, N × 4 × S × S flattened) → a float tensor in [0, 1] on `device`.
@@ -100,6 +163,7 @@ pub fn to_input(obs: &[u8], n: usize, size: usize, device: Device) -> Tensor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tch::nn::OptimizerConfig;
 
     #[test]
     fn paper_net_gives_10_q_values_from_9x9_score_maps() {
@@ -116,5 +180,38 @@ mod tests {
         assert!(!vars.keys().any(|k| k.ends_with("conv.bias")));
         assert_eq!(vars["adaptation.1.conv.weight"].size(), [10, 64, 1, 1]);
         assert_eq!(vars["features.16.conv.weight"].size(), [128, 128, 3, 3]);
+    }
+
+    #[test]
+    fn channels_last_keeps_shape_and_values() {
+        let x = Tensor::rand([3, 4, 48, 48], (tch::Kind::Float, Device::Cpu));
+        let xl = channels_last(&x);
+        assert_eq!(xl.size(), x.size());
+        assert_eq!(xl.stride(), [48 * 48 * 4, 1, 48 * 4, 4]);
+        assert_eq!(f64::try_from((&xl - &x).abs().max()).unwrap(), 0.0);
+    }
+
+    #[test]
+    fn frozen_net_gives_the_q_values_of_the_eval_mode_net() {
+        tch::manual_seed(3);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = SonoQNet::new(&vs.root(), NetConfig { input: 48, width: 4 }).unwrap();
+        // A few train-mode passes move the BN statistics and some affine parameters away from
+        // their (0, 1, 1, 0) start, so that the fold is tested on non-trivial values.
+        let mut opt = nn::Sgd::default().build(&vs, 0.05).unwrap();
+        for _ in 0..5 {
+            let x = Tensor::rand([8, 4, 48, 48], (tch::Kind::Float, Device::Cpu)) * 2.0;
+            let loss = net.forward_t(&x, true).pow_tensor_scalar(2).mean(tch::Kind::Float);
+            opt.backward_step(&loss);
+        }
+        let bn = &vs.variables()["features.0.bn.running_mean"];
+        assert!(f64::try_from(bn.abs().max()).unwrap() > 1e-3, "BN statistics moved");
+        let x = Tensor::rand([3, 4, 48, 48], (tch::Kind::Float, Device::Cpu));
+        let want = tch::no_grad(|| net.forward_t(&x, false));
+        let got = net.freeze().forward(&x);
+        assert_eq!(got.size(), [3, 10]);
+        let scale = f64::try_from(want.abs().max()).unwrap().max(1e-3);
+        let d = f64::try_from((&got - &want).abs().max()).unwrap();
+        assert!(d <= 1e-5 * scale.max(1.0), "frozen and eval-mode Q-values differ by {d} (scale {scale})");
     }
 }

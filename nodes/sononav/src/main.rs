@@ -218,7 +218,7 @@ enum BenchCommand {
         #[arg(long, default_value_t = 500)]
         steps: usize,
     },
-    /// SonoQNet forward latency (batch 1, CPU), paper net against the cpu-preset net.
+    /// SonoQNet forward latency (batch 1, CPU): the frozen paper net against its training form, and the cpu net.
     Policy {
         #[arg(long, default_value_t = 100)]
         reps: usize,

@@ -511,19 +511,26 @@ pub fn bench_policy(reps: usize, threads: i32) -> anyhow::Result<()> {
     use rl_policy::sonoqnet::{NetConfig, SonoQNet, to_input};
     tch::set_num_threads(threads);
     let mut res = vec![];
-    for (name, cfg) in
-        [("paper (150 × 150, width 16)", NetConfig::paper()), ("cpu (75 × 75, width 8)", DqnConfig::cpu(true).net)]
-    {
+    for (name, cfg, frozen) in [
+        ("paper (150 × 150, width 16), frozen: BN folded, NHWC (as deployed)", NetConfig::paper(), true),
+        ("paper, training form: BN layers, NCHW (baseline)", NetConfig::paper(), false),
+        ("cpu (75 × 75, width 8), frozen", DqnConfig::cpu(true).net, true),
+    ] {
         let vs = tch::nn::VarStore::new(tch::Device::Cpu);
         let net = SonoQNet::new(&vs.root(), cfg).map_err(anyhow::Error::msg)?;
+        let fnet = net.freeze();
         let obs = vec![128u8; 4 * cfg.input * cfg.input];
+        let run = || {
+            let x = to_input(&obs, 1, cfg.input, tch::Device::Cpu);
+            if frozen { fnet.forward(&x) } else { tch::no_grad(|| net.forward_t(&x, false)) }
+        };
         for _ in 0..5 {
-            let _ = tch::no_grad(|| net.forward_t(&to_input(&obs, 1, cfg.input, tch::Device::Cpu), false));
+            let _ = run();
         }
         let mut ms: Vec<f64> = (0..reps)
             .map(|_| {
                 let t = Instant::now();
-                let q = tch::no_grad(|| net.forward_t(&to_input(&obs, 1, cfg.input, tch::Device::Cpu), false));
+                let q = run();
                 std::hint::black_box(f64::try_from(q.sum(tch::Kind::Float)).unwrap_or(0.0));
                 t.elapsed().as_secs_f64() * 1e3
             })
@@ -536,6 +543,7 @@ pub fn bench_policy(reps: usize, threads: i32) -> anyhow::Result<()> {
     for (n, m, p) in &res {
         println!("| {n} | {m:.2} | {p:.2} |");
     }
-    println!("ratio paper / cpu: {:.1}×", res[0].1 / res[1].1);
+    println!("paper net, training form / frozen: {:.2}×", res[1].1 / res[0].1);
+    println!("ratio paper / cpu (both frozen): {:.1}×", res[0].1 / res[2].1);
     Ok(())
 }
