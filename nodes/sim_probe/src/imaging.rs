@@ -95,8 +95,12 @@ pub struct Slicer {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Path {
     Scalar,
-    /// 8 pixels per step on bricks, four 32-bit gathers of x-neighbour pairs.
+    /// 8 pixels per step on bricks, four 32-bit gathers of x-neighbour pairs (volumes too
+    /// large for the cell layout).
     Avx2,
+    /// The AVX-512 kernel's arithmetic on 8-lane AVX2 registers, on cells: one 64-bit gather
+    /// element per pixel, and the same bytes as [`Path::Avx512`].
+    Avx2Cells,
     /// 16 pixels per step on cells, one 64-bit gather per pixel fetches all eight neighbours.
     Avx512,
 }
@@ -131,6 +135,8 @@ impl Slicer {
         let offset = [0, 1, 2].map(|a| 1.0 - crate::geom::dot(rows[a], volume.origin));
         let (path, data) = if cells_fit(n) && simd::avx512_available() {
             (Path::Avx512, Layout::Cells(cells(n, at)))
+        } else if cells_fit(n) && simd::available() {
+            (Path::Avx2Cells, Layout::Cells(cells(n, at)))
         } else {
             let (bytes, nb) = bricks(n, at);
             let path = if bytes.len() < i32::MAX as usize && simd::available() { Path::Avx2 } else { Path::Scalar };
@@ -145,13 +151,21 @@ impl Slicer {
         self
     }
 
-    /// Uses at most the AVX2 path (for comparison and tests): the bricked layout.
+    /// Uses at most AVX2 (for comparison and tests): the 8-lane kernel on the same cells.
     pub fn without_avx512(mut self) -> Slicer {
+        if self.path == Path::Avx512 {
+            self.path = if simd::available() { Path::Avx2Cells } else { Path::Scalar };
+        }
+        self
+    }
+
+    /// The bricked layout and its AVX2 kernel (for comparison and tests).
+    pub fn bricked(mut self) -> Slicer {
         if let Layout::Cells(c) = &self.data {
             let n = self.n;
             let (bytes, nb) = bricks(n, |i, j, k| c[k + n[2] * (i + n[0] * j)] as u8);
             self.data = Layout::Bricks { bytes, nb };
-            if self.path == Path::Avx512 {
+            if self.path != Path::Scalar {
                 self.path = if bytes_fit(&self.data) && simd::available() { Path::Avx2 } else { Path::Scalar };
             }
         }
@@ -186,7 +200,11 @@ impl Slicer {
         let lim = [0, 1, 2].map(|a| (self.n[a] - 1) as f64);
         let inv = dc.map(|v| if v.abs() < 1e-12 { 0.0 } else { 1.0 / v });
         let d = dc.map(|v| v as f32);
-        let row16 = if self.path == Path::Avx512 { simd::Row16::new(d, self.n) } else { None };
+        let kernel = match self.path {
+            Path::Avx512 => simd::Row16::new(d, self.n).map(simd::CellKernel::K16),
+            Path::Avx2Cells => simd::Row8::new(d, self.n).map(simd::CellKernel::K8),
+            _ => None,
+        };
         // Software prefetch into L2 of the row AHEAD further down, every `every`-th row (and,
         // from row 0, the rows before it): a tilted plane crosses a new cell column every row
         // or two, and the hardware prefetchers cannot follow 150 interleaved columns. A pixel
@@ -206,7 +224,7 @@ impl Slicer {
             })
             .collect();
         for (r, row) in out.chunks_exact_mut(w).enumerate() {
-            if let (Some(k), Layout::Cells(cells)) = (&row16, &self.data) {
+            if let (Some(k), Layout::Cells(cells)) = (&kernel, &self.data) {
                 let first = if r == 0 { every } else { AHEAD };
                 if r % every == 0 {
                     for &(sa, (a0, a1)) in rows.iter().take(r + AHEAD + 1).skip(r + first).step_by(every) {
@@ -236,7 +254,7 @@ impl Slicer {
                 }
                 Layout::Cells(cells) => {
                     let n = self.n;
-                    let c0 = match &row16 {
+                    let c0 = match &kernel {
                         Some(k) => k.row(cells, s, c0, c1, row),
                         None => c0,
                     };
@@ -301,7 +319,7 @@ fn huge_pages<T>(buf: &mut [T]) {
     let _ = buf;
 }
 
-/// Whether padded dims `n` suit the AVX-512 kernel's index arithmetic: x and y packed in
+/// Whether padded dims `n` suit the cell kernels' index arithmetic: x and y packed in
 /// 16-bit halves, cell indices in i32.
 fn cells_fit(n: [usize; 3]) -> bool {
     n[0] < i16::MAX as usize && n[1] < i16::MAX as usize && n[0] * n[1] * n[2] < i32::MAX as usize
@@ -353,7 +371,8 @@ fn cells(n: [usize; 3], at: impl Fn(usize, usize, usize) -> u8) -> Vec<u32> {
 }
 
 /// The vector paths: AVX2 on bricks (8 pixels at a time, each x-neighbour pair fetched by one
-/// 32-bit gather) and AVX-512 on cells ([`simd::Row16`]).
+/// 32-bit gather), and on cells AVX-512 ([`simd::Row16`]) or the same arithmetic in AVX2
+/// ([`simd::Row8`]).
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod simd {
@@ -541,6 +560,213 @@ mod simd {
         }
     }
 
+    /// A cell kernel chosen once per slice (one per slice on the stack, so the size
+    /// difference of the variants costs nothing; a Box would cost an allocation).
+    #[derive(Clone, Copy)]
+    #[allow(clippy::large_enum_variant)]
+    pub enum CellKernel {
+        K16(Row16),
+        K8(Row8),
+    }
+
+    impl CellKernel {
+        pub fn prefetch(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize) {
+            match self {
+                CellKernel::K16(k) => k.prefetch(cells, s, c0, c1),
+                CellKernel::K8(k) => k.prefetch(cells, s, c0, c1),
+            }
+        }
+        pub fn row(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+            match self {
+                CellKernel::K16(k) => k.row(cells, s, c0, c1, out),
+                CellKernel::K8(k) => k.row(cells, s, c0, c1, out),
+            }
+        }
+    }
+
+    /// [`Row16`] on AVX2 + FMA: blocks of 16 columns as two 8-lane halves, with the same
+    /// positions (one FMA at a block start, then +16·d per block), fractions, corner
+    /// decoding, lerps and rounding, so it writes the bytes Row16 writes. It needs one
+    /// 64-bit gather element per pixel where the bricked kernel needs four 32-bit ones,
+    /// which matters on cores with slow gathers (Zen 3).
+    #[derive(Clone, Copy)]
+    pub struct Row8 {
+        xy_mul: __m256i,
+        nz: __m256i,
+        d: [__m256; 3],
+        step: [__m256; 3],
+        n: [usize; 3],
+    }
+
+    impl Row8 {
+        /// None without AVX2 and FMA or when `n` does not fit the index arithmetic.
+        pub fn new(d: [f32; 3], n: [usize; 3]) -> Option<Row8> {
+            // SAFETY: the features were detected.
+            (available() && super::cells_fit(n)).then(|| unsafe { Row8::setup(d, n) })
+        }
+
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn setup(d: [f32; 3], n: [usize; 3]) -> Row8 {
+            Row8 {
+                xy_mul: _mm256_set1_epi32(1 | ((n[0] as i32) << 16)),
+                nz: _mm256_set1_epi32(n[2] as i32),
+                d: d.map(|v| _mm256_set1_ps(v)),
+                step: d.map(|v| _mm256_set1_ps(16.0 * v)),
+                n,
+            }
+        }
+
+        /// Prefetches the cells of columns [c0, c1) (whole blocks of 8) of a later row into L2.
+        pub fn prefetch(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize) {
+            // SAFETY: `new` checked the features; a prefetch never faults, whatever the
+            // address (the addresses are computed with wrapping arithmetic).
+            unsafe { self.prefetch_avx2(cells, s, c0, c1) }
+        }
+
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn prefetch_avx2(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize) {
+            let base = cells.as_ptr() as *const i8;
+            let lane = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+            let s = s.map(|v| _mm256_set1_ps(v));
+            let mut c = c0;
+            while c + 8 <= c1 {
+                let cf = _mm256_add_ps(_mm256_set1_ps(c as f32), lane);
+                let [x, y, z] = [0, 1, 2].map(|a| _mm256_fmadd_ps(cf, self.d[a], s[a]));
+                let mut ib = [0u32; 8];
+                // SAFETY: 32 bytes written into a 32-byte array.
+                unsafe { _mm256_storeu_si256(ib.as_mut_ptr() as *mut _, self.index(x, y, z)) };
+                for &i in &ib {
+                    _mm_prefetch::<_MM_HINT_T1>(base.wrapping_add(4 * i as usize));
+                }
+                c += 8;
+            }
+        }
+
+        /// Cell indices ⌊z⌋ + n_z·(⌊x⌋ + n_x·⌊y⌋) of coordinates ≥ 0.
+        #[inline]
+        #[target_feature(enable = "avx2,fma")]
+        fn index(&self, x: __m256, y: __m256, z: __m256) -> __m256i {
+            let (xi, yi, zi) = (_mm256_cvttps_epi32(x), _mm256_cvttps_epi32(y), _mm256_cvttps_epi32(z));
+            let xy = _mm256_madd_epi16(_mm256_or_si256(xi, _mm256_slli_epi32::<16>(yi)), self.xy_mul);
+            _mm256_add_epi32(_mm256_mullo_epi32(xy, self.nz), zi)
+        }
+
+        /// Samples columns [c0, c1) of the row starting at padded index `s`, 16 at a time
+        /// (when there are at least 16); returns where the scalar remainder starts. Callers
+        /// pass only columns that `inside_range` accepted.
+        pub fn row(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+            let n = self.n;
+            assert!(c1 <= out.len() && cells.len() > n[0] * n[1] * n[2]);
+            // SAFETY: `new` checked the features; the cell indices are bounded as in
+            // `Row16::row`, so each cell and the one after it lie inside `cells`.
+            unsafe { self.row_avx2(cells, s, c0, c1, out) }
+        }
+
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn row_avx2(&self, cells: &[u32], s: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) -> usize {
+            if c1 < c0 + 16 {
+                return c0;
+            }
+            let base = cells.as_ptr() as *const i64;
+            let lanes = [
+                _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
+                _mm256_setr_ps(8.0, 9.0, 10.0, 11.0, 12.0, 13.0, 14.0, 15.0),
+            ];
+            let offset_half = _mm256_set1_ps(32768.0 - 0.5);
+            let (d, step) = (self.d, self.step);
+            let s = s.map(|v| _mm256_set1_ps(v));
+            let at = |c: usize| {
+                lanes.map(|lane| {
+                    let cf = _mm256_add_ps(_mm256_set1_ps(c as f32), lane);
+                    [0, 1, 2].map(|a| _mm256_fmadd_ps(cf, d[a], s[a]))
+                })
+            };
+            let blocks = (c1 - c0).div_ceil(16);
+            let start = |k: usize| (c0 + 16 * k).min(c1 - 16);
+            // Pixels 0, 1, 4, 5 and 2, 3, 6, 7 go to the two 4-qword registers (`order`), so
+            // that one in-lane shuffle puts the cells at z (and at z + 1) back in pixel order.
+            // Stage 1: fractions and the gathers of 8 pixels.
+            let fetch = |[x, y, z]: [__m256; 3]| {
+                let f = [x, y, z].map(|v| _mm256_sub_ps(v, _mm256_floor_ps(v)));
+                let mut ib = [0u32; 8];
+                // SAFETY: 32 bytes written into a 32-byte array.
+                unsafe { _mm256_storeu_si256(ib.as_mut_ptr() as *mut _, self.index(x, y, z)) };
+                // Eight 8-byte loads instead of two 4-lane gathers: Zen 3's gathers cost more
+                // than the loads and inserts they stand for. Pixels 0, 1, 4, 5 fill `ga` and
+                // 2, 3, 6, 7 fill `gb` (see `order`).
+                // SAFETY: see `row`: cells i and i + 1 lie inside `cells`, and an unaligned
+                // 8-byte read there is in bounds.
+                let q = |i: u32| unsafe { _mm_loadl_epi64(base.byte_add(4 * i as usize) as *const __m128i) };
+                let pair = |a: u32, b: u32| {
+                    _mm_castpd_si128(unsafe {
+                        _mm_loadh_pd(_mm_castsi128_pd(q(a)), base.byte_add(4 * b as usize) as *const f64)
+                    })
+                };
+                let g = (
+                    _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(pair(ib[0], ib[1])), pair(ib[4], ib[5])),
+                    _mm256_inserti128_si256::<1>(_mm256_castsi128_si256(pair(ib[2], ib[3])), pair(ib[6], ib[7])),
+                );
+                (g, f)
+            };
+            // Stage 2: the trilinear blend of 8 pixels, as 8 u16 in 0…255.
+            let blend = |((ga, gb), [fx, fy, fz]): ((__m256i, __m256i), [__m256; 3])| {
+                let (ga, gb) = (_mm256_castsi256_ps(ga), _mm256_castsi256_ps(gb));
+                let z0 = _mm256_castps_si256(_mm256_shuffle_ps::<0b10_00_10_00>(ga, gb));
+                let z1 = _mm256_castps_si256(_mm256_shuffle_ps::<0b11_01_11_01>(ga, gb));
+                let (byte1, e) = (_mm256_set1_epi32(0xFF00), _mm256_set1_epi32(0x4700_0000));
+                let f32_of = |x: __m256i| _mm256_castsi256_ps(_mm256_or_si256(_mm256_and_si256(x, byte1), e));
+                let split = |c: __m256i| {
+                    [
+                        f32_of(_mm256_slli_epi32::<8>(c)),
+                        f32_of(c),
+                        f32_of(_mm256_srli_epi32::<8>(c)),
+                        f32_of(_mm256_srli_epi32::<16>(c)),
+                    ]
+                };
+                let (a, b) = (split(z0), split(z1));
+                let lerp = |f: __m256, a: __m256, b: __m256| _mm256_fmadd_ps(f, _mm256_sub_ps(b, a), a);
+                let c00 = lerp(fx, a[0], a[1]);
+                let c10 = lerp(fx, a[2], a[3]);
+                let c01 = lerp(fx, b[0], b[1]);
+                let c11 = lerp(fx, b[2], b[3]);
+                let v = lerp(fz, lerp(fy, c00, c10), lerp(fy, c01, c11));
+                let v = _mm256_cvttps_epi32(_mm256_sub_ps(v, offset_half));
+                // 0 ≤ v ≤ 255 here: the unsigned packs equal Row16's unsigned saturation.
+                _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v))
+            };
+            // Gathers of up to GROUP blocks are issued before the first of them blends: on
+            // cores with slow gathers (Zen 3) the loads of one block alone leave the core idle.
+            const GROUP: usize = 10;
+            type Fetched = ((__m256i, __m256i), [__m256; 3]);
+            // Uninitialised: zeroing 3 KiB per row showed up in profiles; only slots written
+            // in this group are read.
+            let mut ring = [std::mem::MaybeUninit::<[Fetched; 2]>::uninit(); GROUP];
+            let mut pos = at(c0);
+            let mut k0 = 0;
+            while k0 < blocks {
+                let k1 = (k0 + GROUP).min(blocks);
+                for (k, slot) in (k0..k1).zip(ring.iter_mut()) {
+                    slot.write(pos.map(fetch));
+                    // Positions as Row16 advances them: +16·d, the overlapping last block anew.
+                    if k + 2 < blocks {
+                        pos = pos.map(|p| [0, 1, 2].map(|a| _mm256_add_ps(p[a], step[a])));
+                    } else if k + 1 < blocks {
+                        pos = at(start(k + 1));
+                    }
+                }
+                for (k, slot) in (k0..k1).zip(ring.iter()) {
+                    // SAFETY: the loop above wrote slots 0…k1 − k0 of this group.
+                    let [h0, h1] = unsafe { slot.assume_init() };
+                    let b16 = _mm_packus_epi16(blend(h0), blend(h1));
+                    // SAFETY: start(k) + 16 ≤ c1 ≤ out.len().
+                    unsafe { _mm_storeu_si128(out.as_mut_ptr().add(start(k)) as *mut __m128i, b16) };
+                }
+                k0 = k1;
+            }
+            c1
+        }
+    }
+
     /// Samples columns [c0, c1) of one row (when there are at least 8); returns where the
     /// scalar remainder starts. Callers pass only columns that `inside_range` accepted.
     pub fn row(vol: &[u8], s: [f32; 3], d: [f32; 3], nb: [usize; 2], c0: usize, c1: usize, out: &mut [u8]) -> usize {
@@ -641,10 +867,22 @@ mod simd {
         false
     }
     pub struct Row16;
+    pub struct Row8;
     impl Row16 {
         pub fn new(_: [f32; 3], _: [usize; 3]) -> Option<Row16> {
             None
         }
+    }
+    impl Row8 {
+        pub fn new(_: [f32; 3], _: [usize; 3]) -> Option<Row8> {
+            None
+        }
+    }
+    pub enum CellKernel {
+        K16(Row16),
+        K8(Row8),
+    }
+    impl CellKernel {
         pub fn prefetch(&self, _: &[u32], _: [f32; 3], _: usize, _: usize) {}
         pub fn row(&self, _: &[u32], _: [f32; 3], c0: usize, _: usize, _: &mut [u8]) -> usize {
             c0
@@ -728,4 +966,81 @@ pub fn slice_reference(volume: &Volume, world_from_probe: &Pose, params: &Imagin
 /// Fraction of non-zero pixels (the RL environment's "still on the patient" test).
 pub fn nonzero_fraction(img: &[u8]) -> f64 {
     img.iter().filter(|&&v| v != 0).count() as f64 / img.len().max(1) as f64
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::simd::{Row8, Row16};
+    use crate::noise::Rng;
+
+    /// The cell kernels' arithmetic, one pixel at a time in f32 (`mul_add` is the same fused,
+    /// correctly rounded operation as the vector FMAs): positions per 16-column block, the
+    /// corners as 32768 + byte, three levels of lerps, then truncation of v − 32767.5.
+    fn model_row(cells: &[u32], n: [usize; 3], s: [f32; 3], d: [f32; 3], c0: usize, c1: usize, out: &mut [u8]) {
+        let at = |c: usize| -> [[f32; 3]; 16] {
+            std::array::from_fn(|l| std::array::from_fn(|a| (c as f32 + l as f32).mul_add(d[a], s[a])))
+        };
+        let blocks = (c1 - c0).div_ceil(16);
+        let start = |k: usize| (c0 + 16 * k).min(c1 - 16);
+        let mut pos = at(c0);
+        for k in 0..blocks {
+            for (l, p) in pos.iter().enumerate() {
+                let i = p.map(|v| v as usize);
+                let [fx, fy, fz] = p.map(|v| v - v.floor());
+                let idx = i[2] + n[2] * (i[0] + n[0] * i[1]);
+                let corner = |j: usize| 32768.0 + (cells[idx + j / 4] >> (8 * (j % 4)) & 0xff) as f32;
+                let lerp = |f: f32, a: f32, b: f32| f.mul_add(b - a, a);
+                let c00 = lerp(fx, corner(0), corner(1));
+                let c10 = lerp(fx, corner(2), corner(3));
+                let c01 = lerp(fx, corner(4), corner(5));
+                let c11 = lerp(fx, corner(6), corner(7));
+                let v = lerp(fz, lerp(fy, c00, c10), lerp(fy, c01, c11));
+                out[start(k) + l] = ((v - 32767.5) as i32).clamp(0, 255) as u8;
+            }
+            if k + 2 < blocks {
+                pos = pos.map(|p| std::array::from_fn(|a| p[a] + 16.0 * d[a]));
+            } else if k + 1 < blocks {
+                pos = at(start(k + 1));
+            }
+        }
+    }
+
+    #[test]
+    fn cell_kernels_follow_the_model_byte_for_byte() {
+        if !super::simd::available() {
+            eprintln!("SKIP: this CPU has no AVX2 + FMA");
+            return;
+        }
+        let n = [40usize, 30, 50];
+        let mut rng = Rng::new(9);
+        let cells: Vec<u32> = (0..n.iter().product::<usize>() + 1).map(|_| rng.next_u64() as u32).collect();
+        let mut rows = 0;
+        for width in [16usize, 17, 31, 32, 33, 100, 150] {
+            for _ in 0..40 {
+                // A row inside the padded grid on every axis, in any direction.
+                let r = 0.25 * (100.0 / width as f64).min(1.0); // |d|·(c1 + 4) < 27 voxels
+                let d: [f32; 3] = std::array::from_fn(|_| rng.range(-r, r) as f32);
+                let c0 = (rng.next_u64() % 5) as usize;
+                let c1 = c0 + width;
+                let s: [f32; 3] = std::array::from_fn(|a| {
+                    let (lo, hi) = (d[a].min(0.0) * c1 as f32, d[a].max(0.0) * c1 as f32);
+                    rng.range(1.0 - lo as f64, (n[a] - 2) as f64 - hi as f64) as f32
+                });
+                let mut want = vec![0u8; c1 + 3];
+                model_row(&cells, n, s, d, c0, c1, &mut want);
+                let mut got = vec![0u8; c1 + 3];
+                assert_eq!(Row8::new(d, n).unwrap().row(&cells, s, c0, c1, &mut got), c1);
+                assert_eq!(got[c0..c1], want[c0..c1], "Row8, width {width}, s {s:?}, d {d:?}");
+                if let Some(k) = Row16::new(d, n) {
+                    let mut got = vec![0u8; c1 + 3];
+                    assert_eq!(k.row(&cells, s, c0, c1, &mut got), c1);
+                    assert_eq!(got[c0..c1], want[c0..c1], "Row16, width {width}");
+                }
+                rows += 1;
+            }
+        }
+        assert_eq!(rows, 280);
+        // Fewer than 16 columns are left to the scalar loop.
+        assert_eq!(Row8::new([0.1; 3], n).unwrap().row(&cells, [5.0; 3], 0, 15, &mut [0; 15]), 0);
+    }
 }

@@ -40,7 +40,8 @@ fn linear_function_is_reproduced_at_pixel_centres() {
     let f = |p: [f64; 3]| 128.0 + 0.9 * (p[0] - 40.0) - 0.7 * (p[1] + 5.0) + 0.5 * (p[2] - 30.0);
     let v = filled([120, 110, 100], true, f);
     let params = ImagingParams { width: 64, height: 48, pixel_m: 0.0004, fan: None };
-    let slicers = [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).without_simd()];
+    let slicers =
+        [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).bricked(), Slicer::new(&v).without_simd()];
     let mut rng = Rng::new(1);
     let mut checked = 0;
     for _ in 0..40 {
@@ -101,7 +102,9 @@ fn identity_pose_slice_is_the_voxel_row_it_lies_on() {
     let params = ImagingParams::default();
     // Column c at y = c · 0.5 mm and row r at z = (10 + r) · 0.5 mm, in the plane x = 7 · 0.5 mm.
     let pose = Pose::new(Mat3::IDENTITY, [0.0035, 74.5 * 0.0005, 0.005]);
-    for s in [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).without_simd()] {
+    for s in
+        [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).bricked(), Slicer::new(&v).without_simd()]
+    {
         let img = s.slice(&pose, &params);
         for r in 0..150 {
             for c in 0..150 {
@@ -139,7 +142,8 @@ fn fast_and_reference_agree_on_random_poses() {
     let r = Mat3::from_axis_angle([1.0, -0.5, 0.2], 0.8);
     v.axes = [r.col(0), r.col(1), r.col(2)];
     let params = ImagingParams { width: 150, height: 150, pixel_m: 0.0003, fan: None };
-    let slicers = [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).without_simd()];
+    let slicers =
+        [Slicer::new(&v), Slicer::new(&v).without_avx512(), Slicer::new(&v).bricked(), Slicer::new(&v).without_simd()];
     for _ in 0..50 {
         let pose = random_pose_inside(&mut rng, &v);
         let want = slice_reference(&v, &pose, &params);
@@ -147,5 +151,33 @@ fn fast_and_reference_agree_on_random_poses() {
             let worst = img.iter().zip(&want).map(|(a, b)| (*a as i32 - *b as i32).abs()).max().unwrap();
             assert!(worst <= 1, "differs by {worst}");
         }
+    }
+}
+
+#[test]
+fn cell_kernels_write_the_same_bytes_on_avx2_and_avx512() {
+    // Row8 repeats Row16's arithmetic lane for lane, so every x86 machine with AVX2 slices
+    // the same images (and the RL benchmark replays the same trajectories).
+    let mut rng = Rng::new(5);
+    let dims = [90usize, 80, 70];
+    let data: Vec<u8> = (0..dims.iter().product::<usize>()).map(|_| (rng.next_u64() % 256) as u8).collect();
+    let v = Volume::new(dims, [0.6, 0.5, 0.7], [3.0, -4.0, 5.0], Voxels::U8(data)).unwrap();
+    let fast = Slicer::new(&v);
+    let avx2 = fast.clone().without_avx512();
+    if !std::is_x86_feature_detected!("avx2") || !std::is_x86_feature_detected!("fma") {
+        eprintln!("SKIP: this CPU has no AVX2 + FMA");
+        return;
+    }
+    assert_eq!(avx2.path(), sim_probe::imaging::Path::Avx2Cells);
+    assert_eq!(fast.clone().bricked().path(), sim_probe::imaging::Path::Avx2);
+    let params = ImagingParams { width: 150, height: 150, pixel_m: 0.0003, fan: None };
+    for _ in 0..50 {
+        let pose = random_pose_inside(&mut rng, &v);
+        let (a, b) = (fast.slice(&pose, &params), avx2.slice(&pose, &params));
+        assert!(a.iter().any(|&p| p != 0));
+        assert_eq!(a, b, "AVX-512 and AVX2 cell kernels differ ({:?} path)", fast.path());
+    }
+    if fast.path() != sim_probe::imaging::Path::Avx512 {
+        eprintln!("this CPU has no AVX-512: both slicers ran the AVX2 cell kernel");
     }
 }

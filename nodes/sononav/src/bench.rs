@@ -237,9 +237,10 @@ pub fn bag(frames: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Slices per second: the bricked (AVX2 when available) slicer, its scalar path, and the
-/// straightforward per-pixel implementation, on the same poses: a random walk of the 10
-/// actions from the PSL view (what the RL environment does) and random poses over the patient.
+/// Slices per second: the slicer as chosen for this CPU, its AVX2 cell kernel, the bricked
+/// AVX2 kernel, the scalar path and the straightforward per-pixel implementation, on the same
+/// poses: a random walk of the 10 actions from the PSL view (what the RL environment does) and
+/// random poses over the patient.
 pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
     use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec, perturb};
     use sim_probe::{Action, ImagingParams, ProbeKinematics, Slicer, imaging::slice_reference, noise::Rng};
@@ -250,6 +251,7 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
     let kin = ProbeKinematics::new(ph.skin.clone());
     let fast = Slicer::new(&ph.volume);
     let avx2 = fast.clone().without_avx512();
+    let bricked = fast.clone().bricked();
     let scalar = fast.clone().without_simd();
     let mut rng = Rng::new(11);
     let start = ph.view(sim_probe::StdView::Psl);
@@ -298,15 +300,16 @@ pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
         fast.path()
     );
     println!(
-        "{:<14} {:>12} {:>12} {:>12} {:>12} {:>9}",
-        "poses", "sononav", "AVX2 path", "scalar path", "per-pixel", "ratio"
+        "{:<14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>9} {:>9}",
+        "poses", "sononav", "AVX2 cells", "AVX2 bricks", "scalar path", "per-pixel", "ratio", "vs bricks"
     );
     for (name, poses) in [("action walk", &walk), ("random", &random)] {
         let f = rate(poses, &fast, n, &mut out);
         let a = rate(poses, &avx2, n / 2, &mut out);
+        let b = rate(poses, &bricked, n / 2, &mut out);
         let s = rate(poses, &scalar, n / 4, &mut out);
         let r = reference(poses, nref);
-        println!("{name:<14} {f:>12.0} {a:>12.0} {s:>12.0} {r:>12.0} {:>8.1}×", f / r);
+        println!("{name:<14} {f:>12.0} {a:>12.0} {b:>12.0} {s:>12.0} {r:>12.0} {:>8.1}× {:>8.2}×", f / r, f / b);
     }
     Ok(())
 }
