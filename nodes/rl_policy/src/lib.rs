@@ -5,7 +5,8 @@
 //!   actions through sim_probe's kinematics, the hierarchical step (5 mm / 5° down to 0), the
 //!   reward with and without the acoustic-shadow term, termination, random starts, the
 //!   supervised policy. Poses in metres, thresholds in mm and degrees.
-//! - [`sonoqnet`]: the network in tch (N × 4 × S × S images in [0, 1] → N × 10 Q-values).
+//! - [`sonoqnet`]: the network in tch (N × 4 × S × S images in [0, 1] → N × 10 Q-values), and
+//!   its inference form with BatchNorm folded in (what a loaded policy runs).
 //! - [`replay`]: experience replay storing each frame once.
 //! - [`dqn`]: DQN training (`paper` and `cpu` presets), checkpoints, policy files.
 //! - [`evaluate`]: the Table III protocol (3 random starts per test volume and view).

@@ -683,17 +683,17 @@ mod simd {
             };
             let blocks = (c1 - c0).div_ceil(16);
             let start = |k: usize| (c0 + 16 * k).min(c1 - 16);
-            // Pixels 0, 1, 4, 5 and 2, 3, 6, 7 go to the two 4-qword registers (`order`), so
-            // that one in-lane shuffle puts the cells at z (and at z + 1) back in pixel order.
+            // Pixels 0, 1, 4, 5 and 2, 3, 6, 7 go to the two 4-qword registers, so that one
+            // in-lane shuffle puts the cells at z (and at z + 1) back in pixel order.
             // Stage 1: fractions and the gathers of 8 pixels.
             let fetch = |[x, y, z]: [__m256; 3]| {
                 let f = [x, y, z].map(|v| _mm256_sub_ps(v, _mm256_floor_ps(v)));
                 let mut ib = [0u32; 8];
                 // SAFETY: 32 bytes written into a 32-byte array.
                 unsafe { _mm256_storeu_si256(ib.as_mut_ptr() as *mut _, self.index(x, y, z)) };
-                // Eight 8-byte loads instead of two 4-lane gathers: Zen 3's gathers cost more
-                // than the loads and inserts they stand for. Pixels 0, 1, 4, 5 fill `ga` and
-                // 2, 3, 6, 7 fill `gb` (see `order`).
+                // Eight 8-byte loads instead of two 4-lane `vpgatherdq`: on Zen 3, random poses
+                // 8.9–9.9 k slices/s against 7.7–7.8 k, the walk equal within the noise
+                // (BENCHMARKS.md). Pixels 0, 1, 4, 5 fill `ga` and 2, 3, 6, 7 fill `gb`.
                 // SAFETY: see `row`: cells i and i + 1 lie inside `cells`, and an unaligned
                 // 8-byte read there is in bounds.
                 let q = |i: u32| unsafe { _mm_loadl_epi64(base.byte_add(4 * i as usize) as *const __m128i) };

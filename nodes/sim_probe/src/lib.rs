@@ -6,7 +6,8 @@
 //!   ground-truth PSL/PSAP/TSP poses).
 //! - [`skin`]: the skin surface z = f(x, y) of a z-up volume (metres).
 //! - [`imaging`]: a 150×150 image at 0.5 mm/px on the probe's y–z plane, trilinear, zero
-//!   outside, optional fan mask; a fast [`imaging::Slicer`] and a per-pixel reference.
+//!   outside, optional fan mask; a fast [`imaging::Slicer`] (AVX-512, AVX2 with the same bytes,
+//!   or scalar, chosen at run time) and a per-pixel reference.
 //! - [`kinematics`]: the 10 probe-centric action primitives, skin following, the 30° tilt limit.
 //! - [`ssim`]: SSIM as DESIGN.md §3 defines it.
 //! - [`benchmark`]: the seeded benchmark split (25 training, 8 intra-, 8 inter-subject volumes).
