@@ -98,8 +98,8 @@ pub enum Path {
     /// 8 pixels per step on bricks, four 32-bit gathers of x-neighbour pairs (volumes too
     /// large for the cell layout).
     Avx2,
-    /// The AVX-512 kernel's arithmetic on 8-lane AVX2 registers, on cells: one 64-bit gather
-    /// element per pixel, and the same bytes as [`Path::Avx512`].
+    /// The AVX-512 kernel's arithmetic on 8-lane AVX2 registers, on cells: one 8-byte load
+    /// per pixel, and the same bytes as [`Path::Avx512`].
     Avx2Cells,
     /// 16 pixels per step on cells, one 64-bit gather per pixel fetches all eight neighbours.
     Avx512,
@@ -586,9 +586,9 @@ mod simd {
 
     /// [`Row16`] on AVX2 + FMA: blocks of 16 columns as two 8-lane halves, with the same
     /// positions (one FMA at a block start, then +16·d per block), fractions, corner
-    /// decoding, lerps and rounding, so it writes the bytes Row16 writes. It needs one
-    /// 64-bit gather element per pixel where the bricked kernel needs four 32-bit ones,
-    /// which matters on cores with slow gathers (Zen 3).
+    /// decoding, lerps and rounding, so it writes the bytes Row16 writes. It reads one
+    /// 8-byte cell pair per pixel where the bricked kernel gathers four 32-bit words, which
+    /// matters on cores with slow gathers (Zen 3).
     #[derive(Clone, Copy)]
     pub struct Row8 {
         xy_mul: __m256i,
