@@ -25,6 +25,9 @@ pub struct Case {
     pub theta_deg: f64,
     pub ssim: f64,
     pub steps: usize,
+    /// Errors of the start pose: where an episode began, for reading failures by start.
+    pub start_d_mm: f64,
+    pub start_theta_deg: f64,
 }
 
 /// Runs one episode from `start` (stop at goal off: the step rule or the limit ends it).
@@ -72,10 +75,20 @@ pub fn protocol(
         let mut act_rng = Rng::new(seed ^ 0xac7 ^ v as u64);
         for _ in 0..starts {
             let start = env.random_start(&mut starts_rng);
+            let (d0, t0) = start.distance(&env.goal);
             let steps = episode(&mut env, start, &mut act_rng)?;
             let (d, t) = env.pose().distance(&env.goal);
             let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
-            out.push(Case { volume: v, view, d_mm: d * 1000.0, theta_deg: t.to_degrees(), ssim, steps });
+            out.push(Case {
+                volume: v,
+                view,
+                d_mm: d * 1000.0,
+                theta_deg: t.to_degrees(),
+                ssim,
+                steps,
+                start_d_mm: d0 * 1000.0,
+                start_theta_deg: t0.to_degrees(),
+            });
         }
     }
     Ok(out)
@@ -174,5 +187,11 @@ mod tests {
         assert!(r[0].d_mm.0 > s[0].d_mm.0 + 5.0, "{:?} vs {:?}", r[0], s[0]);
         assert!(s[0].ssim.0 > r[0].ssim.0);
         assert!(markdown(&s).contains("| supervised | PSL |"));
+        // Both movers start from the same poses, and the supervised one ends nearer than it began.
+        for (a, b) in sup.iter().zip(&rnd) {
+            assert_eq!((a.start_d_mm, a.start_theta_deg), (b.start_d_mm, b.start_theta_deg));
+            assert!(a.start_d_mm.is_finite() && (0.0..=180.0).contains(&a.start_theta_deg));
+            assert!(a.d_mm < a.start_d_mm, "{a:?}");
+        }
     }
 }

@@ -281,19 +281,23 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         std::fs::write(dir.join("results.json"), json)?;
         // Every episode, for the distributions behind the means; `volume` is the index in
         // the benchmark's split (10–24 for train-rest).
-        let mut csv = String::from("method,view,volume,start,position_mm,orientation_deg,ssim,steps\n");
+        let mut csv = String::from(
+            "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg\n",
+        );
         for (m, cases) in &all_cases {
             let mut start = std::collections::HashMap::new();
             for c in cases {
                 let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
                 csv += &format!(
-                    "{m},{},{},{k},{:.3},{:.3},{:.4},{}\n",
+                    "{m},{},{},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3}\n",
                     c.view.name(),
                     c.volume + skip,
                     c.d_mm,
                     c.theta_deg,
                     c.ssim,
-                    c.steps
+                    c.steps,
+                    c.start_d_mm,
+                    c.start_theta_deg
                 );
                 *k += 1;
             }
