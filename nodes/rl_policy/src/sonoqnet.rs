@@ -210,8 +210,8 @@ mod tests {
         let want = tch::no_grad(|| net.forward_t(&x, false));
         let got = net.freeze().forward(&x);
         assert_eq!(got.size(), [3, 10]);
-        let scale = f64::try_from(want.abs().max()).unwrap().max(1e-3);
+        let tol = 1e-5 * f64::try_from(want.abs().max()).unwrap().max(1.0);
         let d = f64::try_from((&got - &want).abs().max()).unwrap();
-        assert!(d <= 1e-5 * scale.max(1.0), "frozen and eval-mode Q-values differ by {d} (scale {scale})");
+        assert!(d <= tol, "frozen and eval-mode Q-values differ by {d} (tolerance {tol})");
     }
 }

@@ -683,9 +683,7 @@ mod simd {
             };
             let blocks = (c1 - c0).div_ceil(16);
             let start = |k: usize| (c0 + 16 * k).min(c1 - 16);
-            // Pixels 0, 1, 4, 5 and 2, 3, 6, 7 go to the two 4-qword registers, so that one
-            // in-lane shuffle puts the cells at z (and at z + 1) back in pixel order.
-            // Stage 1: fractions and the gathers of 8 pixels.
+            // Stage 1: fractions and the cell loads of 8 pixels.
             let fetch = |[x, y, z]: [__m256; 3]| {
                 let f = [x, y, z].map(|v| _mm256_sub_ps(v, _mm256_floor_ps(v)));
                 let mut ib = [0u32; 8];
@@ -693,7 +691,8 @@ mod simd {
                 unsafe { _mm256_storeu_si256(ib.as_mut_ptr() as *mut _, self.index(x, y, z)) };
                 // Eight 8-byte loads instead of two 4-lane `vpgatherdq`: on Zen 3, random poses
                 // 8.9–9.9 k slices/s against 7.7–7.8 k, the walk equal within the noise
-                // (BENCHMARKS.md). Pixels 0, 1, 4, 5 fill `ga` and 2, 3, 6, 7 fill `gb`.
+                // (BENCHMARKS.md). Pixels 0, 1, 4, 5 fill the first register and 2, 3, 6, 7 the
+                // second, so that one in-lane shuffle in `blend` restores pixel order.
                 // SAFETY: see `row`: cells i and i + 1 lie inside `cells`, and an unaligned
                 // 8-byte read there is in bounds.
                 let q = |i: u32| unsafe { _mm_loadl_epi64(base.byte_add(4 * i as usize) as *const __m128i) };
@@ -734,8 +733,8 @@ mod simd {
                 // 0 ≤ v ≤ 255 here: the unsigned packs equal Row16's unsigned saturation.
                 _mm_packus_epi32(_mm256_castsi256_si128(v), _mm256_extracti128_si256::<1>(v))
             };
-            // Gathers of up to GROUP blocks are issued before the first of them blends: on
-            // cores with slow gathers (Zen 3) the loads of one block alone leave the core idle.
+            // The loads of up to GROUP blocks are issued before the first of them blends: the
+            // loads of one block alone leave the core waiting on memory.
             const GROUP: usize = 10;
             type Fetched = ((__m256i, __m256i), [__m256; 3]);
             // Uninitialised: zeroing 3 KiB per row showed up in profiles; only slots written
