@@ -28,21 +28,49 @@ pub struct Case {
     /// Errors of the start pose: where an episode began, for reading failures by start.
     pub start_d_mm: f64,
     pub start_theta_deg: f64,
+    /// Every step of the episode (empty where the mover's path keeps none, as through the
+    /// coordinator).
+    #[serde(skip)]
+    pub trace: Vec<TraceStep>,
 }
 
-/// Runs one episode from `start` (stop at goal off: the step rule or the limit ends it).
-pub fn run_episode(env: &mut NavEnv, start: sim_probe::Pose, mover: &mut Mover, rng: &mut Rng) -> (f64, f64, usize) {
+/// One step of an episode: the errors and step size before it, the action taken, and what
+/// the supervised policy would have done from the same pose (so a trace shows where a
+/// policy leaves the supervised path, e.g. rotating back and forth).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TraceStep {
+    pub d_mm: f64,
+    pub theta_deg: f64,
+    pub step_mm: f64,
+    pub action: Action,
+    pub supervised: Action,
+}
+
+/// Runs one episode from `start` (stop at goal off: the step rule or the limit ends it);
+/// returns the steps taken and the trace of every step.
+pub fn run_episode(env: &mut NavEnv, start: sim_probe::Pose, mover: &mut Mover, rng: &mut Rng) -> Vec<TraceStep> {
     let mut obs = env.reset_at(start);
+    let mut trace = vec![];
     loop {
+        let supervised = env.supervised_action();
         let a = match mover {
             Mover::Random => (rng.next_u64() % 10) as usize,
-            Mover::Supervised => env.supervised_action().index(),
+            Mover::Supervised => supervised.index(),
             Mover::Policy(f) => f(&obs),
         };
-        let (next, info) = env.step(Action::from_index(a).expect("0…9"));
+        let action = Action::from_index(a).expect("0…9");
+        let (d, t) = env.pose().distance(&env.goal);
+        trace.push(TraceStep {
+            d_mm: d * 1000.0,
+            theta_deg: t.to_degrees(),
+            step_mm: env.step_sizes().0,
+            action,
+            supervised,
+        });
+        let (next, info) = env.step(action);
         obs = next;
         if info.end.is_some() {
-            return (info.d * 1000.0, info.theta.to_degrees(), env.steps());
+            return trace;
         }
     }
 }
@@ -54,15 +82,15 @@ pub fn starts_rng(seed: u64, v: usize, view: StdView) -> Rng {
 
 /// The protocol's loop: for each volume, `starts` random starts (seeded by volume, so every
 /// method sees the same starts); `episode` runs one acquisition from a start and leaves the
-/// environment at the final pose (its image rendered), returning the steps taken; the final
-/// pose and image are scored against the view.
+/// environment at the final pose (its image rendered), returning the steps taken and the
+/// trace it kept (may be empty); the final pose and image are scored against the view.
 pub fn protocol(
     phantoms: &[Phantom],
     view: StdView,
     cfg: EnvConfig,
     starts: usize,
     seed: u64,
-    mut episode: impl FnMut(&mut NavEnv, sim_probe::Pose, &mut Rng) -> Result<usize, String>,
+    mut episode: impl FnMut(&mut NavEnv, sim_probe::Pose, &mut Rng) -> Result<(usize, Vec<TraceStep>), String>,
 ) -> Result<Vec<Case>, String> {
     let cfg = EnvConfig { stop_at_goal: false, ..cfg };
     let imaging = sim_probe::ImagingParams::default();
@@ -76,7 +104,7 @@ pub fn protocol(
         for _ in 0..starts {
             let start = env.random_start(&mut starts_rng);
             let (d0, t0) = start.distance(&env.goal);
-            let steps = episode(&mut env, start, &mut act_rng)?;
+            let (steps, trace) = episode(&mut env, start, &mut act_rng)?;
             let (d, t) = env.pose().distance(&env.goal);
             let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
             out.push(Case {
@@ -88,6 +116,7 @@ pub fn protocol(
                 steps,
                 start_d_mm: d0 * 1000.0,
                 start_theta_deg: t0.to_degrees(),
+                trace,
             });
         }
     }
@@ -103,7 +132,10 @@ pub fn evaluate_view(
     seed: u64,
     mover: &mut Mover,
 ) -> Result<Vec<Case>, String> {
-    protocol(phantoms, view, cfg, starts, seed, |env, start, rng| Ok(run_episode(env, start, mover, rng).2))
+    protocol(phantoms, view, cfg, starts, seed, |env, start, rng| {
+        let trace = run_episode(env, start, mover, rng);
+        Ok((trace.len(), trace))
+    })
 }
 
 /// Mean and (population) standard deviation.
@@ -193,5 +225,19 @@ mod tests {
             assert!(a.start_d_mm.is_finite() && (0.0..=180.0).contains(&a.start_theta_deg));
             assert!(a.d_mm < a.start_d_mm, "{a:?}");
         }
+        // The trace has one row per step, starts at the start's errors, and the supervised
+        // mover's actions are the supervised policy's.
+        for c in sup.iter().chain(&rnd) {
+            assert_eq!(c.trace.len(), c.steps);
+            assert!((c.trace[0].d_mm - c.start_d_mm).abs() < 1e-6, "{:?} vs {c:?}", c.trace[0]);
+            assert!((c.trace[0].theta_deg - c.start_theta_deg).abs() < 1e-6);
+            assert_eq!(c.trace[0].step_mm, cfg.start_step_mm);
+            assert!(c.trace.iter().all(|t| t.step_mm >= 1.0 && t.step_mm <= cfg.start_step_mm));
+        }
+        assert!(sup.iter().flat_map(|c| &c.trace).all(|t| t.action == t.supervised));
+        let rnd_agree = rnd.iter().flat_map(|c| &c.trace).filter(|t| t.action == t.supervised).count();
+        let rnd_steps: usize = rnd.iter().map(|c| c.steps).sum();
+        // Random actions match the supervised one about one time in ten.
+        assert!(rnd_agree * 4 < rnd_steps, "{rnd_agree} of {rnd_steps}");
     }
 }

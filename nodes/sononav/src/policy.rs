@@ -76,6 +76,9 @@ pub struct TrainArgs {
     /// Override the weight of the large-margin term towards the supervised policy (cpu: 2).
     #[arg(long)]
     pub margin_weight: Option<f64>,
+    /// Override the network's width (channels of its first block; cpu: 8, paper: 16).
+    #[arg(long)]
+    pub width: Option<i64>,
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
@@ -108,6 +111,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(w) = a.margin_weight {
         cfg.margin_weight = w;
+    }
+    if let Some(w) = a.width {
+        cfg.net.width = w;
     }
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
@@ -190,7 +196,8 @@ pub struct EvalArgs {
     pub views: Vec<String>,
     #[command(flatten)]
     pub protocol: ProtocolArgs,
-    /// Write results.md, results.json and cases.csv (every episode) here.
+    /// Write results.md, results.json, cases.csv (every episode) and steps.csv (every step of
+    /// the environment's episodes, with the supervised policy's action beside the mover's) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
@@ -303,7 +310,32 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
             }
         }
         std::fs::write(dir.join("cases.csv"), csv)?;
-        eprintln!("wrote {}/results.{{md,json}} and cases.csv", dir.display());
+        // Every step of the environment's episodes (the +dl methods run through the
+        // coordinator, which keeps no trace): where a policy leaves the supervised path.
+        let mut steps = String::from(
+            "method,view,volume,start,step,position_mm,orientation_deg,step_mm,action,supervised_action\n",
+        );
+        for (m, cases) in &all_cases {
+            let mut start = std::collections::HashMap::new();
+            for c in cases {
+                let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
+                for (i, t) in c.trace.iter().enumerate() {
+                    steps += &format!(
+                        "{m},{},{},{k},{i},{:.3},{:.3},{},{:?},{:?}\n",
+                        c.view.name(),
+                        c.volume + skip,
+                        t.d_mm,
+                        t.theta_deg,
+                        t.step_mm,
+                        t.action,
+                        t.supervised
+                    );
+                }
+                *k += 1;
+            }
+        }
+        std::fs::write(dir.join("steps.csv"), steps)?;
+        eprintln!("wrote {}/results.{{md,json}}, cases.csv and steps.csv", dir.display());
     }
     Ok(())
 }

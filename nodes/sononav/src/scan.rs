@@ -89,7 +89,7 @@ pub fn evaluate_view(
     protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
         let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
         env.teleport(&ep.finish.final_pose);
-        Ok(ep.finish.steps as usize)
+        Ok((ep.finish.steps as usize, vec![]))
     })
 }
 
