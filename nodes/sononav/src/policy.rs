@@ -287,31 +287,12 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         let json = serde_json_like(&rows);
         std::fs::write(dir.join("results.json"), json)?;
         // Every episode, for the distributions behind the means; `volume` is the index in
-        // the benchmark's split (10–24 for train-rest).
+        // the benchmark's split (10–24 for train-rest). And every step of the environment's
+        // episodes (the +dl methods run through the coordinator, which keeps no trace):
+        // where a policy leaves the supervised path.
         let mut csv = String::from(
             "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg\n",
         );
-        for (m, cases) in &all_cases {
-            let mut start = std::collections::HashMap::new();
-            for c in cases {
-                let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
-                csv += &format!(
-                    "{m},{},{},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3}\n",
-                    c.view.name(),
-                    c.volume + skip,
-                    c.d_mm,
-                    c.theta_deg,
-                    c.ssim,
-                    c.steps,
-                    c.start_d_mm,
-                    c.start_theta_deg
-                );
-                *k += 1;
-            }
-        }
-        std::fs::write(dir.join("cases.csv"), csv)?;
-        // Every step of the environment's episodes (the +dl methods run through the
-        // coordinator, which keeps no trace): where a policy leaves the supervised path.
         let mut steps = String::from(
             "method,view,volume,start,step,position_mm,orientation_deg,step_mm,action,supervised_action\n",
         );
@@ -319,21 +300,21 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
             let mut start = std::collections::HashMap::new();
             for c in cases {
                 let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
+                let (view, volume) = (c.view.name(), c.volume + skip);
+                csv += &format!(
+                    "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3}\n",
+                    c.d_mm, c.theta_deg, c.ssim, c.steps, c.start_d_mm, c.start_theta_deg
+                );
                 for (i, t) in c.trace.iter().enumerate() {
                     steps += &format!(
-                        "{m},{},{},{k},{i},{:.3},{:.3},{},{:?},{:?}\n",
-                        c.view.name(),
-                        c.volume + skip,
-                        t.d_mm,
-                        t.theta_deg,
-                        t.step_mm,
-                        t.action,
-                        t.supervised
+                        "{m},{view},{volume},{k},{i},{:.3},{:.3},{},{:?},{:?}\n",
+                        t.d_mm, t.theta_deg, t.step_mm, t.action, t.supervised
                     );
                 }
                 *k += 1;
             }
         }
+        std::fs::write(dir.join("cases.csv"), csv)?;
         std::fs::write(dir.join("steps.csv"), steps)?;
         eprintln!("wrote {}/results.{{md,json}}, cases.csv and steps.csv", dir.display());
     }
