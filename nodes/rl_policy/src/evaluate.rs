@@ -37,7 +37,7 @@ pub struct Case {
 /// One step of an episode: the errors and step size before it, the action taken, and what
 /// the supervised policy would have done from the same pose (so a trace shows where a
 /// policy leaves the supervised path, e.g. rotating back and forth).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TraceStep {
     pub d_mm: f64,
     pub theta_deg: f64,
@@ -47,7 +47,7 @@ pub struct TraceStep {
 }
 
 /// Runs one episode from `start` (stop at goal off: the step rule or the limit ends it);
-/// returns the steps taken and the trace of every step.
+/// returns the trace, one entry per step taken.
 pub fn run_episode(env: &mut NavEnv, start: sim_probe::Pose, mover: &mut Mover, rng: &mut Rng) -> Vec<TraceStep> {
     let mut obs = env.reset_at(start);
     let mut trace = vec![];
