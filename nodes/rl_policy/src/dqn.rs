@@ -81,7 +81,7 @@ impl DqnConfig {
     /// and fewer updates: trains on two CPU cores.
     pub fn cpu(asr: bool) -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 75, width: 8 },
+            net: NetConfig { input: 75, width: 8, coord: false },
             env: EnvConfig { asr, obs_size: 75, confidence_downsample: 2, ..Default::default() },
             replay: 30_000,
             batch: 32,
@@ -451,7 +451,7 @@ mod tests {
 
     fn tiny() -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 30, width: 2 },
+            net: NetConfig { input: 30, width: 2, coord: false },
             env: EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, max_steps: 20, ..Default::default() },
             replay: 64,
             batch: 4,

@@ -17,11 +17,17 @@ pub struct NetConfig {
     pub input: usize,
     /// Channels of the first block (16 = SonoNet-16).
     pub width: i64,
+    /// A fifth input channel holding the image column (−0.5 left … +0.5 right), a departure
+    /// from DESIGN.md §5 (CoordConv): global average pooling discards where a structure lies
+    /// in the image, and a near-transverse image and its mirror image (the probe turned by
+    /// 180°, which asks for the opposite turn) differ mainly in that.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub coord: bool,
 }
 
 impl NetConfig {
     pub fn paper() -> NetConfig {
-        NetConfig { input: 150, width: 16 }
+        NetConfig { input: 150, width: 16, coord: false }
     }
     pub fn validate(&self) -> Result<(), String> {
         if !(16..=1024).contains(&self.input) {
@@ -52,7 +58,7 @@ impl SonoQNet {
             (nn::conv2d(&p / "conv", i, o, k, c), nn::batch_norm2d(&p / "bn", o, Default::default()))
         };
         let f = vs / "features";
-        let mut c_in = 4;
+        let mut c_in = 4 + config.coord as i64;
         let mut layers = vec![];
         for (i, &m) in PLAN.iter().enumerate() {
             if m == 0 {
@@ -71,7 +77,7 @@ impl SonoQNet {
 
     /// Q-values N × 10 of images N × 4 × S × S in [0, 1].
     pub fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
-        let mut x = xs - 0.5;
+        let mut x = with_coord(xs - 0.5, self.config.coord);
         for l in &self.layers {
             x = match l {
                 Some((c, bn)) => x.apply(c).apply_t(bn, train).relu(),
@@ -135,7 +141,7 @@ impl FrozenQNet {
         tch::no_grad(|| {
             let conv =
                 |x: &Tensor, (w, b): &(Tensor, Tensor), pad: i64| x.conv2d(w, Some(b), [1, 1], [pad, pad], [1, 1], 1);
-            let mut x = channels_last(&(xs - 0.5));
+            let mut x = channels_last(&with_coord(xs - 0.5, self.config.coord));
             for l in &self.layers {
                 x = match l {
                     Some(wb) => conv(&x, wb, 1).relu_(),
@@ -146,6 +152,17 @@ impl FrozenQNet {
             conv(&x, &self.score, 0).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
         })
     }
+}
+
+/// Appends the column channel (−0.5 … +0.5 across the width) when `coord` is set.
+fn with_coord(x: Tensor, coord: bool) -> Tensor {
+    if !coord {
+        return x;
+    }
+    let [n, _, h, w] = x.size()[..] else { panic!("input must be N × C × H × W") };
+    let ramp =
+        Tensor::linspace(-0.5, 0.5, w, (tch::Kind::Float, x.device())).view([1, 1, 1, w]).expand([n, 1, h, w], false);
+    Tensor::cat(&[x, ramp], 1)
 }
 
 /// The same N × C × H × W tensor with NHWC strides, which torch's convolutions then keep.
@@ -193,9 +210,19 @@ mod tests {
 
     #[test]
     fn frozen_net_gives_the_q_values_of_the_eval_mode_net() {
+        frozen_matches_eval_mode(false);
+    }
+
+    #[test]
+    fn frozen_net_with_the_column_channel_gives_the_q_values_of_the_eval_mode_net() {
+        frozen_matches_eval_mode(true);
+    }
+
+    fn frozen_matches_eval_mode(coord: bool) {
         tch::manual_seed(3);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = SonoQNet::new(&vs.root(), NetConfig { input: 48, width: 4 }).unwrap();
+        let net = SonoQNet::new(&vs.root(), NetConfig { input: 48, width: 4, coord }).unwrap();
+        assert_eq!(vs.variables()["features.0.conv.weight"].size(), [4, 4 + coord as i64, 3, 3]);
         // A few train-mode passes move the BN statistics and some affine parameters away from
         // their (0, 1, 1, 0) start, so that the fold is tested on non-trivial values.
         let mut opt = nn::Sgd::default().build(&vs, 0.05).unwrap();
@@ -213,5 +240,19 @@ mod tests {
         let tol = 1e-5 * f64::try_from(want.abs().max()).unwrap().max(1.0);
         let d = f64::try_from((&got - &want).abs().max()).unwrap();
         assert!(d <= tol, "frozen and eval-mode Q-values differ by {d} (tolerance {tol})");
+    }
+
+    #[test]
+    fn the_column_channel_ramps_across_the_width_and_old_configs_lack_it() {
+        let x = Tensor::zeros([2, 4, 3, 5], (tch::Kind::Float, Device::Cpu));
+        let y = with_coord(x.shallow_clone(), true);
+        assert_eq!(y.size(), [2, 5, 3, 5]);
+        let ramp: Vec<f32> = Vec::try_from(y.get(1).get(4).get(2)).unwrap();
+        assert_eq!(ramp, [-0.5, -0.25, 0.0, 0.25, 0.5]);
+        assert_eq!(with_coord(x, false).size(), [2, 4, 3, 5]);
+        // Policies saved before the option (no `coord` key) load as the paper's 4-channel net.
+        let old: NetConfig = serde_yaml::from_str("input: 75\nwidth: 8\n").unwrap();
+        assert!(!old.coord);
+        assert_eq!(serde_yaml::to_string(&old).unwrap(), "input: 75\nwidth: 8\n");
     }
 }

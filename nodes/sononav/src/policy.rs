@@ -79,6 +79,10 @@ pub struct TrainArgs {
     /// Override the network's width (channels of its first block; cpu: 8, paper: 16).
     #[arg(long)]
     pub width: Option<i64>,
+    /// Give the network a fifth input channel with the image column (CoordConv; a departure
+    /// from the paper's net, see models/rl_policy/README.md).
+    #[arg(long)]
+    pub coord: bool,
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
@@ -115,6 +119,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(w) = a.width {
         cfg.net.width = w;
     }
+    cfg.net.coord |= a.coord;
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
     let available = volumes(Split::Train, a.seed, size(&a.size)?).len();

@@ -44,6 +44,10 @@ pub struct TrainArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub epochs: Option<usize>,
+    /// The small backbone's pooled map before the head, N × N cells (cpu preset: 1, global
+    /// average pooling).
+    #[arg(long)]
+    pub grid: Option<i64>,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -143,6 +147,9 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let mut cfg = preset(&a.preset, !a.no_msf)?;
     if let Some(e) = a.epochs {
         cfg.epochs = e;
+    }
+    if let Some(g) = a.grid {
+        cfg.model.grid = g;
     }
     cfg.validate().map_err(anyhow::Error::msg)?;
     let train_set = dataset(Split::Train, &a.data, cfg.background_cap)?;
@@ -310,7 +317,7 @@ pub fn bench(weights: Option<PathBuf>, reps: usize, threads: i32) -> anyhow::Res
     tch::set_num_threads(threads);
     let stem = weights.unwrap_or_else(|| train::shipped("cpu_msf"));
     let ours = Net::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
-    let vgg = Net::new(ModelConfig { arch: Arch::Vgg16, input: 150, msf: true, width: 0 }, tch::Device::Cpu)
+    let vgg = Net::new(ModelConfig { arch: Arch::Vgg16, input: 150, msf: true, width: 0, grid: 1 }, tch::Device::Cpu)
         .map_err(anyhow::Error::msg)?;
     let ph = sim_probe::Phantom::generate(&sim_probe::PhantomSpec { size: PhantomSize::Small, ..Default::default() })
         .map_err(anyhow::Error::msg)?;

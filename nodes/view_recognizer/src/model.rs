@@ -12,7 +12,7 @@ pub enum Arch {
     /// VGG-16 (13 convolutions with bias, 3 fully connected layers, the last one 4-way).
     Vgg16,
     /// Four blocks of 3×3 conv + BatchNorm + ReLU (two convs in the last two), max-pool after
-    /// each, global average pool, dropout, 4-way linear.
+    /// each, average pool to a `grid` × `grid` map (1 = global), dropout, 4-way linear.
     Small,
 }
 
@@ -27,6 +27,19 @@ pub struct ModelConfig {
     pub msf: bool,
     /// Channels of the first block of the small backbone (ignored for VGG-16).
     pub width: i64,
+    /// The small backbone's pooled map before the head, `grid` × `grid` cells (1 = global
+    /// average pooling; more keeps where in the image a structure lies, as VGG-16's 7 × 7
+    /// does). Ignored for VGG-16.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub grid: i64,
+}
+
+fn one() -> i64 {
+    1
+}
+
+fn is_one(g: &i64) -> bool {
+    *g == 1
 }
 
 impl ModelConfig {
@@ -40,6 +53,9 @@ impl ModelConfig {
         }
         if self.arch == Arch::Small && !(4..=512).contains(&self.width) {
             return Err(format!("width {} must be 4…512", self.width));
+        }
+        if self.arch == Arch::Small && !(1..=(self.input as i64 / 16).max(1)).contains(&self.grid) {
+            return Err(format!("grid {} must be 1…{} for input {}", self.grid, (self.input / 16).max(1), self.input));
         }
         Ok(())
     }
@@ -108,7 +124,7 @@ impl Net {
                     }
                     layers.push(Layer::Pool);
                 }
-                head = nn::linear(&root / "head", c_in, 4, Default::default());
+                head = nn::linear(&root / "head", c_in * config.grid * config.grid, 4, Default::default());
             }
         }
         Ok(Net { config, vs, layers, fc, head })
@@ -138,7 +154,10 @@ impl Net {
                 }
                 x.apply(&self.head)
             }
-            Arch::Small => x.adaptive_avg_pool2d([1, 1]).flatten(1, -1).dropout(0.2, train).apply(&self.head),
+            Arch::Small => {
+                let g = self.config.grid;
+                x.adaptive_avg_pool2d([g, g]).flatten(1, -1).dropout(0.2, train).apply(&self.head)
+            }
         }
     }
 
@@ -188,7 +207,7 @@ mod tests {
 
     #[test]
     fn shapes_and_a_save_load_round_trip() {
-        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 8 };
+        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 8, grid: 1 };
         let net = Net::new(cfg.clone(), Device::Cpu).unwrap();
         let x = Tensor::rand([2, 3, 48, 48], (Kind::Float, Device::Cpu));
         let p = net.probabilities(&x);
@@ -211,8 +230,25 @@ mod tests {
     }
 
     #[test]
+    fn a_pooling_grid_keeps_a_map_per_cell_and_old_configs_pool_globally() {
+        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 4, grid: 3 };
+        let net = Net::new(cfg.clone(), Device::Cpu).unwrap();
+        // 4 · width channels in the last block, 3 × 3 cells each.
+        assert_eq!(net.vs.variables()["head.weight"].size(), [4, 16 * 9]);
+        let x = Tensor::rand([2, 3, 48, 48], (Kind::Float, Device::Cpu));
+        assert_eq!(net.probabilities(&x).size(), [2, 4]);
+        // 48 px leave a 3 × 3 map after four poolings: a 4 × 4 grid is refused.
+        assert!(ModelConfig { grid: 4, ..cfg }.validate().is_err());
+        // Models saved before the option (no `grid` key) load with global pooling.
+        let old: ModelConfig = serde_yaml::from_str("arch: small\ninput: 75\nmsf: true\nwidth: 16\n").unwrap();
+        assert_eq!(old.grid, 1);
+        assert!(!serde_yaml::to_string(&old).unwrap().contains("grid"));
+    }
+
+    #[test]
     fn vgg16_has_torchvisions_layer_names() {
-        let net = Net::new(ModelConfig { arch: Arch::Vgg16, input: 32, msf: true, width: 0 }, Device::Cpu).unwrap();
+        let net =
+            Net::new(ModelConfig { arch: Arch::Vgg16, input: 32, msf: true, width: 0, grid: 1 }, Device::Cpu).unwrap();
         let names: Vec<String> = net.vs.variables().into_keys().collect();
         for n in ["features.0.weight", "features.28.bias", "classifier.0.weight", "classifier.3.weight", "head.weight"]
         {

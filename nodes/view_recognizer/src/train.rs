@@ -44,7 +44,7 @@ impl TrainConfig {
     /// The paper's setting (DESIGN.md §7): VGG-16, SGD, batch 16, 50 epochs, lr 1e-4. A GPU job.
     pub fn paper(msf: bool) -> TrainConfig {
         TrainConfig {
-            model: ModelConfig { arch: Arch::Vgg16, input: 150, msf, width: 0 },
+            model: ModelConfig { arch: Arch::Vgg16, input: 150, msf, width: 0, grid: 1 },
             epochs: 50,
             batch: 16,
             lr: 1e-4,
@@ -61,7 +61,7 @@ impl TrainConfig {
     /// The small backbone at 75 × 75 with Adam: trains on two CPU cores in minutes.
     pub fn cpu(msf: bool) -> TrainConfig {
         TrainConfig {
-            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16 },
+            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16, grid: 1 },
             epochs: 16,
             batch: 32,
             lr: 1e-3,
