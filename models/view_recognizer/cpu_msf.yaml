@@ -2,3 +2,4 @@ arch: small
 input: 75
 msf: true
 width: 16
+grid: 4

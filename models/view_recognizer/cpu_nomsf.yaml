@@ -2,3 +2,4 @@ arch: small
 input: 75
 msf: false
 width: 16
+grid: 4

@@ -44,10 +44,19 @@ pub struct TrainArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// The small backbone's pooled map before the head, N × N cells (cpu preset: 1, global
-    /// average pooling).
+    /// The small backbone's pooled map before the head, N × N cells (cpu preset: 4; 1 is
+    /// global average pooling).
     #[arg(long)]
     pub grid: Option<i64>,
+    /// Augmentation: the largest crop shift in pixels (cpu preset: 8).
+    #[arg(long)]
+    pub shift_jitter: Option<f64>,
+    /// Augmentation: the largest zoom, as a fraction (cpu preset: 0.1).
+    #[arg(long)]
+    pub zoom_jitter: Option<f64>,
+    /// Augmentation: the largest gain change, as a fraction (cpu preset: 0.3).
+    #[arg(long)]
+    pub gain_jitter: Option<f64>,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -150,6 +159,15 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(g) = a.grid {
         cfg.model.grid = g;
+    }
+    if let Some(j) = a.shift_jitter {
+        cfg.shift_jitter = j;
+    }
+    if let Some(j) = a.zoom_jitter {
+        cfg.zoom_jitter = j;
+    }
+    if let Some(j) = a.gain_jitter {
+        cfg.gain_jitter = j;
     }
     cfg.validate().map_err(anyhow::Error::msg)?;
     let train_set = dataset(Split::Train, &a.data, cfg.background_cap)?;

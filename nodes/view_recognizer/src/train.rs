@@ -61,7 +61,7 @@ impl TrainConfig {
     /// The small backbone at 75 × 75 with Adam: trains on two CPU cores in minutes.
     pub fn cpu(msf: bool) -> TrainConfig {
         TrainConfig {
-            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16, grid: 1 },
+            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16, grid: 4 },
             epochs: 16,
             batch: 32,
             lr: 1e-3,
