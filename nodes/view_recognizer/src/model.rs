@@ -54,8 +54,10 @@ impl ModelConfig {
         if self.arch == Arch::Small && !(4..=512).contains(&self.width) {
             return Err(format!("width {} must be 4…512", self.width));
         }
-        if self.arch == Arch::Small && !(1..=(self.input as i64 / 16).max(1)).contains(&self.grid) {
-            return Err(format!("grid {} must be 1…{} for input {}", self.grid, (self.input / 16).max(1), self.input));
+        // Four 2× poolings leave an input/16 map; the grid cannot be finer.
+        let max_grid = (self.input as i64 / 16).max(1);
+        if self.arch == Arch::Small && !(1..=max_grid).contains(&self.grid) {
+            return Err(format!("grid {} must be 1…{max_grid} for input {}", self.grid, self.input));
         }
         Ok(())
     }
