@@ -57,6 +57,17 @@ pub struct TrainArgs {
     /// Augmentation: the largest gain change, as a fraction (cpu preset: 0.3).
     #[arg(long)]
     pub gain_jitter: Option<f64>,
+    /// Training subjects held out to validate on, comma-separated, or `none` to validate on
+    /// new sessions of the training subjects (the intra-subject volumes) (cpu preset: 11,12,13;
+    /// paper preset: none).
+    #[arg(long)]
+    pub holdout_subjects: Option<String>,
+    /// Keep the last epoch instead of the best validation epoch (the cpu preset keeps the best).
+    #[arg(long)]
+    pub keep_last: bool,
+    /// Stop after N epochs without a better validation F1 (cpu preset: 4).
+    #[arg(long)]
+    pub patience: Option<usize>,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -138,6 +149,25 @@ fn counts(ds: &Dataset) -> String {
     format!("{} images — PSL {}, PSAP {}, TSP {}, background {}", ds.len(), c[0], c[1], c[2], c[3])
 }
 
+/// `11,12,13` → the training subjects 11, 12, 13; `none` → none.
+fn parse_subjects(s: &str) -> anyhow::Result<Vec<u32>> {
+    if s == "none" {
+        return Ok(vec![]);
+    }
+    let v = s
+        .split(',')
+        .map(|t| t.trim().parse::<u32>().with_context(|| format!("--holdout-subjects {s:?}: {t:?} is not a subject")))
+        .collect::<anyhow::Result<Vec<u32>>>()?;
+    let max = sim_probe::benchmark::TRAIN_SUBJECTS;
+    if let Some(b) = v.iter().find(|&&k| k >= max) {
+        bail!("--holdout-subjects: subject {b} is not a training subject (0…{})", max - 1);
+    }
+    if v.len() as u32 >= max {
+        bail!("--holdout-subjects: at least one training subject must be left to train on");
+    }
+    Ok(v)
+}
+
 fn preset(name: &str, msf: bool) -> anyhow::Result<TrainConfig> {
     match name {
         "cpu" => Ok(TrainConfig::cpu(msf)),
@@ -169,12 +199,33 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(j) = a.gain_jitter {
         cfg.gain_jitter = j;
     }
+    if let Some(h) = &a.holdout_subjects {
+        cfg.holdout_subjects = parse_subjects(h)?;
+    }
+    if a.keep_last {
+        cfg.keep_best = false;
+    }
+    if let Some(p) = a.patience {
+        cfg.patience = Some(p);
+    }
     cfg.validate().map_err(anyhow::Error::msg)?;
-    let train_set = dataset(Split::Train, &a.data, cfg.background_cap)?;
-    // Validation on new sessions of training subjects; the unseen subjects stay for the test.
-    let val = dataset(Split::Intra, &a.data, cfg.background_cap)?;
+    let all = dataset(Split::Train, &a.data, cfg.background_cap)?;
+    // The benchmark's unseen subjects stay for the test; validation is on held-out training
+    // subjects, or else on new sessions of the training subjects.
+    let (train_set, val, val_name) = if cfg.holdout_subjects.is_empty() {
+        (all, dataset(Split::Intra, &a.data, cfg.background_cap)?, "intra: new sessions".to_string())
+    } else {
+        let subject: Vec<u32> = sim_probe::benchmark::volumes(Split::Train, a.data.seed, a.data.size()?)
+            .iter()
+            .map(|s| s.subject)
+            .collect();
+        let held = |v: u16| cfg.holdout_subjects.contains(&subject[v as usize]);
+        let (t, v) = (all.select(|v| !held(v)), all.select(held));
+        eprintln!("held out for validation: subjects {:?}, {}", cfg.holdout_subjects, counts(&v));
+        (t, v, format!("held-out subjects {:?}", cfg.holdout_subjects))
+    };
     eprintln!(
-        "training {:?} (input {}, MSF {}) on {} images, {} epochs",
+        "training {:?} (input {}, MSF {}) on {} images, {} epochs; validation: {val_name}",
         cfg.model.arch,
         cfg.model.input,
         cfg.model.msf,
@@ -187,7 +238,7 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     eprintln!("{} parameters; weights in {}", net.parameters(), a.out.join("model.safetensors").display());
     if let Some(l) = logs.last() {
         eprintln!(
-            "last epoch: loss {:.4}, train accuracy {:.3}, validation (intra) macro F1 {:.3}",
+            "last epoch: loss {:.4}, train accuracy {:.3}, validation ({val_name}) macro F1 {:.3}",
             l.loss, l.accuracy, l.val_macro_f1
         );
     }
@@ -373,4 +424,21 @@ pub fn bench(weights: Option<PathBuf>, reps: usize, threads: i32) -> anyhow::Res
     println!("| baseline: VGG-16 (paper preset, input 150) | {} | {vm:.2} | {vp99:.2} |", params.1);
     println!("ratio VGG-16 / ours: {:.1}×", vm / m);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_subjects;
+
+    #[test]
+    fn holdout_subjects_parse_and_bad_lists_are_refused() {
+        assert_eq!(parse_subjects("11,12, 13").expect("valid"), vec![11, 12, 13]);
+        assert!(parse_subjects("none").expect("valid").is_empty());
+        let e = parse_subjects("14").expect_err("14 is an unseen subject").to_string();
+        assert!(e.contains("not a training subject"), "{e}");
+        assert!(parse_subjects("1,x").is_err());
+        assert!(parse_subjects("").is_err());
+        let all: Vec<String> = (0..14).map(|k| k.to_string()).collect();
+        assert!(parse_subjects(&all.join(",")).is_err(), "nothing left to train on");
+    }
 }

@@ -218,6 +218,15 @@ impl Dataset {
         self.volume.extend(other.volume);
     }
 
+    /// The samples whose volume index passes `keep`, in order.
+    pub fn select(&self, keep: impl Fn(u16) -> bool) -> Dataset {
+        let mut out = Dataset { size: self.size, ..Default::default() };
+        for i in (0..self.len()).filter(|&i| keep(self.volume[i])) {
+            out.push(self.image(i), self.labels[i], self.volume[i]);
+        }
+        out
+    }
+
     /// Writes the dataset (a small binary file: magic, size, count, labels, volumes, images).
     pub fn save(&self, path: &std::path::Path) -> std::io::Result<()> {
         let mut b = Vec::with_capacity(self.images.len() + 3 * self.len() + 24);
@@ -325,6 +334,21 @@ pub fn build_split(
 mod tests {
     use super::*;
     use sim_probe::geom::Mat3;
+
+    #[test]
+    fn select_keeps_the_chosen_volumes_images_labels_and_order() {
+        let mut ds = Dataset { size: 2, ..Default::default() };
+        for k in 0..6u8 {
+            ds.push(&[k; 4], Class::from_index(k as usize % 4).expect("class"), (k % 3) as u16);
+        }
+        let odd = ds.select(|v| v == 1);
+        assert_eq!(odd.volume, vec![1, 1]);
+        assert_eq!(odd.labels, vec![Class::Psap, Class::Psl]);
+        assert_eq!(odd.images, vec![1, 1, 1, 1, 4, 4, 4, 4]);
+        let rest = ds.select(|v| v != 1);
+        assert_eq!(rest.len() + odd.len(), ds.len());
+        assert!(ds.select(|_| false).is_empty());
+    }
 
     /// An upright probe at (x, y) mm with yaw `deg`.
     fn at(x_mm: f64, y_mm: f64, deg: f64) -> Pose {

@@ -18,6 +18,10 @@ pub enum Optimizer {
     Adam,
 }
 
+/// The cpu preset's validation subjects: the three training subjects with one session each
+/// (their 3 of the 25 training volumes).
+pub const HOLDOUT_SUBJECTS: [u32; 3] = [11, 12, 13];
+
 /// A training run's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -38,6 +42,16 @@ pub struct TrainConfig {
     /// Adam weight decay.
     pub weight_decay: f64,
     pub seed: u64,
+    /// Training subjects held out of training to validate on (empty = validate on new
+    /// sessions of the training subjects). Unseen subjects are what the test set measures.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub holdout_subjects: Vec<u32>,
+    /// Ship the epoch with the best validation macro F1 instead of the last one.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub keep_best: bool,
+    /// With `keep_best`: stop after this many epochs without a better validation F1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub patience: Option<usize>,
 }
 
 impl TrainConfig {
@@ -55,6 +69,9 @@ impl TrainConfig {
             zoom_jitter: 0.0,
             weight_decay: 0.0,
             seed: 0,
+            holdout_subjects: vec![],
+            keep_best: false,
+            patience: None,
         }
     }
 
@@ -72,13 +89,19 @@ impl TrainConfig {
             zoom_jitter: 0.1,
             weight_decay: 1e-4,
             seed: 0,
+            // Validation on unseen subjects, and the best epoch kept: with new sessions of
+            // the training subjects as validation, F1 there kept rising while the net learnt
+            // the subjects (README of models/view_recognizer).
+            holdout_subjects: HOLDOUT_SUBJECTS.to_vec(),
+            keep_best: true,
+            patience: Some(4),
         }
     }
 
     pub fn validate(&self) -> Result<(), String> {
         self.model.validate()?;
-        if self.epochs == 0 || self.batch == 0 {
-            return Err("epochs and batch must be ≥ 1".into());
+        if self.epochs == 0 || self.batch == 0 || self.patience == Some(0) {
+            return Err("epochs, batch and patience must be ≥ 1".into());
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return Err(format!("lr {} must be > 0", self.lr));
@@ -171,12 +194,17 @@ pub struct EpochLog {
 struct Checkpoint {
     epoch: usize,
     config: TrainConfig,
+    /// The best validation epoch so far (1-based) and its macro F1, for `keep_best`.
+    #[serde(default)]
+    best: Option<(usize, f64)>,
 }
 
 /// Trains on `train`, validating on `val` after each epoch. Writes into `out`: `train.csv`,
 /// `checkpoint.{safetensors,yaml}` + `checkpoint_state.yaml` each epoch (resumed from when
-/// `resume`), and the final `model.{safetensors,yaml}`. Adam's moments are not checkpointed:
-/// a resumed run restarts them.
+/// `resume`), every epoch's weights as `epochs/NN.{safetensors,yaml}`, with `keep_best`
+/// the best validation epoch as `best.{safetensors,yaml}`, and the final
+/// `model.{safetensors,yaml}`: the best epoch with `keep_best`, else the last. Adam's moments
+/// are not checkpointed: a resumed run restarts them.
 pub fn train(
     cfg: &TrainConfig,
     train: &Dataset,
@@ -197,6 +225,7 @@ pub fn train(
     let ckpt = out.join("checkpoint");
     let state_path = out.join("checkpoint_state.yaml");
     let mut first_epoch = 0;
+    let mut best: Option<(usize, f64)> = None;
     let csv_path = out.join("train.csv");
     if resume && state_path.exists() {
         let st: Checkpoint = serde_yaml::from_str(&std::fs::read_to_string(&state_path).map_err(|e| e.to_string())?)
@@ -209,6 +238,7 @@ pub fn train(
         }
         net.vs.load(ckpt.with_extension("safetensors")).map_err(|e| format!("{}: {e}", ckpt.display()))?;
         first_epoch = st.epoch + 1;
+        best = st.best;
     } else {
         if let Some(p) = imagenet {
             let missing = net.load_imagenet(p)?;
@@ -284,10 +314,35 @@ pub fn train(
         writeln!(f, "{},{:.6},{:.6},{:.6},{:.2}", log.epoch, log.loss, log.accuracy, log.val_macro_f1, log.seconds)
             .map_err(|e| e.to_string())?;
         net.save(&ckpt)?;
-        let st = Checkpoint { epoch, config: cfg.clone() };
+        let epochs_dir = out.join("epochs");
+        std::fs::create_dir_all(&epochs_dir).map_err(|e| format!("{}: {e}", epochs_dir.display()))?;
+        net.save(&epochs_dir.join(format!("{:02}", epoch + 1)))?;
+        // NaN (no validation set) never counts: then the last epoch is kept.
+        let f1 = log.val_macro_f1;
+        if cfg.keep_best && !f1.is_nan() && best.is_none_or(|(_, f)| f1 > f) {
+            best = Some((epoch + 1, f1));
+            net.save(&out.join("best"))?;
+        }
+        let st = Checkpoint { epoch, config: cfg.clone(), best };
         std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
             .map_err(|e| e.to_string())?;
         logs.push(log);
+        if let (true, Some(p), Some((b, _))) = (cfg.keep_best, cfg.patience, best)
+            && epoch + 1 >= b + p
+            && epoch + 1 < cfg.epochs
+        {
+            if progress {
+                eprintln!("stopping: no better validation macro F1 for {p} epochs");
+            }
+            break;
+        }
+    }
+    if let Some((e, f)) = best.filter(|_| cfg.keep_best) {
+        let w = out.join("best.safetensors");
+        net.vs.load(&w).map_err(|err| format!("{}: {err}", w.display()))?;
+        if progress {
+            eprintln!("kept epoch {e} of {} (best validation macro F1 {f:.3})", cfg.epochs);
+        }
     }
     net.save(&out.join("model"))?;
     Ok((net, logs))
@@ -296,4 +351,121 @@ pub fn train(
 /// Where the shipped weights live: `<workspace>/models/view_recognizer/<name>`.
 pub fn shipped(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/view_recognizer").join(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 4 classes of 32 × 32 images, each a bright bar at a class-specific place, with noise.
+    fn bars(n_per_class: usize, seed: u64) -> Dataset {
+        let mut rng = sim_probe::noise::Rng::new(seed);
+        let mut ds = Dataset { size: 32, ..Default::default() };
+        for k in 0..n_per_class * 4 {
+            let c = Class::from_index(k % 4).expect("4 classes");
+            let img: Vec<u8> = (0..32 * 32)
+                .map(|i| {
+                    let (r, col) = (i / 32, i % 32);
+                    let on = match c {
+                        Class::Psl => r < 8,
+                        Class::Psap => r >= 24,
+                        Class::Tsp => col < 8,
+                        Class::Background => col >= 24,
+                    };
+                    ((if on { 180.0 } else { 40.0 }) + rng.range(-30.0, 30.0)) as u8
+                })
+                .collect();
+            ds.push(&img, c, (k % 3) as u16);
+        }
+        ds
+    }
+
+    fn tiny(keep_best: bool) -> TrainConfig {
+        TrainConfig {
+            model: ModelConfig { arch: Arch::Small, input: 16, msf: false, width: 4, grid: 1 },
+            epochs: 4,
+            batch: 8,
+            lr: 3e-3,
+            keep_best,
+            patience: None,
+            ..TrainConfig::cpu(false)
+        }
+    }
+
+    #[test]
+    fn keep_best_ships_the_best_validation_epoch_and_keep_last_the_last() {
+        tch::set_num_threads(1);
+        // Validation labels rotated by one class: the better the net learns the training set,
+        // the worse it does there, so the best validation epoch is not the last.
+        let (train_set, mut val) = (bars(8, 1), bars(4, 2));
+        for l in val.labels.iter_mut() {
+            *l = Class::from_index((*l as usize + 1) % 4).expect("4 classes");
+        }
+        for keep_best in [true, false] {
+            let dir = std::env::temp_dir().join(format!("sononav_keep_best_{keep_best}_{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            let (net, logs) = train(&tiny(keep_best), &train_set, &val, &dir, false, None, false).expect("trains");
+            assert_eq!(logs.len(), 4);
+            // The first epoch with the highest F1 (later ties do not replace it).
+            let best = logs.iter().fold(&logs[0], |b, l| if l.val_macro_f1 > b.val_macro_f1 { l } else { b });
+            assert!(
+                best.epoch < 4,
+                "the setup must make an earlier epoch best: {:?}",
+                logs.iter().map(|l| l.val_macro_f1).collect::<Vec<_>>()
+            );
+            let want = if keep_best { best.epoch } else { 4 };
+            let model = std::fs::read(dir.join("model.safetensors")).expect("model written");
+            let epoch = std::fs::read(dir.join(format!("epochs/{want:02}.safetensors"))).expect("epoch written");
+            assert!(model == epoch, "model.safetensors is not epoch {want} (keep_best {keep_best})");
+            let f1 = confusion(&net, &val).macro_scores().f1;
+            assert!((f1 - logs[want - 1].val_macro_f1).abs() < 1e-9, "returned net: F1 {f1} vs the log's");
+            assert_eq!(dir.join("best.safetensors").exists(), keep_best);
+            std::fs::remove_dir_all(&dir).ok();
+        }
+    }
+
+    #[test]
+    fn patience_stops_once_the_best_epoch_is_that_many_epochs_old() {
+        tch::set_num_threads(1);
+        let (train_set, mut val) = (bars(8, 1), bars(4, 2));
+        for l in val.labels.iter_mut() {
+            *l = Class::from_index((*l as usize + 1) % 4).expect("4 classes");
+        }
+        let dir = std::env::temp_dir().join(format!("sononav_patience_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = TrainConfig { epochs: 10, patience: Some(2), ..tiny(true) };
+        let (_, logs) = train(&cfg, &train_set, &val, &dir, false, None, false).expect("trains");
+        let best = logs.iter().fold(&logs[0], |b, l| if l.val_macro_f1 > b.val_macro_f1 { l } else { b });
+        assert_eq!(logs.len(), best.epoch + 2, "stopped 2 epochs after the best");
+        assert!(logs.len() < 10);
+        let model = std::fs::read(dir.join("model.safetensors")).expect("model");
+        assert!(model == std::fs::read(dir.join(format!("epochs/{:02}.safetensors", best.epoch))).expect("best epoch"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn without_a_validation_set_keep_best_keeps_the_last_epoch() {
+        tch::set_num_threads(1);
+        let dir = std::env::temp_dir().join(format!("sononav_keep_best_noval_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = TrainConfig { epochs: 2, ..tiny(true) };
+        let empty = Dataset { size: 32, ..Default::default() };
+        train(&cfg, &bars(4, 3), &empty, &dir, false, None, false).expect("trains");
+        let model = std::fs::read(dir.join("model.safetensors")).expect("model");
+        assert!(model == std::fs::read(dir.join("epochs/02.safetensors")).expect("epoch 2"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn older_configs_without_holdout_fields_load_as_before() {
+        let mut old = TrainConfig::paper(true);
+        let text = serde_yaml::to_string(&old).expect("yaml");
+        assert!(!text.contains("holdout") && !text.contains("keep_best"), "defaults are not written");
+        let back: TrainConfig = serde_yaml::from_str(&text).expect("loads");
+        assert_eq!(back, old);
+        old.holdout_subjects = vec![11];
+        old.keep_best = true;
+        let back: TrainConfig = serde_yaml::from_str(&serde_yaml::to_string(&old).expect("yaml")).expect("loads");
+        assert_eq!(back, old);
+    }
 }
