@@ -44,7 +44,7 @@ nodes:
   # SonoQNet for each view; the coordinator's status picks the active one.
   - name: rl_policy
     binary: rl_policy
-  # The view classifier (cpu_msf weights).
+  # The view classifier (cpu_nomsf weights; parameter `weights` picks others).
   - name: view_recognizer
     binary: view_recognizer
   # The dual-agent state machine behind /scan/acquire_view.

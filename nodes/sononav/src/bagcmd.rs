@@ -209,7 +209,9 @@ pub fn replay_confidence(
 pub fn replay_recognizer(path: &Path, out: &Path, topic: Option<&str>, weights: Option<&Path>) -> anyhow::Result<()> {
     use sononav_msgs::sononav_msgs::ViewRecognition;
     use view_recognizer::node::Recognizer;
-    let stem = weights.map(Path::to_path_buf).unwrap_or_else(|| view_recognizer::train::shipped("cpu_msf"));
+    let stem = weights
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS));
     // One thread and the CPU: the same numbers on every machine.
     tch::set_num_threads(1);
     let net = view_recognizer::model::Net::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;

@@ -241,8 +241,11 @@ async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>,
 fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
     let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/psl_asr");
     let policy = rl_policy::dqn::Policy::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
-    let net = view_recognizer::model::Net::load(&view_recognizer::train::shipped("cpu_msf"), tch::Device::Cpu)
-        .map_err(anyhow::Error::msg)?;
+    let net = view_recognizer::model::Net::load(
+        &view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS),
+        tch::Device::Cpu,
+    )
+    .map_err(anyhow::Error::msg)?;
     let mut rec = view_recognizer::node::Recognizer::new(net, 150);
     let slicer = Slicer::new(&ph.volume);
     let params = ImagingParams::default();

@@ -194,7 +194,7 @@ pub struct EvalArgs {
     /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
     #[arg(long)]
     pub policies: Option<PathBuf>,
-    /// View recognizer stem for the +dl methods; default: the shipped cpu weights with MSF.
+    /// View recognizer stem for the +dl methods; default: the shipped cpu weights without MSF (`cpu_nomsf`).
     #[arg(long)]
     pub recognizer: Option<PathBuf>,
     #[arg(long, value_delimiter = ',', default_value = "psl,psap,tsp")]
@@ -479,7 +479,9 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
 }
 
 fn load_recognizer(stem: Option<&Path>) -> anyhow::Result<view_recognizer::node::Recognizer> {
-    let stem = stem.map(Path::to_path_buf).unwrap_or_else(|| view_recognizer::train::shipped("cpu_msf"));
+    let stem = stem
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS));
     let net = view_recognizer::model::Net::load(&stem, tch::Device::cuda_if_available())
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("view recognizer {}", stem.display()))?;

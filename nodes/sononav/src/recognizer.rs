@@ -83,7 +83,7 @@ pub struct TrainArgs {
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// Model stem (`STEM.yaml` + `STEM.safetensors`); default: the shipped cpu weights with MSF.
+    /// Model stem (`STEM.yaml` + `STEM.safetensors`); default: the shipped cpu weights without MSF (`cpu_nomsf`).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Test set: inter (unseen subjects, the default) or intra (new sessions).
@@ -253,7 +253,7 @@ pub fn evaluate_cmd(a: EvalArgs) -> anyhow::Result<()> {
     if split == Split::Train {
         bail!("--setting train: evaluate on intra or inter");
     }
-    let stem = a.weights.clone().unwrap_or_else(|| train::shipped("cpu_msf"));
+    let stem = a.weights.clone().unwrap_or_else(|| train::shipped(train::DEFAULT_WEIGHTS));
     let net = Net::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
     let test = dataset(split, &a.data, Some(TEST_BACKGROUND_CAP))?;
     let c = train::confusion(&net, &test);
@@ -384,7 +384,7 @@ pub fn bench(weights: Option<PathBuf>, reps: usize, threads: i32) -> anyhow::Res
     use view_recognizer::model::{Arch, ModelConfig};
     use view_recognizer::node::Recognizer;
     tch::set_num_threads(threads);
-    let stem = weights.unwrap_or_else(|| train::shipped("cpu_msf"));
+    let stem = weights.unwrap_or_else(|| train::shipped(train::DEFAULT_WEIGHTS));
     let ours = Net::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
     let vgg = Net::new(ModelConfig { arch: Arch::Vgg16, input: 150, msf: true, width: 0, grid: 1 }, tch::Device::Cpu)
         .map_err(anyhow::Error::msg)?;

@@ -1,6 +1,6 @@
 //! The view_recognizer node: `/us/image` (mono8 150×150) → `/view/recognition` (PSL, PSAP,
 //! TSP, background probabilities + the image stamp). Parameters: weights (model stem, default
-//! the shipped `cpu` weights with MSF), topics, image_size, threads.
+//! the shipped `cpu` weights without MSF, `cpu_nomsf`), topics, image_size, threads.
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -65,8 +65,11 @@ async fn main() -> anyhow::Result<()> {
     let threads = i32::try_from(cfg.threads).ok().filter(|t| *t >= 1).context("threads must be ≥ 1")?;
     let size = usize::try_from(cfg.image_size).ok().filter(|s| *s >= 11).context("image_size must be ≥ 11")?;
     tch::set_num_threads(threads);
-    let stem =
-        if cfg.weights.is_empty() { view_recognizer::train::shipped("cpu_msf") } else { cfg.weights.clone().into() };
+    let stem = if cfg.weights.is_empty() {
+        view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS)
+    } else {
+        cfg.weights.clone().into()
+    };
     let net = Net::load(&stem, tch::Device::cuda_if_available())
         .map_err(anyhow::Error::msg)
         .context("loading the recognizer weights (parameter `weights`)")?;

@@ -348,6 +348,11 @@ pub fn train(
     Ok((net, logs))
 }
 
+/// The shipped weights that the node, `evaluate-recognizer`, the `+dl` methods and the
+/// benchmarks use by default: without MSF, because on held-out training subjects (the cpu
+/// preset's validation) the no-MSF net is the better one here, unlike in the paper.
+pub const DEFAULT_WEIGHTS: &str = "cpu_nomsf";
+
 /// Where the shipped weights live: `<workspace>/models/view_recognizer/<name>`.
 pub fn shipped(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/view_recognizer").join(name)

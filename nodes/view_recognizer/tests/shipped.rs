@@ -15,7 +15,8 @@ fn shipped_weights_recognize_an_unseen_subject() {
     let ds = build_volume(&ph, &Protocol::default(), &ImagingParams::default(), Some(BACKGROUND_CAP), 0, 0);
     let c = ds.counts();
     assert!(c.iter().all(|&n| n > 0), "every class present: {c:?}");
-    for (name, min_f1) in [("cpu_msf", 0.6), ("cpu_nomsf", 0.5)] {
+    // Measured 2026-12-18: 0.890 (the default, no MSF) and 0.836 (MSF).
+    for (name, min_f1) in [(view_recognizer::train::DEFAULT_WEIGHTS, 0.85), ("cpu_msf", 0.8)] {
         let net = Net::load(&shipped(name), tch::Device::Cpu).unwrap();
         let m = confusion(&net, &ds);
         let f1 = m.macro_scores().f1;
