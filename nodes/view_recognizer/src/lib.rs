@@ -6,7 +6,9 @@
 //! - [`msf`]: multi-scale fusion — 100 %, 75 %, 50 % centre crops resized to the model input,
 //!   as 3 channels in [0, 1].
 //! - [`model`]: the networks in tch (VGG-16 `paper`, a small `cpu` backbone), safetensors.
-//! - [`train`]: presets, training with progress bar, CSV log and checkpoints; prediction.
+//! - [`train`]: presets (the `cpu` one validates on held-out training subjects and keeps the
+//!   best epoch), training with progress bar, CSV log and checkpoints; prediction;
+//!   [`train::DEFAULT_WEIGHTS`], the shipped model everything loads by default.
 //! - [`metrics`]: precision, recall, F1 (macro) and the confusion matrix (markdown, PNG).
 //! - [`node`]: the node's logic without DDS: mono8 `/us/image` in, `/view/recognition`
 //!   (4 probabilities + the image stamp) out.
