@@ -261,6 +261,15 @@ pub fn train(
     let steps = train.len().div_ceil(cfg.batch);
     let mut logs = vec![];
     for epoch in first_epoch..cfg.epochs {
+        // Checked before each epoch, so a resumed run that had already stopped stays stopped.
+        if let (true, Some(p), Some((b, _))) = (cfg.keep_best, cfg.patience, best)
+            && epoch >= b + p
+        {
+            if progress {
+                eprintln!("stopping: no better validation macro F1 for {p} epochs");
+            }
+            break;
+        }
         let t0 = std::time::Instant::now();
         // Cosine decay to 10 % over the run (constant for the paper's SGD preset).
         if cfg.optimizer == Optimizer::Adam {
@@ -327,15 +336,6 @@ pub fn train(
         std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
             .map_err(|e| e.to_string())?;
         logs.push(log);
-        if let (true, Some(p), Some((b, _))) = (cfg.keep_best, cfg.patience, best)
-            && epoch + 1 >= b + p
-            && epoch + 1 < cfg.epochs
-        {
-            if progress {
-                eprintln!("stopping: no better validation macro F1 for {p} epochs");
-            }
-            break;
-        }
     }
     if let Some((e, f)) = best.filter(|_| cfg.keep_best) {
         let w = out.join("best.safetensors");
@@ -445,6 +445,10 @@ mod tests {
         assert!(logs.len() < 10);
         let model = std::fs::read(dir.join("model.safetensors")).expect("model");
         assert!(model == std::fs::read(dir.join(format!("epochs/{:02}.safetensors", best.epoch))).expect("best epoch"));
+        // Resuming a run that stopped trains no further and keeps the same epoch.
+        let (_, more) = train(&cfg, &train_set, &val, &dir, true, None, false).expect("resumes");
+        assert!(more.is_empty(), "a stopped run trained {} more epochs on resume", more.len());
+        assert!(model == std::fs::read(dir.join("model.safetensors")).expect("model"));
         std::fs::remove_dir_all(&dir).ok();
     }
 
