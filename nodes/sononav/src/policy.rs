@@ -70,6 +70,9 @@ pub struct TrainArgs {
     /// Override the number of self-generated updates.
     #[arg(long)]
     pub updates: Option<usize>,
+    /// Override the number of updates on the supervised policy's experience (cpu: 2000).
+    #[arg(long)]
+    pub supervised_updates: Option<usize>,
     /// Override how many of the benchmark's 25 training volumes are used.
     #[arg(long)]
     pub volumes: Option<usize>,
@@ -109,6 +112,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     };
     if let Some(u) = a.updates {
         cfg.updates = u;
+    }
+    if let Some(u) = a.supervised_updates {
+        cfg.supervised_updates = u;
     }
     if let Some(v) = a.volumes {
         cfg.volumes = v;
