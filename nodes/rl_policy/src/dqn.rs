@@ -3,9 +3,9 @@
 //! self-play, a stepped learning-rate schedule, checkpoints with resume, a progress bar, a CSV
 //! log and PNG curves.
 
-use crate::env::{EnvConfig, FRAMES, NavEnv};
+use crate::env::{EnvConfig, FRAMES, NavEnv, split_observation};
 use crate::replay::Replay;
-use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, to_input};
+use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, prev_onehot, to_input};
 use serde::{Deserialize, Serialize};
 use sim_probe::noise::Rng;
 use sim_probe::{Action, Phantom, StdView};
@@ -81,7 +81,7 @@ impl DqnConfig {
     /// and fewer updates: trains on two CPU cores.
     pub fn cpu(asr: bool) -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 75, width: 8, coord: false },
+            net: NetConfig { input: 75, width: 8, coord: false, prev_action: false },
             env: EnvConfig { asr, obs_size: 75, confidence_downsample: 2, ..Default::default() },
             replay: 30_000,
             batch: 32,
@@ -111,6 +111,9 @@ impl DqnConfig {
         self.env.validate()?;
         if self.net.input != self.env.obs_size {
             return Err(format!("net input {} ≠ observation size {}", self.net.input, self.env.obs_size));
+        }
+        if self.net.prev_action != self.env.prev_action {
+            return Err("net.prev_action and env.prev_action must agree".into());
         }
         if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
             return Err("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into());
@@ -164,10 +167,13 @@ struct State {
     config: DqnConfig,
 }
 
-/// Greedy action of one observation.
+/// Greedy action of one observation (frames, then the previous-action byte where the
+/// environment appends it).
 pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
     let s = net.config.input;
-    argmax_q(tch::no_grad(|| net.forward_t(&to_input(obs, 1, s, device), false)))
+    let (frames, prev) = split_observation(obs, s);
+    let prev = prev.map(|p| prev_onehot(&[p], device));
+    argmax_q(tch::no_grad(|| net.forward_t(&to_input(frames, 1, s, device), prev.as_ref(), false)))
 }
 
 fn argmax_q(q: Tensor) -> (usize, Vec<f32>) {
@@ -246,9 +252,11 @@ pub fn train(
     // Episode state.
     let mut e = (rng.next_u64() % envs.len() as u64) as usize;
     let first = envs[e].reset(&mut rng);
-    let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..]);
+    let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
     let mut ids = [id; FRAMES];
     let mut obs = first;
+    // The action before the current observation (None at an episode start).
+    let mut prev: Option<usize> = None;
     let mut ep_return = 0.0;
     let mut since_update = 0usize;
     while st.update < total {
@@ -263,11 +271,12 @@ pub fn train(
             greedy(&net, &obs, device).0
         };
         let (next, info) = envs[e].step(Action::from_index(a).expect("0…9"));
-        let nid = replay.add_frame(&next[(FRAMES - 1) * frame_len..]);
+        let nid = replay.add_frame(&next[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
         let done = info.end.is_some();
         // Bootstrapping stops only where the episode really ends (not at the step limit).
         let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
-        replay.push(ids, a, expert, info.reward, nid, terminal);
+        replay.push(ids, prev, a, expert, info.reward, nid, terminal);
+        prev = Some(a);
         ep_return += info.reward;
         st.steps += 1;
         if !supervised {
@@ -283,9 +292,10 @@ pub fn train(
             st.episodes += 1;
             e = (rng.next_u64() % envs.len() as u64) as usize;
             let first = envs[e].reset(&mut rng);
-            let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..]);
+            let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
             ids = [id; FRAMES];
             obs = first;
+            prev = None;
             ep_return = 0.0;
         }
         since_update += 1;
@@ -303,9 +313,15 @@ pub fn train(
         let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
         let r = Tensor::from_slice(&b.rewards).to_device(device);
         let d = Tensor::from_slice(&b.done).to_device(device);
-        let q_next = tch::no_grad(|| target.forward_t(&x2, false).max_dim(1, false).0);
+        let (p, p2) = if cfg.net.prev_action {
+            let next_prevs: Vec<Option<usize>> = b.actions.iter().map(|&a| Some(a as usize)).collect();
+            (Some(prev_onehot(&b.prevs, device)), Some(prev_onehot(&next_prevs, device)))
+        } else {
+            (None, None)
+        };
+        let q_next = tch::no_grad(|| target.forward_t(&x2, p2.as_ref(), false).max_dim(1, false).0);
         let y = r + (1.0 - d) * cfg.gamma * q_next;
-        let q_all = net.forward_t(&x, true);
+        let q_all = net.forward_t(&x, p.as_ref(), true);
         let experts_t = Tensor::from_slice(&b.experts).to_device(device);
         let agree = f64::try_from(
             q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
@@ -438,10 +454,21 @@ impl Policy {
         Ok(Policy { vs, net, frozen, meta })
     }
 
-    /// Greedy action and the 10 Q-values of one observation.
+    /// Greedy action and the 10 Q-values of one observation: `4 × S × S` frames, then, for a
+    /// `prev_action` net, the previous action's byte (`env::NO_ACTION` for none; a net that
+    /// does not take it ignores it, and one that does reads its absence as none).
     pub fn act(&self, obs: &[u8]) -> (usize, Vec<f32>) {
         let s = self.meta.net.input;
-        argmax_q(self.frozen.forward(&to_input(obs, 1, s, self.vs.device())))
+        let device = self.vs.device();
+        let (frames, prev) = split_observation(obs, s);
+        let prev = prev.filter(|_| self.meta.net.prev_action).map(|p| prev_onehot(&[p], device));
+        argmax_q(self.frozen.forward(&to_input(frames, 1, s, device), prev.as_ref()))
+    }
+
+    /// The environment settings this policy's observations need (its input size and, for a
+    /// `prev_action` net, the previous-action byte) on top of `env`.
+    pub fn env_config(&self, env: EnvConfig) -> EnvConfig {
+        EnvConfig { obs_size: self.meta.net.input, prev_action: self.meta.net.prev_action, ..env }
     }
 }
 
@@ -451,7 +478,7 @@ mod tests {
 
     fn tiny() -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 30, width: 2, coord: false },
+            net: NetConfig { input: 30, width: 2, coord: false, prev_action: false },
             env: EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, max_steps: 20, ..Default::default() },
             replay: 64,
             batch: 4,
@@ -535,6 +562,37 @@ mod tests {
         assert_eq!(p.meta.view, StdView::Psl);
         let (a, q) = p.act(&vec![100u8; 4 * 30 * 30]);
         assert!(a < 10 && q.len() == 10 && q.iter().all(|v| v.is_finite()));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_previous_action_net_trains_saves_and_reads_the_action_byte() {
+        let ph =
+            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
+                .unwrap();
+        let dir = std::env::temp_dir().join(format!("dqn_prev_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut cfg = tiny();
+        cfg.net.prev_action = true;
+        assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree");
+        cfg.env.prev_action = true;
+        let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, None).unwrap();
+        assert!(rows.iter().all(|r| r.loss.is_finite()));
+        let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
+        assert!(p.meta.net.prev_action && p.env_config(EnvConfig::default()).prev_action);
+        let frames = vec![100u8; 4 * 30 * 30];
+        let with = |b: u8| [frames.as_slice(), &[b]].concat();
+        // No byte and the NO_ACTION byte are the same input; each action gives its own Q-values.
+        assert_eq!(p.act(&frames).1, p.act(&with(crate::env::NO_ACTION)).1);
+        let qs: Vec<Vec<f32>> = (0..10).map(|a| p.act(&with(a)).1).collect();
+        assert!(qs.iter().all(|q| q.len() == 10 && q.iter().all(|v| v.is_finite())));
+        assert!(qs.iter().any(|q| q != &qs[0]), "the previous action changes the Q-values");
+        // A policy without the input ignores the byte.
+        let plain = DqnConfig { net: NetConfig { prev_action: false, ..cfg.net }, ..tiny() };
+        let dir2 = dir.join("plain");
+        train(&plain, StdView::Psl, std::slice::from_ref(&ph), &dir2, false, false, None).unwrap();
+        let p2 = Policy::load(&dir2.join("policy"), Device::Cpu).unwrap();
+        assert_eq!(p2.act(&frames).1, p2.act(&with(4)).1);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

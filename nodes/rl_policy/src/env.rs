@@ -18,6 +18,19 @@ use std::collections::VecDeque;
 /// Frames in an observation.
 pub const FRAMES: usize = 4;
 
+/// The previous-action byte of an observation where there was none (an episode start).
+pub const NO_ACTION: u8 = 255;
+
+/// Splits an observation into its frames (`FRAMES × size × size` bytes) and, where it has
+/// the trailing previous-action byte, that action (None for [`NO_ACTION`]).
+pub fn split_observation(obs: &[u8], size: usize) -> (&[u8], Option<Option<usize>>) {
+    let n = FRAMES * size * size;
+    match obs.len() {
+        l if l == n + 1 => (&obs[..n], Some((obs[n] < 10).then_some(obs[n] as usize))),
+        _ => (obs, None),
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EnvConfig {
@@ -44,6 +57,10 @@ pub struct EnvConfig {
     pub obs_size: usize,
     /// Confidence maps: 1 = exact; k > 1 = confidence_map's reduced-accuracy mode.
     pub confidence_downsample: usize,
+    /// Append the previous action to the observation (one byte, [`NO_ACTION`] at an episode
+    /// start) for a net made with `NetConfig::prev_action`; a departure from DESIGN.md §5.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub prev_action: bool,
 }
 
 impl Default for EnvConfig {
@@ -63,6 +80,7 @@ impl Default for EnvConfig {
             stop_at_goal: true,
             obs_size: 150,
             confidence_downsample: 1,
+            prev_action: false,
         }
     }
 }
@@ -173,6 +191,8 @@ pub struct NavEnv {
     th_step_deg: f64,
     conv: Convergence,
     c_prev: f64,
+    /// The last action taken (for `EnvConfig::prev_action`).
+    prev: Option<Action>,
     /// x, y ranges of the volume (m).
     bounds: ([f64; 2], [f64; 2]),
 }
@@ -220,6 +240,7 @@ impl NavEnv {
             th_step_deg: cfg.start_step_deg,
             conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
             c_prev: f64::NAN,
+            prev: None,
             bounds,
         })
     }
@@ -252,11 +273,18 @@ impl NavEnv {
         self.th_step_deg = self.cfg.start_step_deg;
         self.conv.clear();
         self.conv.push(&self.pose);
+        self.prev = None;
         self.render();
         self.c_prev = self.confidence();
         let f = self.obs_frame();
         self.frames = std::iter::repeat_n(f, FRAMES).collect();
         self.observation()
+    }
+
+    /// Sets the previous action of the next observations (the coordinator's robot moves by
+    /// [`NavEnv::teleport`], which does not know the action behind the move).
+    pub fn set_prev_action(&mut self, a: Option<Action>) {
+        self.prev = a;
     }
 
     /// Puts the probe at `pose` (on the skin) without an RL step, as the coordinator's robot
@@ -314,9 +342,14 @@ impl NavEnv {
         box_downsample(&self.image, 150, 150, self.cfg.obs_size)
     }
 
-    /// The stacked observation, FRAMES × obs_size × obs_size, oldest first.
+    /// The stacked observation, FRAMES × obs_size × obs_size, oldest first; with
+    /// `prev_action`, then the previous action's index ([`NO_ACTION`] at the start).
     pub fn observation(&self) -> Vec<u8> {
-        self.frames.iter().flatten().copied().collect()
+        let mut o: Vec<u8> = self.frames.iter().flatten().copied().collect();
+        if self.cfg.prev_action {
+            o.push(self.prev.map_or(NO_ACTION, |a| a.index() as u8));
+        }
+        o
     }
 
     /// The pose an action would lead to, and whether the tilt limit stops it.
@@ -351,6 +384,7 @@ impl NavEnv {
         let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
         let (next, outcome) = self.preview(a);
         self.steps += 1;
+        self.prev = Some(a);
         let tilt_limited = outcome == Outcome::TiltLimited;
         self.pose = next;
         self.render();
@@ -574,6 +608,28 @@ mod tests {
         for f in &finals {
             assert!(f.end == Some(End::Goal) || f.d < 0.005, "{f:?}");
         }
+    }
+
+    #[test]
+    fn the_previous_action_byte_follows_steps_and_resets() {
+        let cfg = EnvConfig { asr: false, obs_size: 30, prev_action: true, ..Default::default() };
+        let mut e = NavEnv::new(phantom(), StdView::Psl, cfg).unwrap();
+        let n = FRAMES * 30 * 30;
+        let g = e.goal;
+        let o = e.reset_at(g);
+        assert_eq!(o.len(), n + 1);
+        assert_eq!(split_observation(&o, 30), (&o[..n], Some(None)));
+        let (o, _) = e.step(Action::ALL[7]);
+        assert_eq!(split_observation(&o, 30).1, Some(Some(7)));
+        e.set_prev_action(Some(Action::ALL[2]));
+        let o = e.teleport(&e.pose());
+        assert_eq!(o[n], 2);
+        assert_eq!(e.reset_at(g)[n], NO_ACTION);
+        // Without the option: the frames alone, which split into themselves.
+        let mut plain = NavEnv::new(phantom(), StdView::Psl, EnvConfig { prev_action: false, ..cfg }).unwrap();
+        let o = plain.reset_at(g);
+        assert_eq!(o.len(), n);
+        assert_eq!(split_observation(&o, 30), (&o[..], None));
     }
 
     #[test]

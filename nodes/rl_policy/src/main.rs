@@ -85,7 +85,8 @@ async fn main() -> anyhow::Result<()> {
         "the policies of {:?} have different input sizes; load policies of one preset",
         cfg.views
     );
-    let mut core = PolicyNode::new(size, cfg.stack_every_image);
+    let mut core = PolicyNode::new(size, cfg.stack_every_image)
+        .with_prev_action(policies.values().any(|p| p.meta.net.prev_action));
     let images = node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?;
     let statuses = node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
     let out = node.publisher::<NavigationQ>(&cfg.q_topic, qos::reliable())?;

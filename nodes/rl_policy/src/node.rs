@@ -30,28 +30,49 @@ const RECENT: usize = 32;
 pub struct PolicyNode {
     size: usize,
     history: VecDeque<Vec<u8>>,
-    recent: VecDeque<(i64, Vec<u8>)>,
+    /// Recent images: stamp, frame and the action this node answered it with.
+    recent: VecDeque<(i64, Vec<u8>, u8)>,
     last_stamp: Option<i64>,
     auto_commit: bool,
+    /// Append the previous action (that of the last committed frame) to each observation.
+    prev_action: bool,
+    prev: Option<u8>,
 }
 
 impl PolicyNode {
     /// `size`: the policy's input (150 or a divisor of it).
     pub fn new(size: usize, auto_commit: bool) -> Self {
         assert!(size > 0 && 150 % size == 0, "policy input must divide 150");
-        PolicyNode { size, history: VecDeque::new(), recent: VecDeque::new(), last_stamp: None, auto_commit }
+        PolicyNode {
+            size,
+            history: VecDeque::new(),
+            recent: VecDeque::new(),
+            last_stamp: None,
+            auto_commit,
+            prev_action: false,
+            prev: None,
+        }
+    }
+
+    /// Observations end with the previous action's byte (`env::NO_ACTION` after a new goal),
+    /// as a `prev_action` policy reads them: the action answered for the last committed frame.
+    pub fn with_prev_action(mut self, on: bool) -> Self {
+        self.prev_action = on;
+        self
     }
 
     /// Starts a new stack (a new goal).
     pub fn clear(&mut self) {
         self.history.clear();
+        self.prev = None;
     }
 
     /// Makes the frame of the image stamped `stamp` part of the stack; false if it is not one
     /// of the recent images.
     pub fn commit(&mut self, stamp: i64) -> bool {
-        let Some(i) = self.recent.iter().position(|(s, _)| *s == stamp) else { return false };
+        let Some(i) = self.recent.iter().position(|(s, _, _)| *s == stamp) else { return false };
         let f = self.recent[i].1.clone();
+        self.prev = Some(self.recent[i].2);
         self.push_history(f);
         true
     }
@@ -85,17 +106,21 @@ impl PolicyNode {
         }
         self.history.iter().for_each(|h| obs.extend_from_slice(h));
         obs.extend_from_slice(&f);
+        if self.prev_action {
+            obs.push(self.prev.unwrap_or(crate::env::NO_ACTION));
+        }
         let qv = q(&obs);
         let mut q_values = [0f32; 10];
         q_values.copy_from_slice(&qv[..10]);
         let action = (0..10).max_by(|&a, &b| q_values[a].total_cmp(&q_values[b])).expect("10 actions") as u8;
         if self.auto_commit {
             self.push_history(f);
+            self.prev = Some(action);
         } else {
             if self.recent.len() == RECENT {
                 self.recent.pop_front();
             }
-            self.recent.push_back((stamp, f));
+            self.recent.push_back((stamp, f, action));
         }
         Ok(NavigationQ { header: img.header.clone(), q_values, action })
     }
@@ -156,6 +181,42 @@ mod tests {
         assert_eq!(seen[4], [10, 10, 40, 50]);
         assert_eq!(seen[5], [60, 60, 60, 60], "a new goal starts a new stack");
     }
+
+    #[test]
+    fn the_previous_action_is_that_of_the_last_committed_frame() {
+        let mut tails = vec![];
+        let mut node = PolicyNode::new(75, false).with_prev_action(true);
+        // Q-values that pick action (first pixel / 10) % 10.
+        let mut q = |obs: &[u8]| {
+            assert_eq!(obs.len(), 4 * 75 * 75 + 1);
+            tails.push(obs[4 * 75 * 75]);
+            let a = (obs[3 * 75 * 75] / 10 % 10) as usize;
+            (0..10).map(|k| if k == a { 1.0 } else { 0.0 }).collect::<Vec<f32>>()
+        };
+        for (t, v) in [(1, 30), (2, 70), (3, 50)] {
+            let out = node.process(&img(t, v), &mut q).unwrap();
+            assert_eq!(out.action, v / 10);
+            if t != 2 {
+                assert!(node.commit(t));
+            }
+        }
+        node.process(&img(4, 90), &mut q).unwrap();
+        node.clear();
+        node.process(&img(5, 20), &mut q).unwrap();
+        // None at the start, 3 after frame 1 (7 was never committed), 5 after frame 3, none again
+        // after a new goal.
+        assert_eq!(tails, [NO, 3, 3, 5, NO]);
+        // Without the option the observation is the frames alone.
+        let mut plain = PolicyNode::new(75, true);
+        plain
+            .process(&img(1, 1), &mut |o: &[u8]| {
+                assert_eq!(o.len(), 4 * 75 * 75);
+                vec![0.0; 10]
+            })
+            .unwrap();
+    }
+
+    const NO: u8 = crate::env::NO_ACTION;
 
     #[test]
     fn bad_images_are_dropped_with_a_reason() {

@@ -7,6 +7,8 @@ use sim_probe::noise::Rng;
 struct Transition {
     /// Frame ids of s (oldest first) and the new frame of s'.
     frames: [u64; 5],
+    /// The action before s (255 = none, an episode start).
+    prev: u8,
     action: u8,
     /// The supervised policy's action in s (for the large-margin term).
     expert: u8,
@@ -59,9 +61,22 @@ impl Replay {
         id
     }
 
-    pub fn push(&mut self, obs: [u64; 4], action: usize, expert: usize, reward: f64, next_frame: u64, done: bool) {
+    /// Stores (s, a, r, s') with s as 4 frame ids, the action before s (`prev`), the
+    /// supervised policy's action in s and s' as s shifted by the new frame.
+    #[allow(clippy::too_many_arguments)]
+    pub fn push(
+        &mut self,
+        obs: [u64; 4],
+        prev: Option<usize>,
+        action: usize,
+        expert: usize,
+        reward: f64,
+        next_frame: u64,
+        done: bool,
+    ) {
         let t = Transition {
             frames: [obs[0], obs[1], obs[2], obs[3], next_frame],
+            prev: prev.map_or(255, |p| p as u8),
             action: action as u8,
             expert: expert as u8,
             reward: reward as f32,
@@ -86,6 +101,7 @@ impl Replay {
         let mut b = Batch {
             obs: Vec::with_capacity(n * 4 * self.frame_len),
             next: Vec::with_capacity(n * 4 * self.frame_len),
+            prevs: vec![],
             actions: vec![],
             experts: vec![],
             rewards: vec![],
@@ -99,6 +115,7 @@ impl Replay {
             for &id in &t.frames[1..] {
                 b.next.extend_from_slice(self.frame(id));
             }
+            b.prevs.push((t.prev < 10).then_some(t.prev as usize));
             b.actions.push(t.action as i64);
             b.experts.push(t.expert as i64);
             b.rewards.push(t.reward);
@@ -111,6 +128,8 @@ impl Replay {
 pub struct Batch {
     pub obs: Vec<u8>,
     pub next: Vec<u8>,
+    /// The action before s (s' has `actions` before it).
+    pub prevs: Vec<Option<usize>>,
     pub actions: Vec<i64>,
     pub experts: Vec<i64>,
     pub rewards: Vec<f32>,
@@ -128,7 +147,8 @@ mod tests {
         let mut obs = [ids[0], ids[1], ids[2], ids[3]];
         for k in 4..10u8 {
             let f = r.add_frame(&[k, 100 + k]);
-            r.push(obs, k as usize, (k as usize + 1) % 10, k as f64, f, k == 9);
+            let prev = (k > 4).then_some(k as usize - 1);
+            r.push(obs, prev, k as usize, (k as usize + 1) % 10, k as f64, f, k == 9);
             obs = [obs[1], obs[2], obs[3], f];
         }
         assert_eq!(r.len(), 3);
@@ -143,6 +163,7 @@ mod tests {
             assert_eq!(&b.next[6..], &[a, 100 + a]);
             assert_eq!(b.rewards[0], a as f32);
             assert_eq!(b.experts[0], (a as i64 + 1) % 10);
+            assert_eq!(b.prevs[0], Some(a as usize - 1));
             assert_eq!(b.done[0], if a == 9 { 1.0 } else { 0.0 });
         }
     }

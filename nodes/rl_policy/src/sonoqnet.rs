@@ -23,11 +23,17 @@ pub struct NetConfig {
     /// 180°, which asks for the opposite turn) differ mainly in that.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub coord: bool,
+    /// The previous action as a second input (one-hot, zeros at an episode start), added to
+    /// the adaptation layer through a 10 → 64 linear map; a departure from DESIGN.md §5. On
+    /// an image plateau (a near-transverse plane that hardly changes as the probe turns) the
+    /// frames cannot tell which way the probe was turning; the previous action can.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub prev_action: bool,
 }
 
 impl NetConfig {
     pub fn paper() -> NetConfig {
-        NetConfig { input: 150, width: 16, coord: false }
+        NetConfig { input: 150, width: 16, coord: false, prev_action: false }
     }
     pub fn validate(&self) -> Result<(), String> {
         if !(16..=1024).contains(&self.input) {
@@ -47,6 +53,8 @@ pub struct SonoQNet {
     pub config: NetConfig,
     layers: Vec<Option<(nn::Conv2D, nn::BatchNorm)>>,
     adapt: (nn::Conv2D, nn::BatchNorm),
+    /// 10 → 64 (no bias) for `prev_action`.
+    prev: Option<Tensor>,
     score: (nn::Conv2D, nn::BatchNorm),
 }
 
@@ -71,12 +79,15 @@ impl SonoQNet {
         }
         let h = vs / "adaptation";
         let adapt = conv(&h / 0, c_in, 64, 1);
+        let prev =
+            config.prev_action.then(|| (&h / "prev").var("weight", &[64, 10], nn::init::DEFAULT_KAIMING_UNIFORM));
         let score = conv(&h / 1, 64, 10, 1);
-        Ok(SonoQNet { config, layers, adapt, score })
+        Ok(SonoQNet { config, layers, adapt, prev, score })
     }
 
-    /// Q-values N × 10 of images N × 4 × S × S in [0, 1].
-    pub fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
+    /// Q-values N × 10 of images N × 4 × S × S in [0, 1]; `prev` (N × 10 one-hot previous
+    /// actions, see [`prev_onehot`]) is required by a `prev_action` net and ignored otherwise.
+    pub fn forward_t(&self, xs: &Tensor, prev: Option<&Tensor>, train: bool) -> Tensor {
         let mut x = with_coord(xs - 0.5, self.config.coord);
         for l in &self.layers {
             x = match l {
@@ -84,7 +95,11 @@ impl SonoQNet {
                 None => x.max_pool2d_default(2),
             };
         }
-        let x = x.apply(&self.adapt.0).apply_t(&self.adapt.1, train).relu();
+        let mut x = x.apply(&self.adapt.0);
+        if let Some(w) = &self.prev {
+            x += prev_term(prev, w, xs.size()[0]);
+        }
+        let x = x.apply_t(&self.adapt.1, train).relu();
         x.apply(&self.score.0).apply_t(&self.score.1, train).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
     }
 
@@ -105,10 +120,22 @@ impl SonoQNet {
                 let w = &c.ws * scale.view([-1, 1, 1, 1]);
                 (w.detach().contiguous(), shift.detach().contiguous())
             };
+            let adapt = fold(&self.adapt);
+            // The BN scale of the adaptation layer applies to the previous-action term too.
+            let prev = self.prev.as_ref().map(|w| {
+                let a = &self.adapt;
+                let eps = nn::BatchNormConfig::default().eps;
+                let scale = match &a.1.ws {
+                    Some(g) => g / (&a.1.running_var + eps).sqrt(),
+                    None => (&a.1.running_var + eps).sqrt().reciprocal(),
+                };
+                (w * scale.view([-1, 1])).detach().contiguous()
+            });
             FrozenQNet {
                 config: self.config,
                 layers: self.layers.iter().map(|l| l.as_ref().map(fold)).collect(),
-                adapt: fold(&self.adapt),
+                adapt,
+                prev,
                 score: fold(&self.score),
             }
         })
@@ -132,12 +159,15 @@ pub struct FrozenQNet {
     /// (weight O × I × k × k, bias O) per convolution; None = max-pool.
     layers: Vec<Option<(Tensor, Tensor)>>,
     adapt: (Tensor, Tensor),
+    /// 64 × 10, BN-scaled, for `prev_action`.
+    prev: Option<Tensor>,
     score: (Tensor, Tensor),
 }
 
 impl FrozenQNet {
-    /// Q-values N × 10 of images N × 4 × S × S in [0, 1].
-    pub fn forward(&self, xs: &Tensor) -> Tensor {
+    /// Q-values N × 10 of images N × 4 × S × S in [0, 1] (`prev` as in
+    /// [`SonoQNet::forward_t`]).
+    pub fn forward(&self, xs: &Tensor, prev: Option<&Tensor>) -> Tensor {
         tch::no_grad(|| {
             let conv =
                 |x: &Tensor, (w, b): &(Tensor, Tensor), pad: i64| x.conv2d(w, Some(b), [1, 1], [pad, pad], [1, 1], 1);
@@ -148,10 +178,34 @@ impl FrozenQNet {
                     None => x.max_pool2d_default(2),
                 };
             }
-            let x = conv(&x, &self.adapt, 0).relu_();
+            let mut x = conv(&x, &self.adapt, 0);
+            if let Some(w) = &self.prev {
+                x += prev_term(prev, w, xs.size()[0]);
+            }
+            let x = x.relu_();
             conv(&x, &self.score, 0).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
         })
     }
+}
+
+/// The previous-action term N × 64 × 1 × 1 of a `prev_action` net (zeros where `prev` is
+/// missing, as at an episode start).
+fn prev_term(prev: Option<&Tensor>, w: &Tensor, n: i64) -> Tensor {
+    match prev {
+        Some(p) => p.matmul(&w.tr()).view([n, -1, 1, 1]),
+        None => Tensor::zeros([n, w.size()[0], 1, 1], (tch::Kind::Float, w.device())),
+    }
+}
+
+/// One-hot previous actions N × 10 (a row of zeros for None).
+pub fn prev_onehot(prevs: &[Option<usize>], device: Device) -> Tensor {
+    let mut v = vec![0f32; prevs.len() * 10];
+    for (i, p) in prevs.iter().enumerate() {
+        if let Some(a) = p.filter(|&a| a < 10) {
+            v[i * 10 + a] = 1.0;
+        }
+    }
+    Tensor::from_slice(&v).view([prevs.len() as i64, 10]).to_device(device)
 }
 
 /// Appends the column channel (−0.5 … +0.5 across the width) when `coord` is set.
@@ -188,7 +242,7 @@ mod tests {
         let net = SonoQNet::new(&vs.root(), NetConfig::paper()).unwrap();
         assert_eq!(net.score_map_size(), 9);
         let x = Tensor::rand([2, 4, 150, 150], (tch::Kind::Float, Device::Cpu));
-        let q = tch::no_grad(|| net.forward_t(&x, false));
+        let q = tch::no_grad(|| net.forward_t(&x, None, false));
         assert_eq!(q.size(), [2, 10]);
         // 13 convolutions in the features, none with a bias; 2 in the head.
         let vars = vs.variables();
@@ -210,36 +264,56 @@ mod tests {
 
     #[test]
     fn frozen_net_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(false);
+        frozen_matches_eval_mode(false, false);
     }
 
     #[test]
     fn frozen_net_with_the_column_channel_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(true);
+        frozen_matches_eval_mode(true, false);
     }
 
-    fn frozen_matches_eval_mode(coord: bool) {
+    #[test]
+    fn frozen_net_with_the_previous_action_gives_the_q_values_of_the_eval_mode_net() {
+        frozen_matches_eval_mode(false, true);
+    }
+
+    fn frozen_matches_eval_mode(coord: bool, prev_action: bool) {
         tch::manual_seed(3);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = SonoQNet::new(&vs.root(), NetConfig { input: 48, width: 4, coord }).unwrap();
+        let net = SonoQNet::new(&vs.root(), NetConfig { input: 48, width: 4, coord, prev_action }).unwrap();
+        let prevs = |n: usize| {
+            let p: Vec<Option<usize>> = (0..n).map(|i| if i % 4 == 0 { None } else { Some(i % 10) }).collect();
+            prev_onehot(&p, Device::Cpu)
+        };
         assert_eq!(vs.variables()["features.0.conv.weight"].size(), [4, 4 + coord as i64, 3, 3]);
         // A few train-mode passes move the BN statistics and some affine parameters away from
         // their (0, 1, 1, 0) start, so that the fold is tested on non-trivial values.
         let mut opt = nn::Sgd::default().build(&vs, 0.05).unwrap();
         for _ in 0..5 {
             let x = Tensor::rand([8, 4, 48, 48], (tch::Kind::Float, Device::Cpu)) * 2.0;
-            let loss = net.forward_t(&x, true).pow_tensor_scalar(2).mean(tch::Kind::Float);
+            let loss = net.forward_t(&x, Some(&prevs(8)), true).pow_tensor_scalar(2).mean(tch::Kind::Float);
             opt.backward_step(&loss);
         }
         let bn = &vs.variables()["features.0.bn.running_mean"];
         assert!(f64::try_from(bn.abs().max()).unwrap() > 1e-3, "BN statistics moved");
         let x = Tensor::rand([3, 4, 48, 48], (tch::Kind::Float, Device::Cpu));
-        let want = tch::no_grad(|| net.forward_t(&x, false));
-        let got = net.freeze().forward(&x);
+        let p = prevs(3);
+        let want = tch::no_grad(|| net.forward_t(&x, Some(&p), false));
+        let got = net.freeze().forward(&x, Some(&p));
         assert_eq!(got.size(), [3, 10]);
         let tol = 1e-5 * f64::try_from(want.abs().max()).unwrap().max(1.0);
         let d = f64::try_from((&got - &want).abs().max()).unwrap();
         assert!(d <= tol, "frozen and eval-mode Q-values differ by {d} (tolerance {tol})");
+        if prev_action {
+            // The previous action changes the Q-values; a missing one is the zero vector.
+            let other = prev_onehot(&[Some(3), Some(5), Some(7)], Device::Cpu);
+            let moved = f64::try_from((net.freeze().forward(&x, Some(&other)) - &got).abs().max()).unwrap();
+            assert!(moved > 1e-4, "the previous action had no effect ({moved})");
+            let none = prev_onehot(&[None, None, None], Device::Cpu);
+            let a = net.freeze().forward(&x, Some(&none));
+            let b = net.freeze().forward(&x, None);
+            assert_eq!(f64::try_from((a - b).abs().max()).unwrap(), 0.0);
+        }
     }
 
     #[test]

@@ -86,6 +86,10 @@ pub struct TrainArgs {
     /// from the paper's net, see models/rl_policy/README.md).
     #[arg(long)]
     pub coord: bool,
+    /// Give the network the previous action as a second input (a departure from the paper's
+    /// net, see models/rl_policy/README.md).
+    #[arg(long)]
+    pub prev_action: bool,
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
@@ -126,6 +130,8 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         cfg.net.width = w;
     }
     cfg.net.coord |= a.coord;
+    cfg.net.prev_action |= a.prev_action;
+    cfg.env.prev_action = cfg.net.prev_action;
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
     let available = volumes(Split::Train, a.seed, size(&a.size)?).len();
@@ -261,7 +267,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                         format!("policy for {} ({m}); train one with `sononav train-policy`", view.name())
                     })?;
                     let cfg = DqnConfig::cpu(asr);
-                    let env = EnvConfig { obs_size: policy.meta.net.input, asr: false, ..cfg.env };
+                    let env = policy.env_config(EnvConfig { asr: false, ..cfg.env });
                     let mut f = |obs: &[u8]| policy.act(obs).0;
                     if m.ends_with("+dl") {
                         let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref()));
@@ -390,7 +396,7 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     let mut rows = vec![];
     for (run, update, stem) in candidates {
         let policy = load_policy(&stem, view)?;
-        let env = EnvConfig { obs_size: policy.meta.net.input, ..env };
+        let env = policy.env_config(env);
         let mut f = |obs: &[u8]| policy.act(obs).0;
         let cases = evaluate_view(&phs, view, env, a.protocol.starts, a.protocol.seed, &mut Mover::Policy(&mut f))
             .map_err(anyhow::Error::msg)?;
@@ -552,7 +558,7 @@ pub fn bench_policy(reps: usize, threads: i32) -> anyhow::Result<()> {
         let obs = vec![128u8; 4 * cfg.input * cfg.input];
         let run = || {
             let x = to_input(&obs, 1, cfg.input, tch::Device::Cpu);
-            if frozen { fnet.forward(&x) } else { tch::no_grad(|| net.forward_t(&x, false)) }
+            if frozen { fnet.forward(&x, None) } else { tch::no_grad(|| net.forward_t(&x, None, false)) }
         };
         for _ in 0..5 {
             let _ = run();

@@ -65,7 +65,14 @@ pub fn episode(
     let mut m = Machine::new(cfg, patient).map_err(|e| e.to_string())?;
     let obs = env.reset_at(start);
     let mut probe = EnvProbe { env, obs };
-    run(&mut m, &mut probe, view, cfg.max_steps, |p| policy(&p.obs), |p| recognizer(p.env.image()))
+    // The decision is what the next observation's previous-action byte names (for a policy
+    // that reads it): the robot then moves by pose, which carries no action.
+    let decide = |p: &mut EnvProbe| {
+        let a = policy(&p.obs);
+        p.env.set_prev_action(sim_probe::Action::from_index(a));
+        a
+    };
+    run(&mut m, &mut probe, view, cfg.max_steps, decide, |p| recognizer(p.env.image()))
 }
 
 /// The two agents: observation → action, and image → P(PSL, PSAP, TSP, background).
