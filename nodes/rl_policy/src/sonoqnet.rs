@@ -106,13 +106,16 @@ impl SonoQNet {
     /// The inference form of this net with its current weights and BN statistics.
     pub fn freeze(&self) -> FrozenQNet {
         tch::no_grad(|| {
-            let fold = |(c, bn): &(nn::Conv2D, nn::BatchNorm)| {
-                // eval-mode BN: y = (x − μ)·γ/√(σ² + ε) + β, a per-channel affine map.
+            // eval-mode BN: y = (x − μ)·γ/√(σ² + ε) + β, a per-channel affine map.
+            let bn_scale = |bn: &nn::BatchNorm| {
                 let eps = nn::BatchNormConfig::default().eps;
-                let scale = match &bn.ws {
+                match &bn.ws {
                     Some(g) => g / (&bn.running_var + eps).sqrt(),
                     None => (&bn.running_var + eps).sqrt().reciprocal(),
-                };
+                }
+            };
+            let fold = |(c, bn): &(nn::Conv2D, nn::BatchNorm)| {
+                let scale = bn_scale(bn);
                 let shift = match &bn.bs {
                     Some(b) => b - &bn.running_mean * &scale,
                     None => -(&bn.running_mean * &scale),
@@ -122,15 +125,7 @@ impl SonoQNet {
             };
             let adapt = fold(&self.adapt);
             // The BN scale of the adaptation layer applies to the previous-action term too.
-            let prev = self.prev.as_ref().map(|w| {
-                let a = &self.adapt;
-                let eps = nn::BatchNormConfig::default().eps;
-                let scale = match &a.1.ws {
-                    Some(g) => g / (&a.1.running_var + eps).sqrt(),
-                    None => (&a.1.running_var + eps).sqrt().reciprocal(),
-                };
-                (w * scale.view([-1, 1])).detach().contiguous()
-            });
+            let prev = self.prev.as_ref().map(|w| (w * bn_scale(&self.adapt.1).view([-1, 1])).detach().contiguous());
             FrozenQNet {
                 config: self.config,
                 layers: self.layers.iter().map(|l| l.as_ref().map(fold)).collect(),
