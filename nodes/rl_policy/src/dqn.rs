@@ -44,11 +44,19 @@ pub struct DqnConfig {
     pub margin_weight: f64,
     #[serde(default)]
     pub margin: f64,
+    /// For a `prev_action` net: the fraction of a batch whose previous action the online net
+    /// does not see in an update (dropout against copying the last action; targets see it).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub prev_dropout: f64,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
     pub seed: u64,
     /// Log and checkpoint period, in updates.
     pub log_every: usize,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl DqnConfig {
@@ -71,6 +79,7 @@ impl DqnConfig {
             lr_schedule: vec![(0, 0.01), (40_000, 1e-3), (80_000, 5e-4), (110_000, 1e-4)],
             margin_weight: 0.0,
             margin: 0.0,
+            prev_dropout: 0.0,
             volumes: 25,
             seed: 0,
             log_every: 1000,
@@ -100,6 +109,7 @@ impl DqnConfig {
             // exploration, so that the policy's own states get the supervised labels) keeps it.
             margin_weight: 2.0,
             margin: 0.8,
+            prev_dropout: 0.0,
             volumes: 10,
             seed: 0,
             log_every: 250,
@@ -120,6 +130,9 @@ impl DqnConfig {
         }
         if self.margin_weight.is_nan() || self.margin.is_nan() || self.margin_weight < 0.0 || self.margin < 0.0 {
             return Err("margin_weight and margin must be ≥ 0".into());
+        }
+        if !(0.0..=1.0).contains(&self.prev_dropout) || (self.prev_dropout > 0.0 && !self.net.prev_action) {
+            return Err("prev_dropout must be in [0, 1], and only for a prev_action net".into());
         }
         if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
         {
@@ -315,7 +328,12 @@ pub fn train(
         let d = Tensor::from_slice(&b.done).to_device(device);
         let (p, p2) = if cfg.net.prev_action {
             let next_prevs: Vec<Option<usize>> = b.actions.iter().map(|&a| Some(a as usize)).collect();
-            (Some(prev_onehot(&b.prevs, device)), Some(prev_onehot(&next_prevs, device)))
+            let seen: Vec<Option<usize>> = b
+                .prevs
+                .iter()
+                .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { None } else { p })
+                .collect();
+            (Some(prev_onehot(&seen, device)), Some(prev_onehot(&next_prevs, device)))
         } else {
             (None, None)
         };
@@ -494,6 +512,7 @@ mod tests {
             lr_schedule: vec![(0, 1e-3), (2, 5e-4)],
             margin_weight: 1.0,
             margin: 0.8,
+            prev_dropout: 0.0,
             volumes: 1,
             seed: 3,
             log_every: 4,
@@ -576,6 +595,7 @@ mod tests {
         cfg.net.prev_action = true;
         assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree");
         cfg.env.prev_action = true;
+        cfg.prev_dropout = 0.5;
         let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, None).unwrap();
         assert!(rows.iter().all(|r| r.loss.is_finite()));
         let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
@@ -589,6 +609,7 @@ mod tests {
         assert!(qs.iter().any(|q| q != &qs[0]), "the previous action changes the Q-values");
         // A policy without the input ignores the byte.
         let plain = DqnConfig { net: NetConfig { prev_action: false, ..cfg.net }, ..tiny() };
+        assert!(DqnConfig { prev_dropout: 0.5, ..plain.clone() }.validate().unwrap_err().contains("prev_dropout"));
         let dir2 = dir.join("plain");
         train(&plain, StdView::Psl, std::slice::from_ref(&ph), &dir2, false, false, None).unwrap();
         let p2 = Policy::load(&dir2.join("policy"), Device::Cpu).unwrap();

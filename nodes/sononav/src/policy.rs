@@ -90,6 +90,10 @@ pub struct TrainArgs {
     /// net, see models/rl_policy/README.md).
     #[arg(long)]
     pub prev_action: bool,
+    /// With --prev-action: the fraction of each batch whose previous action is hidden from
+    /// the net in an update (0 … 1; default 0).
+    #[arg(long)]
+    pub prev_dropout: Option<f64>,
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
@@ -132,6 +136,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     cfg.net.coord |= a.coord;
     cfg.net.prev_action |= a.prev_action;
     cfg.env.prev_action = cfg.net.prev_action;
+    if let Some(p) = a.prev_dropout {
+        cfg.prev_dropout = p;
+    }
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
     let available = volumes(Split::Train, a.seed, size(&a.size)?).len();
