@@ -184,9 +184,16 @@ struct State {
 /// environment appends it).
 pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
     let s = net.config.input;
+    let (x, prev) = observation_input(obs, s, net.config.prev_action, device);
+    argmax_q(tch::no_grad(|| net.forward_t(&x, prev.as_ref(), false)))
+}
+
+/// One observation as the net's inputs: the frames (1 × 4 × S × S) and, for a `prev_action`
+/// net, the one-hot previous action read from the trailing byte (None otherwise).
+fn observation_input(obs: &[u8], s: usize, prev_action: bool, device: Device) -> (Tensor, Option<Tensor>) {
     let (frames, prev) = split_observation(obs, s);
-    let prev = prev.map(|p| prev_onehot(&[p], device));
-    argmax_q(tch::no_grad(|| net.forward_t(&to_input(frames, 1, s, device), prev.as_ref(), false)))
+    let prev = prev.filter(|_| prev_action).map(|p| prev_onehot(&[p], device));
+    (to_input(frames, 1, s, device), prev)
 }
 
 fn argmax_q(q: Tensor) -> (usize, Vec<f32>) {
@@ -478,9 +485,8 @@ impl Policy {
     pub fn act(&self, obs: &[u8]) -> (usize, Vec<f32>) {
         let s = self.meta.net.input;
         let device = self.vs.device();
-        let (frames, prev) = split_observation(obs, s);
-        let prev = prev.filter(|_| self.meta.net.prev_action).map(|p| prev_onehot(&[p], device));
-        argmax_q(self.frozen.forward(&to_input(frames, 1, s, device), prev.as_ref()))
+        let (x, prev) = observation_input(obs, s, self.meta.net.prev_action, device);
+        argmax_q(self.frozen.forward(&x, prev.as_ref()))
     }
 
     /// The environment settings this policy's observations need (its input size and, for a
