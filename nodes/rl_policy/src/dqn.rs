@@ -3,7 +3,8 @@
 //! self-play, a stepped learning-rate schedule, checkpoints with resume, a progress bar, a CSV
 //! log and PNG curves.
 
-use crate::env::{EnvConfig, FRAMES, NavEnv, split_observation};
+use crate::env::{EnvConfig, FRAMES, MAX_PREV_ACTIONS, NavEnv, split_observation};
+use crate::replay::Prevs;
 use crate::replay::Replay;
 use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, prev_onehot, to_input};
 use serde::{Deserialize, Serialize};
@@ -90,7 +91,7 @@ impl DqnConfig {
     /// and fewer updates: trains on two CPU cores.
     pub fn cpu(asr: bool) -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 75, width: 8, coord: false, prev_action: false },
+            net: NetConfig { input: 75, width: 8, coord: false, prev_action: false, prev_actions: 1 },
             env: EnvConfig { asr, obs_size: 75, confidence_downsample: 2, ..Default::default() },
             replay: 30_000,
             batch: 32,
@@ -122,8 +123,8 @@ impl DqnConfig {
         if self.net.input != self.env.obs_size {
             return Err(format!("net input {} ≠ observation size {}", self.net.input, self.env.obs_size));
         }
-        if self.net.prev_action != self.env.prev_action {
-            return Err("net.prev_action and env.prev_action must agree".into());
+        if self.net.prev_action != self.env.prev_action || self.net.prev_actions != self.env.prev_actions {
+            return Err("net.prev_action(s) and env.prev_action(s) must agree".into());
         }
         if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
             return Err("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into());
@@ -180,20 +181,36 @@ struct State {
     config: DqnConfig,
 }
 
-/// Greedy action of one observation (frames, then the previous-action byte where the
-/// environment appends it).
+/// Greedy action of one observation (frames, then the previous-action bytes where the
+/// environment appends them).
 pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
     let s = net.config.input;
-    let (x, prev) = observation_input(obs, s, net.config.prev_action, device);
+    let (x, prev) = observation_input(obs, s, net.config.prev_inputs(), device);
     argmax_q(tch::no_grad(|| net.forward_t(&x, prev.as_ref(), false)))
 }
 
-/// One observation as the net's inputs: the frames (1 × 4 × S × S) and, for a `prev_action`
-/// net, the one-hot previous action read from the trailing byte (None otherwise).
-fn observation_input(obs: &[u8], s: usize, prev_action: bool, device: Device) -> (Tensor, Option<Tensor>) {
-    let (frames, prev) = split_observation(obs, s);
-    let prev = prev.filter(|_| prev_action).map(|p| prev_onehot(&[p], device));
+/// One observation as the net's inputs: the frames (1 × 4 × S × S) and, for a net that reads
+/// `k` > 0 previous actions, their one-hot blocks from the trailing bytes (missing bytes count
+/// as none; extra ones, for a net that reads fewer, are ignored).
+fn observation_input(obs: &[u8], s: usize, k: usize, device: Device) -> (Tensor, Option<Tensor>) {
+    let (frames, mut prevs) = split_observation(obs, s);
+    let prev = (k > 0).then(|| {
+        prevs.resize(k, None);
+        prev_onehot(&prevs, k, device)
+    });
     (to_input(frames, 1, s, device), prev)
+}
+
+/// The first `k` of each row's previous actions, row after row (for [`prev_onehot`]).
+fn first_k(rows: impl Iterator<Item = Prevs>, k: usize) -> Vec<Option<usize>> {
+    rows.flat_map(|r| r.into_iter().take(k)).collect()
+}
+
+/// The actions before the next observation: `a`, then the older ones.
+fn shifted(mut p: Prevs, a: usize) -> Prevs {
+    p.rotate_right(1);
+    p[0] = Some(a);
+    p
 }
 
 fn argmax_q(q: Tensor) -> (usize, Vec<f32>) {
@@ -275,8 +292,8 @@ pub fn train(
     let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
     let mut ids = [id; FRAMES];
     let mut obs = first;
-    // The action before the current observation (None at an episode start).
-    let mut prev: Option<usize> = None;
+    // The actions before the current observation, most recent first.
+    let mut prevs: Prevs = [None; MAX_PREV_ACTIONS];
     let mut ep_return = 0.0;
     let mut since_update = 0usize;
     while st.update < total {
@@ -295,8 +312,8 @@ pub fn train(
         let done = info.end.is_some();
         // Bootstrapping stops only where the episode really ends (not at the step limit).
         let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
-        replay.push(ids, prev, a, expert, info.reward, nid, terminal);
-        prev = Some(a);
+        replay.push(ids, prevs, a, expert, info.reward, nid, terminal);
+        prevs = shifted(prevs, a);
         ep_return += info.reward;
         st.steps += 1;
         if !supervised {
@@ -315,7 +332,7 @@ pub fn train(
             let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
             ids = [id; FRAMES];
             obs = first;
-            prev = None;
+            prevs = [None; MAX_PREV_ACTIONS];
             ep_return = 0.0;
         }
         since_update += 1;
@@ -334,13 +351,16 @@ pub fn train(
         let r = Tensor::from_slice(&b.rewards).to_device(device);
         let d = Tensor::from_slice(&b.done).to_device(device);
         let (p, p2) = if cfg.net.prev_action {
-            let next_prevs: Vec<Option<usize>> = b.actions.iter().map(|&a| Some(a as usize)).collect();
-            let seen: Vec<Option<usize>> = b
-                .prevs
-                .iter()
-                .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { None } else { p })
-                .collect();
-            (Some(prev_onehot(&seen, device)), Some(prev_onehot(&next_prevs, device)))
+            let k = cfg.net.prev_actions;
+            let next_prevs = first_k(b.prevs.iter().zip(&b.actions).map(|(&p, &a)| shifted(p, a as usize)), k);
+            let hidden = [None; MAX_PREV_ACTIONS];
+            let seen = first_k(
+                b.prevs
+                    .iter()
+                    .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { hidden } else { p }),
+                k,
+            );
+            (Some(prev_onehot(&seen, k, device)), Some(prev_onehot(&next_prevs, k, device)))
         } else {
             (None, None)
         };
@@ -480,19 +500,20 @@ impl Policy {
     }
 
     /// Greedy action and the 10 Q-values of one observation: `4 × S × S` frames, then, for a
-    /// `prev_action` net, the previous action's byte (`env::NO_ACTION` for none; a net that
-    /// does not take it ignores it, and one that does reads its absence as none).
+    /// `prev_action` net, the previous actions' bytes, most recent first (`env::NO_ACTION`
+    /// for none; a net ignores those it does not take, and reads missing ones as none).
     pub fn act(&self, obs: &[u8]) -> (usize, Vec<f32>) {
         let s = self.meta.net.input;
         let device = self.vs.device();
-        let (x, prev) = observation_input(obs, s, self.meta.net.prev_action, device);
+        let (x, prev) = observation_input(obs, s, self.meta.net.prev_inputs(), device);
         argmax_q(self.frozen.forward(&x, prev.as_ref()))
     }
 
     /// The environment settings this policy's observations need (its input size and, for a
-    /// `prev_action` net, the previous-action byte) on top of `env`.
+    /// `prev_action` net, the previous-action bytes) on top of `env`.
     pub fn env_config(&self, env: EnvConfig) -> EnvConfig {
-        EnvConfig { obs_size: self.meta.net.input, prev_action: self.meta.net.prev_action, ..env }
+        let n = &self.meta.net;
+        EnvConfig { obs_size: n.input, prev_action: n.prev_action, prev_actions: n.prev_actions, ..env }
     }
 }
 
@@ -502,7 +523,7 @@ mod tests {
 
     fn tiny() -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 30, width: 2, coord: false, prev_action: false },
+            net: NetConfig { input: 30, width: 2, coord: false, prev_action: false, prev_actions: 1 },
             env: EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, max_steps: 20, ..Default::default() },
             replay: 64,
             batch: 4,
@@ -620,6 +641,32 @@ mod tests {
         train(&plain, StdView::Psl, std::slice::from_ref(&ph), &dir2, false, false, None).unwrap();
         let p2 = Policy::load(&dir2.join("policy"), Device::Cpu).unwrap();
         assert_eq!(p2.act(&frames).1, p2.act(&with(4)).1);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_three_action_net_trains_and_reads_the_last_three_actions() {
+        let ph =
+            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
+                .unwrap();
+        let dir = std::env::temp_dir().join(format!("dqn_prev3_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut cfg = tiny();
+        cfg.net.prev_action = true;
+        cfg.env.prev_action = true;
+        cfg.net.prev_actions = 3;
+        assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree on the count");
+        cfg.env.prev_actions = 3;
+        train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, None).unwrap();
+        let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
+        assert_eq!(p.meta.net.prev_actions, 3);
+        assert_eq!(p.env_config(EnvConfig::default()).prev_actions, 3);
+        let frames = vec![100u8; 4 * 30 * 30];
+        let with = |b: &[u8]| [frames.as_slice(), b].concat();
+        const NO: u8 = crate::env::NO_ACTION;
+        // Missing bytes are actions before the start; the oldest of the three counts.
+        assert_eq!(p.act(&with(&[4])).1, p.act(&with(&[4, NO, NO])).1);
+        assert_ne!(p.act(&with(&[4, 1, 2])).1, p.act(&with(&[4, 1, 7])).1);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

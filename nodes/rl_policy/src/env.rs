@@ -21,13 +21,19 @@ pub const FRAMES: usize = 4;
 /// The previous-action byte of an observation where there was none (an episode start).
 pub const NO_ACTION: u8 = 255;
 
-/// Splits an observation into its frames (`FRAMES × size × size` bytes) and, where it has
-/// the trailing previous-action byte, that action (None for [`NO_ACTION`]).
-pub fn split_observation(obs: &[u8], size: usize) -> (&[u8], Option<Option<usize>>) {
+/// At most this many previous actions: one per move between the stacked frames.
+pub const MAX_PREV_ACTIONS: usize = FRAMES - 1;
+
+/// Splits an observation into its frames (`FRAMES × size × size` bytes) and the previous
+/// actions of its trailing bytes, most recent first (None for [`NO_ACTION`]; empty where the
+/// observation has no such bytes).
+pub fn split_observation(obs: &[u8], size: usize) -> (&[u8], Vec<Option<usize>>) {
     let n = FRAMES * size * size;
-    match obs.len() {
-        l if l == n + 1 => (&obs[..n], Some((obs[n] < 10).then_some(obs[n] as usize))),
-        _ => (obs, None),
+    match obs.len().checked_sub(n) {
+        Some(k) if k <= MAX_PREV_ACTIONS => {
+            (&obs[..n], obs[n..].iter().map(|&b| (b < 10).then_some(b as usize)).collect())
+        }
+        _ => (obs, vec![]),
     }
 }
 
@@ -61,6 +67,14 @@ pub struct EnvConfig {
     /// start) for a net made with `NetConfig::prev_action`; a departure from DESIGN.md §5.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub prev_action: bool,
+    /// With `prev_action`: how many previous actions, one byte each, most recent first
+    /// (1 … [`MAX_PREV_ACTIONS`]).
+    #[serde(skip_serializing_if = "is_one")]
+    pub prev_actions: usize,
+}
+
+pub(crate) fn is_one(k: &usize) -> bool {
+    *k == 1
 }
 
 impl Default for EnvConfig {
@@ -81,6 +95,7 @@ impl Default for EnvConfig {
             obs_size: 150,
             confidence_downsample: 1,
             prev_action: false,
+            prev_actions: 1,
         }
     }
 }
@@ -98,6 +113,9 @@ impl EnvConfig {
         }
         if self.max_steps == 0 || self.history < 2 || self.confidence_downsample == 0 {
             return Err("max_steps ≥ 1, history ≥ 2 and confidence_downsample ≥ 1".into());
+        }
+        if !(1..=MAX_PREV_ACTIONS).contains(&self.prev_actions) {
+            return Err(format!("prev_actions must be 1…{MAX_PREV_ACTIONS}"));
         }
         Ok(())
     }
@@ -191,8 +209,8 @@ pub struct NavEnv {
     th_step_deg: f64,
     conv: Convergence,
     c_prev: f64,
-    /// The last action taken (for `EnvConfig::prev_action`).
-    prev: Option<Action>,
+    /// The last actions taken, most recent first (for `EnvConfig::prev_action`).
+    prevs: [Option<Action>; MAX_PREV_ACTIONS],
     /// x, y ranges of the volume (m).
     bounds: ([f64; 2], [f64; 2]),
 }
@@ -240,7 +258,7 @@ impl NavEnv {
             th_step_deg: cfg.start_step_deg,
             conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
             c_prev: f64::NAN,
-            prev: None,
+            prevs: [None; MAX_PREV_ACTIONS],
             bounds,
         })
     }
@@ -273,7 +291,7 @@ impl NavEnv {
         self.th_step_deg = self.cfg.start_step_deg;
         self.conv.clear();
         self.conv.push(&self.pose);
-        self.prev = None;
+        self.prevs = [None; MAX_PREV_ACTIONS];
         self.render();
         self.c_prev = self.confidence();
         let f = self.obs_frame();
@@ -281,10 +299,18 @@ impl NavEnv {
         self.observation()
     }
 
-    /// Sets the previous action of the next observations (the coordinator's robot moves by
-    /// [`NavEnv::teleport`], which does not know the action behind the move).
+    /// Records the action behind the next observation (the coordinator's robot moves by
+    /// [`NavEnv::teleport`], which does not know it); None forgets the earlier ones too.
     pub fn set_prev_action(&mut self, a: Option<Action>) {
-        self.prev = a;
+        match a {
+            Some(a) => self.push_prev(a),
+            None => self.prevs = [None; MAX_PREV_ACTIONS],
+        }
+    }
+
+    fn push_prev(&mut self, a: Action) {
+        self.prevs.rotate_right(1);
+        self.prevs[0] = Some(a);
     }
 
     /// Puts the probe at `pose` (on the skin) without an RL step, as the coordinator's robot
@@ -343,11 +369,12 @@ impl NavEnv {
     }
 
     /// The stacked observation, FRAMES × obs_size × obs_size, oldest first; with
-    /// `prev_action`, then the previous action's index ([`NO_ACTION`] at the start).
+    /// `prev_action`, then the `prev_actions` previous actions' indices, most recent first
+    /// ([`NO_ACTION`] for those before the episode's start).
     pub fn observation(&self) -> Vec<u8> {
         let mut o: Vec<u8> = self.frames.iter().flatten().copied().collect();
         if self.cfg.prev_action {
-            o.push(self.prev.map_or(NO_ACTION, |a| a.index() as u8));
+            o.extend(self.prevs[..self.cfg.prev_actions].iter().map(|p| p.map_or(NO_ACTION, |a| a.index() as u8)));
         }
         o
     }
@@ -384,7 +411,7 @@ impl NavEnv {
         let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
         let (next, outcome) = self.preview(a);
         self.steps += 1;
-        self.prev = Some(a);
+        self.push_prev(a);
         let tilt_limited = outcome == Outcome::TiltLimited;
         self.pose = next;
         self.render();
@@ -618,9 +645,9 @@ mod tests {
         let g = e.goal;
         let o = e.reset_at(g);
         assert_eq!(o.len(), n + 1);
-        assert_eq!(split_observation(&o, 30), (&o[..n], Some(None)));
+        assert_eq!(split_observation(&o, 30), (&o[..n], vec![None]));
         let (o, _) = e.step(Action::ALL[7]);
-        assert_eq!(split_observation(&o, 30).1, Some(Some(7)));
+        assert_eq!(split_observation(&o, 30).1, vec![Some(7)]);
         e.set_prev_action(Some(Action::ALL[2]));
         let o = e.teleport(&e.pose());
         assert_eq!(o[n], 2);
@@ -629,7 +656,30 @@ mod tests {
         let mut plain = NavEnv::new(phantom(), StdView::Psl, EnvConfig { prev_action: false, ..cfg }).unwrap();
         let o = plain.reset_at(g);
         assert_eq!(o.len(), n);
-        assert_eq!(split_observation(&o, 30), (&o[..], None));
+        assert_eq!(split_observation(&o, 30), (&o[..], vec![]));
+    }
+
+    #[test]
+    fn three_previous_actions_are_the_last_three_most_recent_first() {
+        let cfg = EnvConfig { asr: false, obs_size: 30, prev_action: true, prev_actions: 3, ..Default::default() };
+        let mut e = NavEnv::new(phantom(), StdView::Psl, cfg).unwrap();
+        let n = FRAMES * 30 * 30;
+        let g = e.goal;
+        assert_eq!(split_observation(&e.reset_at(g), 30).1, vec![None; 3]);
+        let (o, _) = e.step(Action::ALL[4]);
+        assert_eq!(split_observation(&o, 30).1, vec![Some(4), None, None]);
+        e.step(Action::ALL[1]);
+        let (o, _) = e.step(Action::ALL[9]);
+        assert_eq!(&o[n..], &[9, 1, 4]);
+        let (o, _) = e.step(Action::ALL[0]);
+        assert_eq!(&o[n..], &[0, 9, 1], "the oldest drops out");
+        // The coordinator's path: a decision joins the history; None forgets it.
+        e.set_prev_action(Some(Action::ALL[6]));
+        assert_eq!(&e.teleport(&e.pose())[n..], &[6, 0, 9]);
+        e.set_prev_action(None);
+        assert_eq!(&e.observation()[n..], &[NO_ACTION; 3]);
+        assert!(EnvConfig { prev_actions: 4, ..cfg }.validate().is_err());
+        assert!(EnvConfig { prev_actions: 0, ..cfg }.validate().is_err());
     }
 
     #[test]

@@ -86,7 +86,7 @@ async fn main() -> anyhow::Result<()> {
         cfg.views
     );
     let mut core = PolicyNode::new(size, cfg.stack_every_image)
-        .with_prev_action(policies.values().any(|p| p.meta.net.prev_action));
+        .with_prev_actions(policies.values().map(|p| p.meta.net.prev_inputs()).max().unwrap_or(0));
     let images = node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?;
     let statuses = node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
     let out = node.publisher::<NavigationQ>(&cfg.q_topic, qos::reliable())?;

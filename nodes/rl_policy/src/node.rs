@@ -34,9 +34,10 @@ pub struct PolicyNode {
     recent: VecDeque<(i64, Vec<u8>, u8)>,
     last_stamp: Option<i64>,
     auto_commit: bool,
-    /// Append the previous action (that of the last committed frame) to each observation.
-    prev_action: bool,
-    prev: Option<u8>,
+    /// Append this many previous actions (those of the last committed frames, most recent
+    /// first) to each observation.
+    prev_actions: usize,
+    prevs: VecDeque<u8>,
 }
 
 impl PolicyNode {
@@ -49,22 +50,29 @@ impl PolicyNode {
             recent: VecDeque::new(),
             last_stamp: None,
             auto_commit,
-            prev_action: false,
-            prev: None,
+            prev_actions: 0,
+            prevs: VecDeque::new(),
         }
     }
 
-    /// Observations end with the previous action's byte (`env::NO_ACTION` after a new goal),
-    /// as a `prev_action` policy reads them: the action answered for the last committed frame.
-    pub fn with_prev_action(mut self, on: bool) -> Self {
-        self.prev_action = on;
+    /// Observations end with `k` previous actions' bytes, as a `prev_action` policy reads
+    /// them: the actions answered for the last committed frames, most recent first
+    /// (`env::NO_ACTION` where there were none since a new goal). 0 = none.
+    pub fn with_prev_actions(mut self, k: usize) -> Self {
+        assert!(k <= crate::env::MAX_PREV_ACTIONS, "at most {} previous actions", crate::env::MAX_PREV_ACTIONS);
+        self.prev_actions = k;
         self
     }
 
     /// Starts a new stack (a new goal).
     pub fn clear(&mut self) {
         self.history.clear();
-        self.prev = None;
+        self.prevs.clear();
+    }
+
+    fn push_prev(&mut self, a: u8) {
+        self.prevs.push_front(a);
+        self.prevs.truncate(crate::env::MAX_PREV_ACTIONS);
     }
 
     /// Makes the frame of the image stamped `stamp` part of the stack; false if it is not one
@@ -72,7 +80,7 @@ impl PolicyNode {
     pub fn commit(&mut self, stamp: i64) -> bool {
         let Some(i) = self.recent.iter().position(|(s, _, _)| *s == stamp) else { return false };
         let f = self.recent[i].1.clone();
-        self.prev = Some(self.recent[i].2);
+        self.push_prev(self.recent[i].2);
         self.push_history(f);
         true
     }
@@ -106,16 +114,14 @@ impl PolicyNode {
         }
         self.history.iter().for_each(|h| obs.extend_from_slice(h));
         obs.extend_from_slice(&f);
-        if self.prev_action {
-            obs.push(self.prev.unwrap_or(crate::env::NO_ACTION));
-        }
+        obs.extend((0..self.prev_actions).map(|j| self.prevs.get(j).copied().unwrap_or(crate::env::NO_ACTION)));
         let qv = q(&obs);
         let mut q_values = [0f32; 10];
         q_values.copy_from_slice(&qv[..10]);
         let action = (0..10).max_by(|&a, &b| q_values[a].total_cmp(&q_values[b])).expect("10 actions") as u8;
         if self.auto_commit {
             self.push_history(f);
-            self.prev = Some(action);
+            self.push_prev(action);
         } else {
             if self.recent.len() == RECENT {
                 self.recent.pop_front();
@@ -185,7 +191,7 @@ mod tests {
     #[test]
     fn the_previous_action_is_that_of_the_last_committed_frame() {
         let mut tails = vec![];
-        let mut node = PolicyNode::new(75, false).with_prev_action(true);
+        let mut node = PolicyNode::new(75, false).with_prev_actions(1);
         // Q-values that pick action (first pixel / 10) % 10.
         let mut q = |obs: &[u8]| {
             assert_eq!(obs.len(), 4 * 75 * 75 + 1);
@@ -217,6 +223,31 @@ mod tests {
     }
 
     const NO: u8 = crate::env::NO_ACTION;
+
+    #[test]
+    fn three_previous_actions_are_those_of_the_last_three_committed_frames() {
+        let mut tails: Vec<Vec<u8>> = vec![];
+        let mut node = PolicyNode::new(75, false).with_prev_actions(3);
+        let n = 4 * 75 * 75;
+        let mut q = |obs: &[u8]| {
+            assert_eq!(obs.len(), n + 3);
+            tails.push(obs[n..].to_vec());
+            let a = (obs[3 * 75 * 75] / 10 % 10) as usize;
+            (0..10).map(|k| if k == a { 1.0 } else { 0.0 }).collect::<Vec<f32>>()
+        };
+        for (t, v) in [(1, 30), (2, 70), (3, 50), (4, 10), (5, 80)] {
+            node.process(&img(t, v), &mut q).unwrap();
+            if t != 2 {
+                assert!(node.commit(t));
+            }
+        }
+        node.clear();
+        node.process(&img(6, 20), &mut q).unwrap();
+        assert_eq!(
+            tails,
+            [vec![NO, NO, NO], vec![3, NO, NO], vec![3, NO, NO], vec![5, 3, NO], vec![1, 5, 3], vec![NO, NO, NO]]
+        );
+    }
 
     #[test]
     fn bad_images_are_dropped_with_a_reason() {

@@ -1,14 +1,18 @@
 //! Experience replay that stores each frame once: an observation is 4 frame indices, the next
 //! observation drops the oldest and adds the step's new frame. FIFO; sampling is uniform.
 
+use crate::env::MAX_PREV_ACTIONS;
 use sim_probe::noise::Rng;
+
+/// The actions before an observation, most recent first (None before the episode's start).
+pub type Prevs = [Option<usize>; MAX_PREV_ACTIONS];
 
 #[derive(Debug, Clone, Copy)]
 struct Transition {
     /// Frame ids of s (oldest first) and the new frame of s'.
     frames: [u64; 5],
-    /// The action before s (255 = none, an episode start).
-    prev: u8,
+    /// The actions before s, most recent first (255 = none, before the episode's start).
+    prevs: [u8; MAX_PREV_ACTIONS],
     action: u8,
     /// The supervised policy's action in s (for the large-margin term).
     expert: u8,
@@ -61,13 +65,13 @@ impl Replay {
         id
     }
 
-    /// Stores (s, a, r, s') with s as 4 frame ids, the action before s (`prev`), the
+    /// Stores (s, a, r, s') with s as 4 frame ids, the actions before s (`prevs`), the
     /// supervised policy's action in s and s' as s shifted by the new frame.
     #[allow(clippy::too_many_arguments)]
     pub fn push(
         &mut self,
         obs: [u64; 4],
-        prev: Option<usize>,
+        prevs: Prevs,
         action: usize,
         expert: usize,
         reward: f64,
@@ -76,7 +80,7 @@ impl Replay {
     ) {
         let t = Transition {
             frames: [obs[0], obs[1], obs[2], obs[3], next_frame],
-            prev: prev.map_or(255, |p| p as u8),
+            prevs: prevs.map(|p| p.map_or(255, |p| p as u8)),
             action: action as u8,
             expert: expert as u8,
             reward: reward as f32,
@@ -115,7 +119,7 @@ impl Replay {
             for &id in &t.frames[1..] {
                 b.next.extend_from_slice(self.frame(id));
             }
-            b.prevs.push((t.prev < 10).then_some(t.prev as usize));
+            b.prevs.push(t.prevs.map(|p| (p < 10).then_some(p as usize)));
             b.actions.push(t.action as i64);
             b.experts.push(t.expert as i64);
             b.rewards.push(t.reward);
@@ -128,8 +132,8 @@ impl Replay {
 pub struct Batch {
     pub obs: Vec<u8>,
     pub next: Vec<u8>,
-    /// The action before s (s' has `actions` before it).
-    pub prevs: Vec<Option<usize>>,
+    /// The actions before s, most recent first (s' has `actions` before these).
+    pub prevs: Vec<Prevs>,
     pub actions: Vec<i64>,
     pub experts: Vec<i64>,
     pub rewards: Vec<f32>,
@@ -147,8 +151,8 @@ mod tests {
         let mut obs = [ids[0], ids[1], ids[2], ids[3]];
         for k in 4..10u8 {
             let f = r.add_frame(&[k, 100 + k]);
-            let prev = (k > 4).then_some(k as usize - 1);
-            r.push(obs, prev, k as usize, (k as usize + 1) % 10, k as f64, f, k == 9);
+            let prev = |j: u8| (k > 4 + j).then_some((k - 1 - j) as usize);
+            r.push(obs, [prev(0), prev(1), prev(2)], k as usize, (k as usize + 1) % 10, k as f64, f, k == 9);
             obs = [obs[1], obs[2], obs[3], f];
         }
         assert_eq!(r.len(), 3);
@@ -163,7 +167,7 @@ mod tests {
             assert_eq!(&b.next[6..], &[a, 100 + a]);
             assert_eq!(b.rewards[0], a as f32);
             assert_eq!(b.experts[0], (a as i64 + 1) % 10);
-            assert_eq!(b.prevs[0], Some(a as usize - 1));
+            assert_eq!(b.prevs[0], [Some(a as usize - 1), Some(a as usize - 2), (a > 6).then_some(a as usize - 3)]);
             assert_eq!(b.done[0], if a == 9 { 1.0 } else { 0.0 });
         }
     }

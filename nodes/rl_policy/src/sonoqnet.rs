@@ -29,11 +29,26 @@ pub struct NetConfig {
     /// frames cannot tell which way the probe was turning; the previous action can.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub prev_action: bool,
+    /// With `prev_action`: how many previous actions (most recent first, one 10-wide one-hot
+    /// block each, so the map is 10·k → 64). With k = 3 there is one action per move between
+    /// the 4 frames: the benchmark phantom is left–right symmetric, so the frames of a turn
+    /// one way on one side of the spine equal those of the opposite turn on the other side,
+    /// and only the actions tell the two apart (models/rl_policy/README.md).
+    #[serde(default = "one", skip_serializing_if = "crate::env::is_one")]
+    pub prev_actions: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl NetConfig {
     pub fn paper() -> NetConfig {
-        NetConfig { input: 150, width: 16, coord: false, prev_action: false }
+        NetConfig { input: 150, width: 16, coord: false, prev_action: false, prev_actions: 1 }
+    }
+    /// The number of previous actions the net reads (0 without `prev_action`).
+    pub fn prev_inputs(&self) -> usize {
+        if self.prev_action { self.prev_actions } else { 0 }
     }
     pub fn validate(&self) -> Result<(), String> {
         if !(16..=1024).contains(&self.input) {
@@ -41,6 +56,9 @@ impl NetConfig {
         }
         if !(2..=256).contains(&self.width) {
             return Err(format!("width {} must be 2…256", self.width));
+        }
+        if !(1..=crate::env::MAX_PREV_ACTIONS).contains(&self.prev_actions) {
+            return Err(format!("prev_actions must be 1…{}", crate::env::MAX_PREV_ACTIONS));
         }
         Ok(())
     }
@@ -53,7 +71,7 @@ pub struct SonoQNet {
     pub config: NetConfig,
     layers: Vec<Option<(nn::Conv2D, nn::BatchNorm)>>,
     adapt: (nn::Conv2D, nn::BatchNorm),
-    /// 10 → 64 (no bias) for `prev_action`.
+    /// 10·k → 64 (no bias) for `prev_action`.
     prev: Option<Tensor>,
     score: (nn::Conv2D, nn::BatchNorm),
 }
@@ -79,14 +97,14 @@ impl SonoQNet {
         }
         let h = vs / "adaptation";
         let adapt = conv(&h / 0, c_in, 64, 1);
-        let prev =
-            config.prev_action.then(|| (&h / "prev").var("weight", &[64, 10], nn::init::DEFAULT_KAIMING_UNIFORM));
+        let k = 10 * config.prev_inputs() as i64;
+        let prev = config.prev_action.then(|| (&h / "prev").var("weight", &[64, k], nn::init::DEFAULT_KAIMING_UNIFORM));
         let score = conv(&h / 1, 64, 10, 1);
         Ok(SonoQNet { config, layers, adapt, prev, score })
     }
 
-    /// Q-values N × 10 of images N × 4 × S × S in [0, 1]; `prev` (N × 10 one-hot previous
-    /// actions, see [`prev_onehot`]) is required by a `prev_action` net and ignored otherwise.
+    /// Q-values N × 10 of images N × 4 × S × S in [0, 1]; `prev` (N × 10·k one-hot previous
+    /// actions, see [`prev_onehot`]) is read by a `prev_action` net and ignored otherwise.
     pub fn forward_t(&self, xs: &Tensor, prev: Option<&Tensor>, train: bool) -> Tensor {
         let mut x = with_coord(xs - 0.5, self.config.coord);
         for l in &self.layers {
@@ -192,15 +210,17 @@ fn prev_term(prev: Option<&Tensor>, w: &Tensor, n: i64) -> Tensor {
     }
 }
 
-/// One-hot previous actions N × 10 (a row of zeros for None).
-pub fn prev_onehot(prevs: &[Option<usize>], device: Device) -> Tensor {
+/// One-hot previous actions N × 10·k of N rows of `k` actions each, `prevs` row after row
+/// (a block of zeros for None).
+pub fn prev_onehot(prevs: &[Option<usize>], k: usize, device: Device) -> Tensor {
+    assert!(k > 0 && prevs.len() % k == 0, "{} previous actions are not rows of {k}", prevs.len());
     let mut v = vec![0f32; prevs.len() * 10];
     for (i, p) in prevs.iter().enumerate() {
         if let Some(a) = p.filter(|&a| a < 10) {
             v[i * 10 + a] = 1.0;
         }
     }
-    Tensor::from_slice(&v).view([prevs.len() as i64, 10]).to_device(device)
+    Tensor::from_slice(&v).view([(prevs.len() / k) as i64, 10 * k as i64]).to_device(device)
 }
 
 /// Appends the column channel (−0.5 … +0.5 across the width) when `coord` is set.
@@ -259,26 +279,28 @@ mod tests {
 
     #[test]
     fn frozen_net_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(false, false);
+        frozen_matches_eval_mode(false, false, 1);
     }
 
     #[test]
     fn frozen_net_with_the_column_channel_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(true, false);
+        frozen_matches_eval_mode(true, false, 1);
     }
 
     #[test]
     fn frozen_net_with_the_previous_action_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(false, true);
+        frozen_matches_eval_mode(false, true, 1);
+        frozen_matches_eval_mode(false, true, 3);
     }
 
-    fn frozen_matches_eval_mode(coord: bool, prev_action: bool) {
+    fn frozen_matches_eval_mode(coord: bool, prev_action: bool, k: usize) {
         tch::manual_seed(3);
         let vs = nn::VarStore::new(Device::Cpu);
-        let net = SonoQNet::new(&vs.root(), NetConfig { input: 48, width: 4, coord, prev_action }).unwrap();
+        let cfg = NetConfig { input: 48, width: 4, coord, prev_action, prev_actions: k };
+        let net = SonoQNet::new(&vs.root(), cfg).unwrap();
         let prevs = |n: usize| {
-            let p: Vec<Option<usize>> = (0..n).map(|i| if i % 4 == 0 { None } else { Some(i % 10) }).collect();
-            prev_onehot(&p, Device::Cpu)
+            let p: Vec<Option<usize>> = (0..n * k).map(|i| if i % 4 == 0 { None } else { Some(i % 10) }).collect();
+            prev_onehot(&p, k, Device::Cpu)
         };
         assert_eq!(vs.variables()["features.0.conv.weight"].size(), [4, 4 + coord as i64, 3, 3]);
         // A few train-mode passes move the BN statistics and some affine parameters away from
@@ -301,10 +323,16 @@ mod tests {
         assert!(d <= tol, "frozen and eval-mode Q-values differ by {d} (tolerance {tol})");
         if prev_action {
             // The previous action changes the Q-values; a missing one is the zero vector.
-            let other = prev_onehot(&[Some(3), Some(5), Some(7)], Device::Cpu);
-            let moved = f64::try_from((net.freeze().forward(&x, Some(&other)) - &got).abs().max()).unwrap();
-            assert!(moved > 1e-4, "the previous action had no effect ({moved})");
-            let none = prev_onehot(&[None, None, None], Device::Cpu);
+            assert_eq!(vs.variables()["adaptation.prev.weight"].size(), [64, 10 * k as i64]);
+            // Each block counts: changing only the oldest action moves the Q-values.
+            let mut o: Vec<Option<usize>> = vec![Some(2); 3 * k];
+            let base = net.freeze().forward(&x, Some(&prev_onehot(&o, k, Device::Cpu)));
+            o[3 * k - 1] = Some(8);
+            let moved =
+                f64::try_from((net.freeze().forward(&x, Some(&prev_onehot(&o, k, Device::Cpu))) - &base).abs().max())
+                    .unwrap();
+            assert!(moved > 1e-4, "the oldest previous action had no effect ({moved})");
+            let none = prev_onehot(&vec![None; 3 * k], k, Device::Cpu);
             let a = net.freeze().forward(&x, Some(&none));
             let b = net.freeze().forward(&x, None);
             assert_eq!(f64::try_from((a - b).abs().max()).unwrap(), 0.0);

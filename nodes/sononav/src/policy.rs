@@ -90,6 +90,10 @@ pub struct TrainArgs {
     /// net, see models/rl_policy/README.md).
     #[arg(long)]
     pub prev_action: bool,
+    /// Give the network the last K actions (1 … 3, most recent first; implies --prev-action):
+    /// 3 is one action per move between the 4 frames (see models/rl_policy/README.md).
+    #[arg(long, value_name = "K")]
+    pub prev_actions: Option<usize>,
     /// With --prev-action: the fraction of each batch whose previous action is hidden from
     /// the net in an update (0 … 1; default 0).
     #[arg(long)]
@@ -134,8 +138,12 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         cfg.net.width = w;
     }
     cfg.net.coord |= a.coord;
-    cfg.net.prev_action |= a.prev_action;
+    cfg.net.prev_action |= a.prev_action || a.prev_actions.is_some();
     cfg.env.prev_action = cfg.net.prev_action;
+    if let Some(k) = a.prev_actions {
+        cfg.net.prev_actions = k;
+        cfg.env.prev_actions = k;
+    }
     if let Some(p) = a.prev_dropout {
         cfg.prev_dropout = p;
     }
