@@ -49,6 +49,10 @@ pub struct DqnConfig {
     /// does not see in an update (dropout against copying the last action; targets see it).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub prev_dropout: f64,
+    /// Above this orientation error (°) the training's supervised labels always turn RZ+
+    /// ([`NavEnv::supervised_action_turning`]); 0 = the supervised policy throughout (the paper).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub turn_above_deg: f64,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
     pub seed: u64,
@@ -81,6 +85,7 @@ impl DqnConfig {
             margin_weight: 0.0,
             margin: 0.0,
             prev_dropout: 0.0,
+            turn_above_deg: 0.0,
             volumes: 25,
             seed: 0,
             log_every: 1000,
@@ -111,6 +116,7 @@ impl DqnConfig {
             margin_weight: 2.0,
             margin: 0.8,
             prev_dropout: 0.0,
+            turn_above_deg: 0.0,
             volumes: 10,
             seed: 0,
             log_every: 250,
@@ -134,6 +140,9 @@ impl DqnConfig {
         }
         if !(0.0..=1.0).contains(&self.prev_dropout) || (self.prev_dropout > 0.0 && !self.net.prev_action) {
             return Err("prev_dropout must be in [0, 1], and only for a prev_action net".into());
+        }
+        if !(0.0..180.0).contains(&self.turn_above_deg) {
+            return Err("turn_above_deg must be in [0, 180)".into());
         }
         if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
         {
@@ -299,7 +308,7 @@ pub fn train(
     while st.update < total {
         let supervised = st.update < cfg.supervised_updates;
         let eps = if supervised { 0.0 } else { cfg.eps_at(st.self_steps) };
-        let expert = envs[e].supervised_action().index();
+        let expert = envs[e].supervised_action_turning(cfg.turn_above_deg).index();
         let a = if supervised {
             expert
         } else if rng.uniform() < eps {
@@ -540,6 +549,7 @@ mod tests {
             margin_weight: 1.0,
             margin: 0.8,
             prev_dropout: 0.0,
+            turn_above_deg: 0.0,
             volumes: 1,
             seed: 3,
             log_every: 4,
@@ -562,6 +572,10 @@ mod tests {
         let mut bad = tiny();
         bad.net.input = 75;
         assert!(bad.validate().unwrap_err().contains("observation size"));
+        for t in [-1.0, 180.0, f64::NAN] {
+            assert!(DqnConfig { turn_above_deg: t, ..tiny() }.validate().unwrap_err().contains("turn_above"), "{t}");
+        }
+        DqnConfig { turn_above_deg: 45.0, ..tiny() }.validate().unwrap();
     }
 
     #[test]

@@ -405,6 +405,16 @@ impl NavEnv {
         best.1
     }
 
+    /// The training labels of `DqnConfig::turn_above_deg`: while the orientation error
+    /// exceeds `deg`, always RZ+ (one fixed way round); otherwise [`NavEnv::supervised_action`].
+    /// On the mirror-symmetric phantom the poses (u, ψ) and (−u, −ψ) give one image, and the
+    /// supervised policy turns them opposite ways; a fixed turn gives both the same label,
+    /// and both reach the view's orientation (models/rl_policy/README.md).
+    pub fn supervised_action_turning(&self, deg: f64) -> Action {
+        let (_, t) = self.pose.distance(&self.goal);
+        if deg > 0.0 && t.to_degrees() > deg { Action::RotZPos } else { self.supervised_action() }
+    }
+
     /// Applies an action: reward, hierarchical step, termination.
     pub fn step(&mut self, a: Action) -> (Vec<u8>, StepInfo) {
         let (d0, t0) = self.pose.distance(&self.goal);
@@ -680,6 +690,25 @@ mod tests {
         assert_eq!(&e.observation()[n..], &[NO_ACTION; 3]);
         assert!(EnvConfig { prev_actions: 4, ..cfg }.validate().is_err());
         assert!(EnvConfig { prev_actions: 0, ..cfg }.validate().is_err());
+    }
+
+    #[test]
+    fn the_fixed_turn_labels_turn_one_way_above_the_threshold_only() {
+        let mut e = env(false, StdView::Psl);
+        let g = e.goal;
+        let turned = |deg: f64| g.compose(&Action::RotZPos.transform(0.0, deg.to_radians()));
+        for deg in [-150.0, -90.0, -50.0, 50.0, 90.0, 150.0] {
+            e.reset_at(turned(deg));
+            assert_eq!(e.supervised_action_turning(45.0), Action::RotZPos, "{deg}°");
+            // The supervised policy turns back the short way.
+            let short = if deg > 0.0 { Action::RotZNeg } else { Action::RotZPos };
+            assert_eq!(e.supervised_action(), short, "{deg}°");
+        }
+        for deg in [-30.0, 30.0] {
+            e.reset_at(turned(deg));
+            assert_eq!(e.supervised_action_turning(45.0), e.supervised_action(), "{deg}° is below the threshold");
+            assert_eq!(e.supervised_action_turning(0.0), e.supervised_action(), "0 turns the option off");
+        }
     }
 
     #[test]

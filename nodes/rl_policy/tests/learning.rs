@@ -48,6 +48,7 @@ fn a_short_run_beats_random_actions() {
         margin_weight: 1.0,
         margin: 0.8,
         prev_dropout: 0.0,
+        turn_above_deg: 0.0,
         volumes: 1,
         seed: 5,
         log_every: 100,

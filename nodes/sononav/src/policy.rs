@@ -98,6 +98,11 @@ pub struct TrainArgs {
     /// the net in an update (0 … 1; default 0).
     #[arg(long)]
     pub prev_dropout: Option<f64>,
+    /// Above this orientation error (degrees) the training's supervised labels always turn
+    /// the probe one way (RZ+), the same for the mirror-image poses of the symmetric phantom
+    /// (see models/rl_policy/README.md; default: the supervised policy throughout).
+    #[arg(long, value_name = "DEG")]
+    pub turn_above: Option<f64>,
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
@@ -146,6 +151,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(p) = a.prev_dropout {
         cfg.prev_dropout = p;
+    }
+    if let Some(t) = a.turn_above {
+        cfg.turn_above_deg = t;
     }
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
