@@ -67,7 +67,7 @@ fn main() {
         let dist = (gm.translation[0] - g.translation[0]).hypot(gm.translation[1] - g.translation[1]);
         let mut rng = Rng::new(7);
         let (mut rm, mut rn, mut ru) = (vec![], vec![], vec![]);
-        let mut random = |rng: &mut Rng| {
+        let random = |rng: &mut Rng| {
             let x = g.translation[0] + rng.range(-0.035, 0.035);
             let y = g.translation[1] + rng.range(-0.05, 0.05);
             (x, y, rng.range(0.0, std::f64::consts::TAU))
