@@ -213,7 +213,7 @@ fn prev_term(prev: Option<&Tensor>, w: &Tensor, n: i64) -> Tensor {
 /// One-hot previous actions N × 10·k of N rows of `k` actions each, `prevs` row after row
 /// (a block of zeros for None).
 pub fn prev_onehot(prevs: &[Option<usize>], k: usize, device: Device) -> Tensor {
-    assert!(k > 0 && prevs.len() % k == 0, "{} previous actions are not rows of {k}", prevs.len());
+    assert!(k > 0 && prevs.len().is_multiple_of(k), "{} previous actions are not rows of {k}", prevs.len());
     let mut v = vec![0f32; prevs.len() * 10];
     for (i, p) in prevs.iter().enumerate() {
         if let Some(a) = p.filter(|&a| a < 10) {
