@@ -19,14 +19,15 @@
 //! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Holding              | hold → Holding               |
 //! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale or answers late → Holding | hold → Holding |
 //! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale / not arriving → Holding | hold → Holding             |
-//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? note time  | first image after arrival → result, Idle | kept for its image (e) | stale / not arriving → Holding | hold → Holding             |
+//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? next waypoint, or note time at the candidate | first image after arrival → result, Idle | kept for its image (e) | stale / not arriving → Holding | hold → Holding             |
 //! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
 //!
 //! A step (DESIGN.md §8): the decision image's recognition adds the pose to the candidates when
 //! P(view) > `p_candidate`; the pose enters the convergence history (3 close pairs in the last
 //! 30 shrink the step by 1 mm / 1°); at step 0 or the step limit the search ends: the last
-//! candidate if any (with the recognizer), else a random reposition while steps remain, else
-//! the result. Without the recognizer (the RL-only rows of Table III) the result is where the
+//! candidate if any (with the recognizer; a far one is reached back along the search path in
+//! moves of at most `max_move_mm` / `max_move_deg`, which the robot's guard accepts), else a
+//! random reposition while steps remain, else the result. Without the recognizer (the RL-only rows of Table III) the result is where the
 //! step reaches 0 or the limit stops it.
 
 pub mod inproc;
@@ -78,6 +79,10 @@ pub struct Config {
     pub use_recognizer: bool,
     /// Seed of the repositioning draws.
     pub seed: u64,
+    /// The largest move one target may ask for (below the robot guard's 150 mm / 45°). A
+    /// candidate farther away is reached by retracing the search path: [`retrace`].
+    pub max_move_mm: f64,
+    pub max_move_deg: f64,
 }
 
 impl Default for Config {
@@ -99,6 +104,8 @@ impl Default for Config {
             p_candidate: 0.5,
             use_recognizer: true,
             seed: 0,
+            max_move_mm: 100.0,
+            max_move_deg: 30.0,
         }
     }
 }
@@ -121,9 +128,17 @@ impl Config {
         if self.history < 2 || self.close_pairs == 0 || self.close.is_nan() || self.close <= 0.0 {
             return bad("history ≥ 2, close_pairs ≥ 1, close > 0");
         }
-        let pos = [self.arrive_mm, self.arrive_deg, self.arrive_timeout_s, self.stale_s, self.answer_timeout_s];
+        let pos = [
+            self.arrive_mm,
+            self.arrive_deg,
+            self.arrive_timeout_s,
+            self.stale_s,
+            self.answer_timeout_s,
+            self.max_move_mm,
+            self.max_move_deg,
+        ];
         if !pos.iter().all(|v| *v > 0.0 && v.is_finite()) {
-            return bad("tolerances and timeouts must be positive and finite");
+            return bad("tolerances, timeouts and max moves must be positive and finite");
         }
         if !(self.settle_s >= 0.0 && self.settle_s < self.arrive_timeout_s) {
             return bad("settle_s in [0, arrive_timeout_s)");
@@ -271,6 +286,11 @@ pub struct Machine<P: Patient> {
     th_step_deg: f64,
     conv: Convergence,
     candidates: Vec<Pose>,
+    /// The decision poses of this goal in order (the start first), and the last candidate's index.
+    path: Vec<Pose>,
+    last_candidate: Option<usize>,
+    /// Waypoints still to go on the way to the candidate.
+    route: std::collections::VecDeque<Pose>,
     /// Last measured pose and when it came.
     pose: Option<(Nanos, Pose)>,
     last_pose_at: Nanos,
@@ -316,6 +336,9 @@ impl<P: Patient> Machine<P> {
             th_step_deg: cfg.start_step_deg,
             conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
             candidates: vec![],
+            path: vec![],
+            last_candidate: None,
+            route: Default::default(),
             pose: None,
             last_pose_at: 0,
             last_image: None,
@@ -469,11 +492,15 @@ impl<P: Patient> Machine<P> {
         self.max_steps = if max_steps == 0 { self.cfg.max_steps } else { max_steps };
         self.steps = 0;
         self.candidates.clear();
+        self.path.clear();
+        self.last_candidate = None;
+        self.route.clear();
         self.early.clear();
         self.hold_reason.clear();
         self.fresh_search();
         let pose = self.pose().expect("fresh inputs");
         self.target = pose;
+        self.path.push(pose);
         self.conv.push(&pose);
         // The first decision is on the first image taken after the goal came.
         self.arrived = Some(now + self.settle());
@@ -515,6 +542,11 @@ impl<P: Patient> Machine<P> {
         {
             let (d, t) = pose.distance(&self.target);
             if d * 1000.0 <= self.cfg.arrive_mm && t.to_degrees() <= self.cfg.arrive_deg {
+                if self.state == State::GoingToCandidate
+                    && let Some(next) = self.route.pop_front()
+                {
+                    return self.send(now, next, State::GoingToCandidate, out);
+                }
                 self.arrived = Some(stamp + self.settle());
                 match self.state {
                     State::Repositioning => {
@@ -641,10 +673,12 @@ impl<P: Patient> Machine<P> {
         }
         let pose = self.pose().expect("a pose before any decision");
         self.steps += 1;
+        self.path.push(pose);
         if let Some(p) = self.recognition
             && p[self.view as usize] > self.cfg.p_candidate
         {
             self.candidates.push(pose);
+            self.last_candidate = Some(self.path.len() - 1);
         }
         out.push(Output::Feedback { step: self.steps, pose, candidates: self.candidates.clone() });
         let (next, _) = self.patient.apply(
@@ -678,8 +712,12 @@ impl<P: Patient> Machine<P> {
             self.target = reached;
             return self.finish_at(reached, outcome, format!("RL stopped: {why}"), self.decision_image, out);
         }
-        if let Some(&last) = self.candidates.last() {
-            return self.send(now, last, State::GoingToCandidate, out);
+        if let Some(i) = self.last_candidate {
+            let from = self.pose().expect("a pose before any decision");
+            let max = (self.cfg.max_move_mm / 1000.0, self.cfg.max_move_deg.to_radians());
+            self.route = retrace(&from, &self.path[i..], max.0, max.1).into();
+            let first = self.route.pop_front().expect("retrace ends at the candidate");
+            return self.send(now, first, State::GoingToCandidate, out);
         }
         if self.steps < self.max_steps {
             let p = self.patient.random_pose(&reached, &mut self.rng);
@@ -688,6 +726,29 @@ impl<P: Patient> Machine<P> {
         let msg = format!("no {} candidate within {} steps", self.view.name(), self.max_steps);
         self.finish(Outcome2::NoCandidate, msg, self.decision_image, out);
     }
+}
+
+/// Waypoints from `from` back along `path` (poses the probe reached in order, `from` near the
+/// last) to `path[0]`, which is the last waypoint. Each hop goes as far back as it can within
+/// `max_m` / `max_rad`, so loops in the path are cut short; where no earlier pose is within
+/// reach, it steps to the previous pose of the path, a move the robot made once already.
+pub fn retrace(from: &Pose, path: &[Pose], max_m: f64, max_rad: f64) -> Vec<Pose> {
+    let within = |a: &Pose, b: &Pose| {
+        let (d, t) = a.distance(b);
+        d <= max_m && t <= max_rad
+    };
+    let mut out = vec![];
+    let (mut at, mut j) = (*from, path.len());
+    while j > 0 {
+        let k = (0..j).find(|&k| within(&at, &path[k])).unwrap_or(j - 1);
+        let (d, t) = at.distance(&path[k]);
+        // Already there (the search ended on that pose): no zero move, but always a last one.
+        if k == 0 || d > 1e-12 || t > 1e-12 {
+            out.push(path[k]);
+        }
+        (at, j) = (path[k], k);
+    }
+    out
 }
 
 #[cfg(test)]

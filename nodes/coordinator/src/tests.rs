@@ -269,6 +269,66 @@ fn the_last_candidate_is_where_the_scan_ends() {
 }
 
 #[test]
+fn a_far_candidate_is_reached_back_along_the_search_path_in_bounded_moves() {
+    // 32°: hops of exactly 30° stay off the bound.
+    let mut r = Rig::new(Config { max_move_deg: 32.0, ..Default::default() });
+    r.tick(1);
+    r.feed(Event::Goal { view: StdView::Psl, max_steps: 16 });
+    // The start is the candidate; then 15 turns of 5° about the probe axis end the search 75° away.
+    r.step(8, 0.9);
+    let candidate = r.m.candidates()[0];
+    for _ in 0..14 {
+        r.step(8, 0.1);
+    }
+    let s = r.image();
+    r.answer(s, 8, 0.1);
+    assert_eq!(r.m.state(), State::GoingToCandidate);
+    let mut at = r.m.pose().unwrap();
+    assert!((at.distance(&candidate).1.to_degrees() - 75.0).abs() < 1e-9);
+    let mut hops = vec![];
+    loop {
+        let t = r.m.target();
+        let (d, th) = at.distance(&t);
+        hops.push(th.to_degrees());
+        assert!(d <= 0.1 && th.to_degrees() <= 32.0, "hop {d} m / {}°", th.to_degrees());
+        assert!(r.finished().is_empty() && hops.len() <= 4, "{hops:?}");
+        r.arrive();
+        at = t;
+        if r.m.target() == t {
+            break;
+        }
+    }
+    assert_eq!(hops.len(), 3, "{hops:?}");
+    assert!(hops.iter().zip([30.0, 30.0, 15.0]).all(|(h, e)| (h - e).abs() < 1e-6), "{hops:?}");
+    assert_eq!(r.m.target(), candidate);
+    let s = r.image();
+    let f = r.finished();
+    assert_eq!((f.len(), f[0].outcome, f[0].image_stamp, f[0].steps), (1, Outcome2::Succeeded, s, 16));
+    assert!(f[0].final_pose.distance(&candidate).0 < 1e-12);
+}
+
+#[test]
+fn retrace_cuts_loops_and_steps_back_pose_by_pose_when_nothing_is_in_reach() {
+    // 21 poses 1 mm and 5° apart.
+    let path: Vec<Pose> = (0..21).map(|i| upright(i as f64 * 1e-3, 0.0, 5.0 * i as f64)).collect();
+    let deg = |d: f64| f64::to_radians(d);
+    let w = retrace(&path[20], &path, 0.1, deg(32.0));
+    assert_eq!(w, vec![path[14], path[8], path[2], path[0]]);
+    // Nothing within 2°: every earlier pose in turn, no zero move first.
+    let w = retrace(&path[20], &path, 0.1, deg(2.0));
+    assert_eq!(w, path[..20].iter().rev().copied().collect::<Vec<_>>());
+    // Out and back: the start is within reach, one move.
+    let looped: Vec<Pose> = path[..6].iter().chain(path[..5].iter().rev()).copied().collect();
+    assert_eq!(retrace(&looped[10], &looped, 0.1, deg(32.0)), vec![path[0]]);
+    // Already at the only pose: one (zero) move, so the machine always has a target.
+    assert_eq!(retrace(&path[0], &path[..1], 0.1, deg(32.0)), vec![path[0]]);
+    // Translation bounds too: 20 mm in 1 mm steps with 6 mm per move.
+    let flat: Vec<Pose> = (0..21).map(|i| upright(i as f64 * 1e-3, 0.0, 0.0)).collect();
+    let w = retrace(&flat[20], &flat, 0.0065, deg(32.0));
+    assert_eq!(w, vec![flat[14], flat[8], flat[2], flat[0]]);
+}
+
+#[test]
 fn without_candidates_it_repositions_and_searches_again_then_gives_up_at_the_limit() {
     let mut r = Rig::new(Config { max_steps: 6, ..quick() });
     r.goal();
@@ -428,6 +488,8 @@ fn goals_need_inputs_and_configs_are_checked() {
         Config { stale_s: f64::NAN, ..Default::default() },
         Config { p_candidate: 1.0, ..Default::default() },
         Config { close_pairs: 0, ..Default::default() },
+        Config { max_move_deg: 0.0, ..Default::default() },
+        Config { max_move_mm: f64::NAN, ..Default::default() },
     ] {
         assert!(Machine::new(bad, Flat).is_err(), "{bad:?}");
     }

@@ -578,13 +578,17 @@ mod tests {
         DqnConfig { turn_above_deg: 45.0, ..tiny() }.validate().unwrap();
     }
 
+    /// The small phantom and an empty per-process scratch directory for a training test.
+    fn small_phantom_and_dir(name: &str) -> (Phantom, std::path::PathBuf) {
+        let spec = sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() };
+        let dir = std::env::temp_dir().join(format!("{name}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        (Phantom::generate(&spec).unwrap(), dir)
+    }
+
     #[test]
     fn a_tiny_run_writes_its_files_resumes_and_its_policy_loads() {
-        let ph =
-            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
-                .unwrap();
-        let dir = std::env::temp_dir().join(format!("dqn_tiny_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let (ph, dir) = small_phantom_and_dir("dqn_tiny");
         let cfg = tiny();
         let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, Some(4)).unwrap();
         assert_eq!(rows.last().unwrap().update, 8);
@@ -627,11 +631,7 @@ mod tests {
 
     #[test]
     fn a_previous_action_net_trains_saves_and_reads_the_action_byte() {
-        let ph =
-            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
-                .unwrap();
-        let dir = std::env::temp_dir().join(format!("dqn_prev_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let (ph, dir) = small_phantom_and_dir("dqn_prev");
         let mut cfg = tiny();
         cfg.net.prev_action = true;
         assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree");
@@ -660,11 +660,7 @@ mod tests {
 
     #[test]
     fn a_three_action_net_trains_and_reads_the_last_three_actions() {
-        let ph =
-            Phantom::generate(&sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, ..Default::default() })
-                .unwrap();
-        let dir = std::env::temp_dir().join(format!("dqn_prev3_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let (ph, dir) = small_phantom_and_dir("dqn_prev3");
         let mut cfg = tiny();
         cfg.net.prev_action = true;
         cfg.env.prev_action = true;
