@@ -79,8 +79,8 @@ pub struct Config {
     pub use_recognizer: bool,
     /// Seed of the repositioning draws.
     pub seed: u64,
-    /// The largest move one target may ask for (below the robot guard's 150 mm / 45°). A
-    /// candidate farther away is reached by retracing the search path: [`retrace`].
+    /// The largest move one target may ask for (below the robot guard's defaults, 80 mm /
+    /// 45°). A candidate farther away is reached by retracing the search path: [`retrace`].
     pub max_move_mm: f64,
     pub max_move_deg: f64,
 }
@@ -104,7 +104,7 @@ impl Default for Config {
             p_candidate: 0.5,
             use_recognizer: true,
             seed: 0,
-            max_move_mm: 100.0,
+            max_move_mm: 50.0,
             max_move_deg: 30.0,
         }
     }

@@ -290,7 +290,7 @@ fn a_far_candidate_is_reached_back_along_the_search_path_in_bounded_moves() {
         let t = r.m.target();
         let (d, th) = at.distance(&t);
         hops.push(th.to_degrees());
-        assert!(d <= 0.1 && th.to_degrees() <= 32.0, "hop {d} m / {}°", th.to_degrees());
+        assert!(d <= 0.05 && th.to_degrees() <= 32.0, "hop {d} m / {}°", th.to_degrees());
         assert!(r.finished().is_empty() && hops.len() <= 4, "{hops:?}");
         r.arrive();
         at = t;
