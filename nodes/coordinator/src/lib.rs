@@ -27,8 +27,8 @@
 //! 30 shrink the step by 1 mm / 1°); at step 0 or the step limit the search ends: the last
 //! candidate if any (with the recognizer; a far one is reached back along the search path in
 //! moves of at most `max_move_mm` / `max_move_deg`, which the robot's guard accepts), else a
-//! random reposition while steps remain, else the result. Without the recognizer (the RL-only rows of Table III) the result is where the
-//! step reaches 0 or the limit stops it.
+//! random reposition while steps remain, else the result. Without the recognizer (the RL-only
+//! rows of Table III) the result is where the step reaches 0 or the limit stops it.
 
 pub mod inproc;
 
@@ -714,8 +714,8 @@ impl<P: Patient> Machine<P> {
         }
         if let Some(i) = self.last_candidate {
             let from = self.pose().expect("a pose before any decision");
-            let max = (self.cfg.max_move_mm / 1000.0, self.cfg.max_move_deg.to_radians());
-            self.route = retrace(&from, &self.path[i..], max.0, max.1).into();
+            let (max_m, max_rad) = (self.cfg.max_move_mm / 1000.0, self.cfg.max_move_deg.to_radians());
+            self.route = retrace(&from, &self.path[i..], max_m, max_rad).into();
             let first = self.route.pop_front().expect("retrace ends at the candidate");
             return self.send(now, first, State::GoingToCandidate, out);
         }
