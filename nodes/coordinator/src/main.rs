@@ -90,19 +90,20 @@ const ME: &str = "coordinator: ";
 struct NodePatient {
     kin: ProbeKinematics,
     bounds: ([f64; 2], [f64; 2]),
+    /// The largest repositioning move (m, rad): `scan.max_move_mm` / `scan.max_move_deg`.
+    max_m: f64,
+    max_rad: f64,
 }
 
 impl Patient for NodePatient {
     fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, sim_probe::Outcome) {
         self.kin.apply(pose, action, trans_m, rot_rad)
     }
-    /// A random upright pose on the patient, pulled towards `from` until one command reaches
-    /// it: impedance_command's guard refuses steps beyond 0.08 m / 45° by default, and a
-    /// refusal aborts the goal. The in-process evaluation (`sononav evaluate`) has no guard
-    /// and keeps the unbounded draw.
+    /// A random upright pose on the patient, pulled towards `from` until it is within the
+    /// coordinator's move bound (`scan.max_move_*`, below impedance_command's guard, whose
+    /// refusal would abort the goal). The in-process evaluation (`sononav evaluate`) has no
+    /// guard and keeps the unbounded draw.
     fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Pose {
-        const MAX_M: f64 = 0.06;
-        const MAX_DEG: f64 = 40.0;
         let target = self.kin.random_upright(self.bounds, rng);
         // Yaw of an upright pose: its lateral axis is (−sin ψ, cos ψ, 0).
         let yaw = |p: &Pose| {
@@ -117,7 +118,7 @@ impl Patient for NodePatient {
             let p = self.kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), y0 + s * dyaw);
             let (d, th) = from.distance(&p);
             // Small enough s gives `from` itself, uprighted: within its ≤ 30° tilt.
-            if (d <= MAX_M && th.to_degrees() <= MAX_DEG) || s < 1e-3 {
+            if (d <= self.max_m && th <= self.max_rad) || s < 1e-3 {
                 return p;
             }
             s *= 0.5;
@@ -458,7 +459,12 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
             .map(|(x, y)| point([x, y, loaded.skin.height(x, y)]))
             .collect()
     };
-    let patient = NodePatient { kin: ProbeKinematics::new(loaded.skin), bounds };
+    let patient = NodePatient {
+        kin: ProbeKinematics::new(loaded.skin),
+        bounds,
+        max_m: cfg.scan.max_move_mm / 1000.0,
+        max_rad: cfg.scan.max_move_deg.to_radians(),
+    };
     let m = Machine::new(cfg.scan, patient).context("parameters scan.*")?;
     anyhow::ensure!(cfg.tick_hz > 0.0 && cfg.tick_hz <= 1000.0, "tick_hz {} must be in (0, 1000]", cfg.tick_hz);
     anyhow::ensure!(cfg.status_hz > 0.0 && cfg.status_hz <= 100.0, "status_hz {} must be in (0, 100]", cfg.status_hz);
@@ -545,13 +551,20 @@ mod tests {
     use super::*;
     use sim_probe::phantom::{Phantom, PhantomSize};
 
-    /// Repositioning targets stay within one guard-accepted command of the probe (0.06 m /
-    /// 40° against the guard's default 0.08 m / 45°), upright on the skin.
+    /// Repositioning targets stay within the coordinator's move bound (the default 50 mm /
+    /// 30°, below the guard's 80 mm / 45°), upright on the skin.
     #[test]
     fn repositioning_targets_are_one_command_away() {
         let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
         let bounds = ph.skin.bounds();
-        let patient = NodePatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds };
+        let cfg = coordinator::Config::default();
+        let (max_m, max_deg) = (cfg.max_move_mm / 1000.0, cfg.max_move_deg);
+        let patient = NodePatient {
+            kin: ProbeKinematics::new(ph.skin.clone()),
+            bounds,
+            max_m,
+            max_rad: max_deg.to_radians(),
+        };
         let mut rng = Rng::new(3);
         let mut moved = 0;
         for _ in 0..300 {
@@ -562,7 +575,7 @@ mod tests {
             }
             let p = patient.random_pose(&from, &mut rng);
             let (d, th) = from.distance(&p);
-            assert!(d <= 0.06 + 1e-9 && th.to_degrees() <= 40.0 + 1e-9, "{d} m / {}°", th.to_degrees());
+            assert!(d <= max_m + 1e-9 && th.to_degrees() <= max_deg + 1e-9, "{d} m / {}°", th.to_degrees());
             let [x, y, z] = p.translation;
             assert!((z - patient.kin.upright(x, y, 0.0).translation[2]).abs() < 1e-9, "on the skin");
             assert!((p.rotation.col(2)[2] + 1.0).abs() < 1e-9, "upright");
