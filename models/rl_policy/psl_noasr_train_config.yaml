@@ -36,6 +36,7 @@ lr_schedule:
   - 0.0001
 margin_weight: 2.0
 margin: 0.8
+turn_above_deg: 45.0
 volumes: 10
 seed: 0
 log_every: 250
