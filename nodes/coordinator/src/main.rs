@@ -559,12 +559,8 @@ mod tests {
         let bounds = ph.skin.bounds();
         let cfg = coordinator::Config::default();
         let (max_m, max_deg) = (cfg.max_move_mm / 1000.0, cfg.max_move_deg);
-        let patient = NodePatient {
-            kin: ProbeKinematics::new(ph.skin.clone()),
-            bounds,
-            max_m,
-            max_rad: max_deg.to_radians(),
-        };
+        let patient =
+            NodePatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds, max_m, max_rad: max_deg.to_radians() };
         let mut rng = Rng::new(3);
         let mut moved = 0;
         for _ in 0..300 {
