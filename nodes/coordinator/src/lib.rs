@@ -117,6 +117,11 @@ pub enum ConfigError {
 }
 
 impl Config {
+    /// The move bound in SI units: (`max_move_mm` in m, `max_move_deg` in rad).
+    pub fn max_move(&self) -> (f64, f64) {
+        (self.max_move_mm / 1000.0, self.max_move_deg.to_radians())
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: &str| Err(ConfigError::Invalid(m.into()));
         if self.max_steps == 0 {
@@ -714,7 +719,7 @@ impl<P: Patient> Machine<P> {
         }
         if let Some(i) = self.last_candidate {
             let from = self.pose().expect("a pose before any decision");
-            let (max_m, max_rad) = (self.cfg.max_move_mm / 1000.0, self.cfg.max_move_deg.to_radians());
+            let (max_m, max_rad) = self.cfg.max_move();
             self.route = retrace(&from, &self.path[i..], max_m, max_rad).into();
             let first = self.route.pop_front().expect("retrace ends at the candidate");
             return self.send(now, first, State::GoingToCandidate, out);

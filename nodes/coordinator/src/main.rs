@@ -90,9 +90,8 @@ const ME: &str = "coordinator: ";
 struct NodePatient {
     kin: ProbeKinematics,
     bounds: ([f64; 2], [f64; 2]),
-    /// The largest repositioning move (m, rad): `scan.max_move_mm` / `scan.max_move_deg`.
-    max_m: f64,
-    max_rad: f64,
+    /// The largest repositioning move (m, rad): `scan.max_move()`.
+    max_move: (f64, f64),
 }
 
 impl Patient for NodePatient {
@@ -118,7 +117,7 @@ impl Patient for NodePatient {
             let p = self.kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), y0 + s * dyaw);
             let (d, th) = from.distance(&p);
             // Small enough s gives `from` itself, uprighted: within its ≤ 30° tilt.
-            if (d <= self.max_m && th <= self.max_rad) || s < 1e-3 {
+            if (d <= self.max_move.0 && th <= self.max_move.1) || s < 1e-3 {
                 return p;
             }
             s *= 0.5;
@@ -459,12 +458,7 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
             .map(|(x, y)| point([x, y, loaded.skin.height(x, y)]))
             .collect()
     };
-    let patient = NodePatient {
-        kin: ProbeKinematics::new(loaded.skin),
-        bounds,
-        max_m: cfg.scan.max_move_mm / 1000.0,
-        max_rad: cfg.scan.max_move_deg.to_radians(),
-    };
+    let patient = NodePatient { kin: ProbeKinematics::new(loaded.skin), bounds, max_move: cfg.scan.max_move() };
     let m = Machine::new(cfg.scan, patient).context("parameters scan.*")?;
     anyhow::ensure!(cfg.tick_hz > 0.0 && cfg.tick_hz <= 1000.0, "tick_hz {} must be in (0, 1000]", cfg.tick_hz);
     anyhow::ensure!(cfg.status_hz > 0.0 && cfg.status_hz <= 100.0, "status_hz {} must be in (0, 100]", cfg.status_hz);
@@ -557,10 +551,8 @@ mod tests {
     fn repositioning_targets_are_one_command_away() {
         let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
         let bounds = ph.skin.bounds();
-        let cfg = coordinator::Config::default();
-        let (max_m, max_deg) = (cfg.max_move_mm / 1000.0, cfg.max_move_deg);
-        let patient =
-            NodePatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds, max_m, max_rad: max_deg.to_radians() };
+        let max_move = coordinator::Config::default().max_move();
+        let patient = NodePatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds, max_move };
         let mut rng = Rng::new(3);
         let mut moved = 0;
         for _ in 0..300 {
@@ -571,7 +563,7 @@ mod tests {
             }
             let p = patient.random_pose(&from, &mut rng);
             let (d, th) = from.distance(&p);
-            assert!(d <= max_m + 1e-9 && th.to_degrees() <= max_deg + 1e-9, "{d} m / {}°", th.to_degrees());
+            assert!(d <= max_move.0 + 1e-9 && th <= max_move.1 + 1e-9, "{d} m / {}°", th.to_degrees());
             let [x, y, z] = p.translation;
             assert!((z - patient.kin.upright(x, y, 0.0).translation[2]).abs() < 1e-9, "on the skin");
             assert!((p.rotation.col(2)[2] + 1.0).abs() < 1e-9, "upright");
