@@ -11,6 +11,7 @@
 //! the symbolic Cholesky work (geometric nested-dissection ordering) once per size and only
 //! the numeric factorization and solve per frame. [`roi`] has the acoustic-shadow ROI means.
 
+pub mod batch;
 pub mod fast;
 pub mod node;
 pub mod npy;
@@ -74,7 +75,7 @@ pub enum Error {
 
 /// Supernode amalgamation thresholds (columns, zero fraction), tuned on 150×150 with
 /// `cargo run --release -p confidence_map --example tune`.
-const DEFAULT_RELAX: &[(usize, f64)] = &[(8, 1.0), (32, 0.6), (128, 0.2), (usize::MAX, 0.05)];
+pub(crate) const DEFAULT_RELAX: &[(usize, f64)] = &[(8, 1.0), (32, 0.6), (128, 0.2), (usize::MAX, 0.05)];
 
 const EPS: f64 = f64::EPSILON; // MATLAB's eps = numpy's finfo(float64).eps = 2^-52
 const W_FLOOR: f64 = 1.0e-5; // the official code's EPSILON = 10e-6
@@ -265,9 +266,7 @@ impl ConfidenceSolver {
         if out.len() != need {
             return Err(Error::Size { len: out.len(), height: h, width: w, need });
         }
-        params.validate()?;
-        self.edge_weights(image, params)?;
-        self.assemble();
+        self.prepare(image, params)?;
         // Boundary rows.
         out[..w].fill(1.0);
         out[(h - 1) * w..].fill(0.0);
@@ -328,6 +327,15 @@ impl ConfidenceSolver {
         for (o, &p) in out[w..(h - 1) * w].iter_mut().zip(&self.perm) {
             *o = self.x[p];
         }
+        Ok(())
+    }
+
+    /// Validates the parameters, computes the edge weights and assembles the system
+    /// (`values`, `rhs`) for one image of the solver's size.
+    fn prepare<T: Copy + Into<f64>>(&mut self, image: &[T], params: &Params) -> Result<(), Error> {
+        params.validate()?;
+        self.edge_weights(image, params)?;
+        self.assemble();
         Ok(())
     }
 

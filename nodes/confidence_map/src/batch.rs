@@ -1,0 +1,577 @@
+//! Lane-batched exact maps: up to [`LANES`] images of one size solved at once, for callers
+//! that have several images in hand (a vector of RL environments, a bag replay).
+//!
+//! Every scalar of the supernodal Cholesky factorization becomes a 256-bit vector holding
+//! that entry for each image ([`F64x4`]: f64, so each map is the one-image solver's to
+//! rounding). The pattern, the bordering with a source node and the nested-dissection
+//! ordering are [`ConfidenceSolver`]'s, so the ~2 000 supernodes' bookkeeping is paid once
+//! per batch and even the small ones' arithmetic runs on full vectors.
+//!
+//! Input: images as for [`ConfidenceSolver::compute_into`]; output: one map per image, in
+//! [0, 1], row-major, same size.
+
+use crate::{ConfidenceSolver, Error, Params};
+use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
+
+/// The arithmetic the kernels need of one vector of factor entries, one per image.
+trait Lane: Copy + Default {
+    const N: usize;
+    /// self·a + b
+    fn mul_add(self, a: Self, b: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn sqrt(self) -> Self;
+    fn recip(self) -> Self;
+    /// Every lane > 0 and finite (a usable Cholesky pivot).
+    fn all_positive(&self) -> bool;
+}
+
+/// One factor entry of four images; 32-byte aligned so a load is one AVX register.
+#[derive(Clone, Copy, Default, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub struct F64x4(pub [f64; 4]);
+
+// Elementwise loops over [f64; 4]: inlined into the AVX2 + FMA entry points below, each
+// compiles to one vector instruction.
+impl Lane for F64x4 {
+    const N: usize = 4;
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        F64x4(std::array::from_fn(|i| self.0[i].mul_add(a.0[i], b.0[i])))
+    }
+    #[inline(always)]
+    fn sub(self, b: Self) -> Self {
+        F64x4(std::array::from_fn(|i| self.0[i] - b.0[i]))
+    }
+    #[inline(always)]
+    fn mul(self, b: Self) -> Self {
+        F64x4(std::array::from_fn(|i| self.0[i] * b.0[i]))
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        F64x4(self.0.map(f64::sqrt))
+    }
+    #[inline(always)]
+    fn recip(self) -> Self {
+        F64x4(self.0.map(|v| 1.0 / v))
+    }
+    #[inline(always)]
+    fn all_positive(&self) -> bool {
+        self.0.iter().all(|&v| v > 0.0 && v.is_finite())
+    }
+}
+
+/// Supernode amalgamation for the batch: less than the one-image solver's, since the small
+/// supernodes' bookkeeping is shared by the lanes while explicit zeros cost every lane.
+const BATCH_RELAX: &[(usize, f64)] = &[(8, 1.0), (32, 0.3)];
+
+/// The factorization's fixed plan for one image size.
+struct Plan {
+    /// Unknowns including the bordering source node (the last index).
+    n: usize,
+    begin: Vec<usize>,
+    end: Vec<usize>,
+    /// Off-diagonal row pattern of supernode s: `rows[row_ptr[s]..row_ptr[s + 1]]`.
+    row_ptr: Vec<usize>,
+    rows: Vec<u32>,
+    /// Start of supernode s's row-major panel (rows = its columns, then its pattern).
+    val_ptr: Vec<usize>,
+    /// Where each entry of the assembled matrix goes in the factor.
+    a_pos: Vec<u32>,
+    /// Schur-update runs of supernode s (`runs[run_ptr[s]..run_ptr[s + 1]]`): pattern rows
+    /// jj0..jj1 are columns of one target supernode.
+    run_ptr: Vec<usize>,
+    runs: Vec<Run>,
+    /// Per run: factor offset of each pattern row ii ≥ jj0 in the target's panel.
+    rel: Vec<u32>,
+    /// Per pattern row jj (indexed like `rows`): its column within its target's panel.
+    cj: Vec<u32>,
+    /// Panel row of the source node in supernode s, if it has one: that row of the factor
+    /// is y = L⁻¹·b (the bordering of [`ConfidenceSolver`]).
+    src_row: Vec<Option<usize>>,
+}
+
+#[derive(Clone, Copy)]
+struct Run {
+    jj0: usize,
+    jj1: usize,
+    rel: usize,
+}
+
+impl Plan {
+    fn new(asm: &ConfidenceSolver) -> Result<Plan, Error> {
+        let symbolic = asm.symbolic.as_ref().ok_or(Error::TooSmall { height: asm.height, width: asm.width })?;
+        let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() else { unreachable!("checked in new") };
+        let ns = sn.n_supernodes();
+        let n = asm.col_ptr.len() - 1;
+        let begin: Vec<usize> = sn.supernode_begin()[..ns].to_vec();
+        let end: Vec<usize> = sn.supernode_end()[..ns].to_vec();
+        let rp = sn.col_ptr_for_row_idx();
+        let row_ptr: Vec<usize> = rp[..=ns].to_vec();
+        let rows: Vec<u32> = sn.row_idx().iter().map(|&r| r as u32).collect();
+        let mut owner = vec![0usize; n];
+        let mut val_ptr = Vec::with_capacity(ns + 1);
+        val_ptr.push(0);
+        for s in 0..ns {
+            owner[begin[s]..end[s]].fill(s);
+            let k = end[s] - begin[s];
+            let nr = k + row_ptr[s + 1] - row_ptr[s];
+            val_ptr.push(val_ptr[s] + nr * k);
+        }
+        let too_big = || Error::Solver("factor too large for 32-bit offsets".into());
+        if val_ptr[ns] > u32::MAX as usize {
+            return Err(too_big());
+        }
+        let pattern = |s: usize| &rows[row_ptr[s]..row_ptr[s + 1]];
+        // Row position of global index r in supernode t's panel.
+        let loc = |t: usize, r: usize| -> usize {
+            if r < end[t] {
+                r - begin[t]
+            } else {
+                let p = pattern(t).binary_search(&(r as u32)).expect("supernodal row in the ancestor's pattern");
+                end[t] - begin[t] + p
+            }
+        };
+        let mut a_pos = Vec::with_capacity(asm.row_idx.len());
+        for (j, &s) in owner.iter().enumerate() {
+            let k = end[s] - begin[s];
+            for &i in &asm.row_idx[asm.col_ptr[j]..asm.col_ptr[j + 1]] {
+                a_pos.push((val_ptr[s] + loc(s, i) * k + (j - begin[s])) as u32);
+            }
+        }
+        let (mut run_ptr, mut runs, mut rel, mut cj) = (vec![0], vec![], vec![], vec![0u32; rows.len()]);
+        for s in 0..ns {
+            let p = pattern(s);
+            let m = p.len();
+            let mut jj = 0;
+            while jj < m {
+                let t = owner[p[jj] as usize];
+                let jj0 = jj;
+                while jj < m && (p[jj] as usize) < end[t] {
+                    cj[row_ptr[s] + jj] = (p[jj] as usize - begin[t]) as u32;
+                    jj += 1;
+                }
+                let kt = end[t] - begin[t];
+                let off = rel.len();
+                for &r in &p[jj0..] {
+                    rel.push((val_ptr[t] + loc(t, r as usize) * kt) as u32);
+                }
+                runs.push(Run { jj0, jj1: jj, rel: off });
+            }
+            run_ptr.push(runs.len());
+        }
+        let src = n - 1;
+        let src_row = (0..ns)
+            .map(|s| {
+                if src < end[s] && src >= begin[s] {
+                    Some(src - begin[s])
+                } else {
+                    pattern(s).last().filter(|&&r| r as usize == src).map(|_| end[s] - begin[s] + pattern(s).len() - 1)
+                }
+            })
+            .collect();
+        Ok(Plan { n, begin, end, row_ptr, rows, val_ptr, a_pos, run_ptr, runs, rel, cj, src_row })
+    }
+
+    fn n_supernodes(&self) -> usize {
+        self.begin.len()
+    }
+}
+
+/// R×C lane dot products of the first `len` elements (R·C independent FMA chains).
+#[inline(always)]
+fn dots<L: Lane, const R: usize, const C: usize>(a: [&[L]; R], b: [&[L]; C], len: usize) -> [[L; C]; R] {
+    // Slices of exactly `len` let the compiler drop the bounds checks in the loop.
+    let a: [&[L]; R] = a.map(|x| &x[..len]);
+    let b: [&[L]; C] = b.map(|x| &x[..len]);
+    let mut acc = [[L::default(); C]; R];
+    for t in 0..len {
+        let bv: [L; C] = std::array::from_fn(|c| b[c][t]);
+        for r in 0..R {
+            let av = a[r][t];
+            for c in 0..C {
+                acc[r][c] = av.mul_add(bv[c], acc[r][c]);
+            }
+        }
+    }
+    acc
+}
+
+/// Numeric factorization in place (`l` holds the assembled matrix at the factor's
+/// positions). Err(s): supernode s had a non-positive pivot in some lane.
+#[inline(always)]
+fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), usize> {
+    for s in 0..p.n_supernodes() {
+        let (b, e) = (p.begin[s], p.end[s]);
+        let k = e - b;
+        let pat = &p.rows[p.row_ptr[s]..p.row_ptr[s + 1]];
+        let m = pat.len();
+        let nr = k + m;
+        let base = p.val_ptr[s];
+        let (head, tail) = l.split_at_mut(p.val_ptr[s + 1]);
+        let panel = &mut head[base..];
+        inv.clear();
+        // Column by column: L[i][j] = (A[i][j] − L[i][..j]·L[j][..j]) / L[j][j].
+        for j in 0..k {
+            let rj = j * k;
+            let [[d]] = dots::<L, 1, 1>([&panel[rj..]], [&panel[rj..]], j);
+            let v = panel[rj + j].sub(d);
+            if !v.all_positive() {
+                return Err(s);
+            }
+            let d = v.sqrt();
+            panel[rj + j] = d;
+            let id = d.recip();
+            inv.push(id);
+            let mut i = j + 1;
+            while i + 8 <= nr {
+                let (top, rest) = panel.split_at_mut(i * k);
+                let rowj = &top[rj..rj + j];
+                let rs: [&[L]; 8] = std::array::from_fn(|q| &rest[q * k..q * k + j]);
+                let acc = dots::<L, 8, 1>(rs, [rowj], j);
+                for q in 0..8 {
+                    let x = &mut rest[q * k + j];
+                    *x = x.sub(acc[q][0]).mul(id);
+                }
+                i += 8;
+            }
+            while i < nr {
+                let (top, rest) = panel.split_at_mut(i * k);
+                let [[acc]] = dots::<L, 1, 1>([&rest[..j]], [&top[rj..rj + j]], j);
+                rest[j] = rest[j].sub(acc).mul(id);
+                i += 1;
+            }
+        }
+        // Schur update of the ancestors: A[P ii][P jj] −= L[k+ii]·L[k+jj] for ii ≥ jj, in
+        // blocks of 4 rows × 3 columns (12 independent FMA chains), then scattered.
+        let off = p.val_ptr[s + 1];
+        let offd = &panel[k * k..nr * k];
+        let cj = &p.cj[p.row_ptr[s]..p.row_ptr[s + 1]];
+        for run in &p.runs[p.run_ptr[s]..p.run_ptr[s + 1]] {
+            let rel = &p.rel[run.rel..run.rel + (m - run.jj0)];
+            let mut jj = run.jj0;
+            while jj < run.jj1 {
+                let c = (run.jj1 - jj).min(3);
+                // Rows jj..jj+c form the block's upper triangle; rows below it are full.
+                for q in 0..c {
+                    for cc in 0..=q {
+                        let [[v]] = dots::<L, 1, 1>([&offd[(jj + q) * k..]], [&offd[(jj + cc) * k..]], k);
+                        let x = &mut tail[rel[jj + q - run.jj0] as usize + cj[jj + cc] as usize - off];
+                        *x = x.sub(v);
+                    }
+                }
+                let mut ii = jj + c;
+                macro_rules! block {
+                    ($r:literal, $c:literal) => {{
+                        let rs: [&[L]; $r] = std::array::from_fn(|q| &offd[(ii + q) * k..(ii + q + 1) * k]);
+                        let cs: [&[L]; $c] = std::array::from_fn(|q| &offd[(jj + q) * k..(jj + q + 1) * k]);
+                        let acc = dots::<L, $r, $c>(rs, cs, k);
+                        for q in 0..$r {
+                            let base = rel[ii + q - run.jj0] as usize - off;
+                            for cc in 0..$c {
+                                let x = &mut tail[base + cj[jj + cc] as usize];
+                                *x = x.sub(acc[q][cc]);
+                            }
+                        }
+                    }};
+                }
+                match c {
+                    3 => {
+                        while ii + 4 <= m {
+                            block!(4, 3);
+                            ii += 4;
+                        }
+                        while ii < m {
+                            block!(1, 3);
+                            ii += 1;
+                        }
+                    }
+                    2 => {
+                        while ii + 4 <= m {
+                            block!(4, 2);
+                            ii += 4;
+                        }
+                        while ii < m {
+                            block!(1, 2);
+                            ii += 1;
+                        }
+                    }
+                    _ => {
+                        while ii + 8 <= m {
+                            block!(8, 1);
+                            ii += 8;
+                        }
+                        while ii < m {
+                            block!(1, 1);
+                            ii += 1;
+                        }
+                    }
+                }
+                jj += c;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// x = L⁻ᵀ·y with y the factor's source row, over the interior unknowns (the source's own
+/// entry stays 0). `x` has one entry per unknown, the source included.
+#[inline(always)]
+fn solve_impl<L: Lane>(p: &Plan, l: &[L], x: &mut [L], tmp: &mut Vec<L>) {
+    let src = p.n - 1;
+    x.fill(L::default());
+    for s in 0..p.n_supernodes() {
+        if let Some(r) = p.src_row[s] {
+            let k = p.end[s] - p.begin[s];
+            let row = &l[p.val_ptr[s] + r * k..p.val_ptr[s] + (r + 1) * k];
+            let cols = k.min(src - p.begin[s]);
+            x[p.begin[s]..p.begin[s] + cols].copy_from_slice(&row[..cols]);
+        }
+    }
+    for s in (0..p.n_supernodes()).rev() {
+        let (b, e) = (p.begin[s], p.end[s]);
+        let k = e - b;
+        let pat = &p.rows[p.row_ptr[s]..p.row_ptr[s + 1]];
+        let panel = &l[p.val_ptr[s]..p.val_ptr[s + 1]];
+        tmp.clear();
+        tmp.extend_from_slice(&x[b..e]);
+        for (ii, &r) in pat.iter().enumerate() {
+            let xv = x[r as usize];
+            let rowv = &panel[(k + ii) * k..(k + ii + 1) * k];
+            for (t, &lv) in tmp.iter_mut().zip(rowv) {
+                *t = t.sub(lv.mul(xv));
+            }
+        }
+        for i in (0..k).rev() {
+            if b + i == src {
+                tmp[i] = L::default();
+                continue;
+            }
+            let xi = tmp[i].mul(panel[i * k + i].recip());
+            tmp[i] = xi;
+            let rowv = &panel[i * k..i * k + i];
+            for (t, &lv) in tmp[..i].iter_mut().zip(rowv) {
+                *t = t.sub(lv.mul(xi));
+            }
+        }
+        x[b..e].copy_from_slice(tmp);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn factor_avx2(p: &Plan, l: &mut [F64x4], inv: &mut Vec<F64x4>) -> Result<(), usize> {
+    factor_impl(p, l, inv)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn solve_avx2(p: &Plan, l: &[F64x4], x: &mut [F64x4], tmp: &mut Vec<F64x4>) {
+    solve_impl(p, l, x, tmp)
+}
+
+/// The factorization on a CPU with AVX2 and FMA (the caller checked).
+fn factor(p: &Plan, l: &mut [F64x4], inv: &mut Vec<F64x4>) -> Result<(), usize> {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    // SAFETY: `BatchSolver` takes this path only where `has_avx2()` found AVX2 and FMA.
+    unsafe {
+        factor_avx2(p, l, inv)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    factor_impl(p, l, inv)
+}
+
+fn solve(p: &Plan, l: &[F64x4], x: &mut [F64x4], tmp: &mut Vec<F64x4>) {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    // SAFETY: as in `factor`.
+    unsafe {
+        solve_avx2(p, l, x, tmp)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    solve_impl(p, l, x, tmp)
+}
+
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Exact confidence maps of up to [`LANES`] images at a time (see the module docs).
+pub struct BatchSolver {
+    asm: ConfidenceSolver,
+    plan: Plan,
+    avx2: bool,
+    l: Vec<F64x4>,
+    inv: Vec<F64x4>,
+    x: Vec<F64x4>,
+    tmp: Vec<F64x4>,
+    /// Per lane: the assembled matrix (pattern order) of its image.
+    values: Vec<Vec<f64>>,
+    /// Seconds the last batch spent assembling, factoring and solving.
+    pub last_phases: [f64; 3],
+}
+
+/// Images per batch: one f64 each in a 256-bit vector.
+pub const LANES: usize = F64x4::N;
+
+impl BatchSolver {
+    /// Prepares the solver for `height × width` images (symbolic work happens here).
+    pub fn new(height: usize, width: usize) -> Result<Self, Error> {
+        Self::with_options(height, width, crate::ordering::DEFAULT_LEAF, Some(BATCH_RELAX))
+    }
+
+    /// Full control over the symbolic phase (for tuning; see the `batch` example).
+    #[doc(hidden)]
+    pub fn with_options(
+        height: usize,
+        width: usize,
+        leaf: usize,
+        relax: Option<&[(usize, f64)]>,
+    ) -> Result<Self, Error> {
+        let mut asm = ConfidenceSolver::with_options(height, width, crate::Ordering::NestedDissection, leaf, relax)?;
+        if asm.symbolic.is_none() {
+            return Err(Error::TooSmall { height, width });
+        }
+        let avx2 = has_avx2();
+        if avx2 {
+            asm.l_values = Vec::new(); // the batch keeps its own factor
+        }
+        let plan = Plan::new(&asm)?;
+        let nnz = asm.row_idx.len();
+        Ok(BatchSolver {
+            l: vec![F64x4::default(); plan.val_ptr[plan.n_supernodes()]],
+            inv: Vec::new(),
+            x: vec![F64x4::default(); plan.n],
+            tmp: Vec::new(),
+            values: vec![vec![0.0; nnz]; LANES],
+            last_phases: [0.0; 3],
+            avx2,
+            plan,
+            asm,
+        })
+    }
+
+    pub fn height(&self) -> usize {
+        self.asm.height
+    }
+
+    /// Whether the maps are computed in lanes (AVX2 + FMA found) or one at a time.
+    pub fn vectorized(&self) -> bool {
+        self.avx2
+    }
+
+    /// Computes one image at a time from now on, as on a CPU without AVX2 (for tests).
+    #[doc(hidden)]
+    pub fn force_one_at_a_time(&mut self) {
+        if self.avx2 {
+            self.avx2 = false;
+            let len = self.asm.symbolic.as_ref().map_or(0, |s| s.len_val());
+            self.asm.l_values = vec![0.0; len];
+            self.l = Vec::new();
+        }
+    }
+
+    pub fn width(&self) -> usize {
+        self.asm.width
+    }
+
+    /// (supernodes, panel multiply-adds, Schur-update multiply-adds, scattered updates) of
+    /// one factorization, per image.
+    #[doc(hidden)]
+    pub fn factor_stats(&self) -> (usize, f64, f64, f64) {
+        let p = &self.plan;
+        let (mut panel, mut upd, mut scat) = (0.0, 0.0, 0.0);
+        for s in 0..p.n_supernodes() {
+            let k = (p.end[s] - p.begin[s]) as f64;
+            let m = (p.row_ptr[s + 1] - p.row_ptr[s]) as f64;
+            panel += (k + m) * k * k / 2.0;
+            upd += m * (m + 1.0) / 2.0 * k;
+            scat += m * (m + 1.0) / 2.0;
+        }
+        (p.n_supernodes(), panel, upd, scat)
+    }
+
+    /// Entries of the factor (per image).
+    pub fn factor_nnz(&self) -> usize {
+        self.l.len()
+    }
+
+    /// Computes the maps of `images` (at most [`LANES`], each `height × width`) into `outs`.
+    /// One result per image: an image that cannot be mapped (wrong size, not finite) gets
+    /// its error and leaves its output untouched; the others are computed regardless.
+    pub fn compute_into<T: Copy + Into<f64>>(
+        &mut self,
+        images: &[&[T]],
+        params: &Params,
+        outs: &mut [&mut [f64]],
+    ) -> Vec<Result<(), Error>> {
+        assert!(images.len() <= LANES && outs.len() == images.len(), "at most {LANES} images, one output each");
+        let (h, w) = (self.asm.height, self.asm.width);
+        let need = h * w;
+        let t0 = std::time::Instant::now();
+        let mut res: Vec<Result<(), Error>> = Vec::with_capacity(images.len());
+        for (lane, (img, out)) in images.iter().zip(outs.iter()).enumerate() {
+            let r = if out.len() != need {
+                Err(Error::Size { len: out.len(), height: h, width: w, need })
+            } else if img.len() != need {
+                Err(Error::Size { len: img.len(), height: h, width: w, need })
+            } else {
+                self.asm.prepare(img, params)
+            };
+            if r.is_ok() {
+                self.values[lane].copy_from_slice(&self.asm.values);
+            }
+            res.push(r);
+        }
+        let Some(first) = res.iter().position(|r| r.is_ok()) else { return res };
+        // Lanes without a good image repeat the first good one.
+        for lane in 0..LANES {
+            if lane != first && res.get(lane).is_none_or(|r| r.is_err()) {
+                let (a, b) = self.values.split_at_mut(lane.max(first));
+                if lane < first { a[lane].copy_from_slice(&b[0]) } else { b[0].copy_from_slice(&a[first]) }
+            }
+        }
+        if !self.avx2 {
+            // Without AVX2 + FMA the lanes' arithmetic would be scalar: one image at a time.
+            for (r, (img, out)) in res.iter_mut().zip(images.iter().zip(outs.iter_mut())) {
+                if r.is_ok() {
+                    *r = self.asm.compute_into(img, params, out);
+                }
+            }
+            self.last_phases = [t0.elapsed().as_secs_f64(), 0.0, 0.0];
+            return res;
+        }
+        self.l.fill(F64x4::default());
+        let [v0, v1, v2, v3] = [&self.values[0], &self.values[1], &self.values[2], &self.values[3]];
+        for (k, &pos) in self.plan.a_pos.iter().enumerate() {
+            self.l[pos as usize] = F64x4([v0[k], v1[k], v2[k], v3[k]]);
+        }
+        let t1 = std::time::Instant::now();
+        if let Err(s) = factor(&self.plan, &mut self.l, &mut self.inv) {
+            let e = Error::Solver(format!("batched factorization: non-positive pivot in supernode {s}"));
+            return res.into_iter().map(|r| r.and(Err(e.clone()))).collect();
+        }
+        let t2 = std::time::Instant::now();
+        solve(&self.plan, &self.l, &mut self.x, &mut self.tmp);
+        for (lane, (r, out)) in res.iter().zip(outs.iter_mut()).enumerate() {
+            if r.is_err() {
+                continue;
+            }
+            out[..w].fill(1.0);
+            out[(h - 1) * w..].fill(0.0);
+            for (o, &p) in out[w..(h - 1) * w].iter_mut().zip(&self.asm.perm) {
+                *o = self.x[p].0[lane];
+            }
+        }
+        self.last_phases = [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64()];
+        res
+    }
+}
