@@ -341,8 +341,6 @@ impl NavEnv {
 
     /// ROI mean confidence of the current image (NaN without the shadow term).
     fn confidence(&mut self) -> f64 {
-        let (roi_idx, _) = view_roi(self.view);
-        let roi_idx = self.cfg.roi.unwrap_or(roi_idx);
         let map = &mut self.map;
         let ok = match &mut self.conf {
             None => return f64::NAN,
@@ -354,7 +352,7 @@ impl NavEnv {
             self.map.fill(0.0);
             return 0.0;
         }
-        roi::roi_mean(&self.map, 150, 150, &roi::candidate_rois(150)[roi_idx])
+        self.roi_confidence(&self.map)
     }
 
     /// The confidence map of the current image (150 × 150, row-major; zeros without ASR or
@@ -417,18 +415,36 @@ impl NavEnv {
 
     /// Applies an action: reward, hierarchical step, termination.
     pub fn step(&mut self, a: Action) -> (Vec<u8>, StepInfo) {
+        let pending = self.begin_step(a);
+        // c_t of this image (the shadow term compares consecutive images, whatever the branch).
+        let confidence = self.confidence();
+        self.finish_step(pending, confidence)
+    }
+
+    /// The first half of [`NavEnv::step`]: moves the probe and renders the new image, whose
+    /// confidence the caller then computes (as [`VecNavEnv`] does for several at once).
+    fn begin_step(&mut self, a: Action) -> PendingStep {
         let (d0, t0) = self.pose.distance(&self.goal);
         let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
         let (next, outcome) = self.preview(a);
         self.steps += 1;
         self.push_prev(a);
-        let tilt_limited = outcome == Outcome::TiltLimited;
         self.pose = next;
         self.render();
+        PendingStep { d0, t0, ds, ts, tilt_limited: outcome == Outcome::TiltLimited }
+    }
+
+    /// The ROI mean of `map` for this environment's view (or `cfg.roi`).
+    fn roi_confidence(&self, map: &[f64]) -> f64 {
+        let roi_idx = self.cfg.roi.unwrap_or(view_roi(self.view).0);
+        roi::roi_mean(map, 150, 150, &roi::candidate_rois(150)[roi_idx])
+    }
+
+    /// The second half of [`NavEnv::step`], given the ROI mean confidence of the new image.
+    fn finish_step(&mut self, pending: PendingStep, confidence: f64) -> (Vec<u8>, StepInfo) {
+        let PendingStep { d0, t0, ds, ts, tilt_limited } = pending;
         let (d, t) = self.pose.distance(&self.goal);
         let nonzero = sim_probe::imaging::nonzero_fraction(&self.image);
-        // c_t of this image (the shadow term compares consecutive images, whatever the branch).
-        let confidence = self.confidence();
         let c_prev = std::mem::replace(&mut self.c_prev, confidence);
         let mut end = None;
         let reward = if nonzero < self.cfg.min_nonzero {
@@ -474,6 +490,83 @@ impl NavEnv {
     }
 }
 
+/// A step between [`NavEnv::begin_step`] and [`NavEnv::finish_step`]: the distances and
+/// step sizes before the move.
+struct PendingStep {
+    d0: f64,
+    t0: f64,
+    ds: f64,
+    ts: f64,
+    tilt_limited: bool,
+}
+
+/// Several environments stepped in lockstep, their exact confidence maps computed four at a
+/// time ([`confidence_map::batch::LANES`]) by [`confidence_map::batch::BatchSolver`]. Each environment is a [`NavEnv`] of its own (its
+/// own episode, pose and frames); a step of all of them gives what their own `step` would.
+pub struct VecNavEnv {
+    envs: Vec<NavEnv>,
+    solver: confidence_map::batch::BatchSolver,
+}
+
+impl VecNavEnv {
+    /// `count` environments on one patient; `cfg` must use the shadow reward with the exact
+    /// map (otherwise there is nothing to batch: step the [`NavEnv`]s directly).
+    pub fn new(ph: &Phantom, view: StdView, cfg: EnvConfig, count: usize) -> Result<VecNavEnv, String> {
+        if !cfg.asr || cfg.confidence_downsample != 1 || count == 0 {
+            return Err("VecNavEnv batches exact confidence maps: asr on, confidence_downsample 1, count ≥ 1".into());
+        }
+        let solver = confidence_map::batch::BatchSolver::new(150, 150).map_err(|e| e.to_string())?;
+        let envs = (0..count).map(|_| NavEnv::new(ph, view, cfg)).collect::<Result<Vec<_>, _>>()?;
+        Ok(VecNavEnv { envs, solver })
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    pub fn env(&self, i: usize) -> &NavEnv {
+        &self.envs[i]
+    }
+
+    /// Starts a new episode in environment `i` (one map, by its own solver).
+    pub fn reset(&mut self, i: usize, rng: &mut Rng) -> Vec<u8> {
+        self.envs[i].reset(rng)
+    }
+
+    /// Starts environment `i` at `start`.
+    pub fn reset_at(&mut self, i: usize, start: Pose) -> Vec<u8> {
+        self.envs[i].reset_at(start)
+    }
+
+    /// One action per environment; returns each one's observation and step information.
+    pub fn step(&mut self, actions: &[Action]) -> Vec<(Vec<u8>, StepInfo)> {
+        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
+        let lanes = confidence_map::batch::LANES;
+        let mut out = Vec::with_capacity(self.envs.len());
+        for (chunk, acts) in self.envs.chunks_mut(lanes).zip(actions.chunks(lanes)) {
+            let pending: Vec<PendingStep> = chunk.iter_mut().zip(acts).map(|(e, &a)| e.begin_step(a)).collect();
+            let params = chunk[0].conf_params;
+            let (images, mut maps): (Vec<&[u8]>, Vec<&mut [f64]>) =
+                chunk.iter_mut().map(|e| (&e.image[..], &mut e.map[..])).unzip();
+            let res = self.solver.compute_into(&images, &params, &mut maps);
+            for ((e, p), r) in chunk.iter_mut().zip(pending).zip(res) {
+                let c = if r.is_ok() {
+                    e.roi_confidence(&e.map)
+                } else {
+                    e.map.fill(0.0); // as NavEnv::confidence: a blank image has no map
+                    0.0
+                };
+                out.push(e.finish_step(p, c));
+            }
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -490,6 +583,57 @@ mod tests {
         let r = Mat3::from_axis_angle([0.0, 0.0, 1.0], deg.to_radians());
         let down = Mat3::from_columns([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
         Pose::new(r.mul(&down), [x_mm / 1000.0, y_mm / 1000.0, 0.0])
+    }
+
+    #[test]
+    fn vec_env_steps_as_its_environments_would_alone() {
+        // 5 environments: a full batch of 4 and a batch of 1. The truth is the same starts
+        // and actions on plain NavEnvs, each map by the one-image solver.
+        let cfg = EnvConfig { asr: true, ..Default::default() };
+        let n = 5;
+        let mut v = VecNavEnv::new(phantom(), StdView::Psl, cfg, n).unwrap();
+        let mut solo: Vec<NavEnv> = (0..n).map(|_| NavEnv::new(phantom(), StdView::Psl, cfg).unwrap()).collect();
+        let mut rng = Rng::new(7);
+        for (i, e) in solo.iter_mut().enumerate() {
+            let start = e.random_start(&mut rng);
+            assert_eq!(v.reset_at(i, start), e.reset_at(start));
+        }
+        let mut ends = 0;
+        for _ in 0..25 {
+            let acts: Vec<Action> = (0..n).map(|_| Action::ALL[(rng.next_u64() % 10) as usize]).collect();
+            let got = v.step(&acts);
+            for (i, (e, &a)) in solo.iter_mut().zip(&acts).enumerate() {
+                let (obs, info) = e.step(a);
+                let (vobs, vinfo) = &got[i];
+                assert_eq!(&obs, vobs);
+                assert_eq!(
+                    (info.end, info.tilt_limited, info.d, info.theta),
+                    (vinfo.end, vinfo.tilt_limited, vinfo.d, vinfo.theta)
+                );
+                assert!(
+                    (info.confidence - vinfo.confidence).abs() < 1e-9,
+                    "{} vs {}",
+                    info.confidence,
+                    vinfo.confidence
+                );
+                assert!((info.reward - vinfo.reward).abs() < 1e-9, "{} vs {}", info.reward, vinfo.reward);
+                let md = e
+                    .confidence_map()
+                    .iter()
+                    .zip(v.env(i).confidence_map())
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(md < 1e-9, "map differs by {md}");
+                if info.end.is_some() {
+                    ends += 1;
+                    let start = e.random_start(&mut rng);
+                    assert_eq!(v.reset_at(i, start), e.reset_at(start));
+                }
+            }
+        }
+        eprintln!("{ends} episodes ended and restarted");
+        assert!(VecNavEnv::new(phantom(), StdView::Psl, EnvConfig { asr: false, ..cfg }, 2).is_err());
+        assert!(VecNavEnv::new(phantom(), StdView::Psl, cfg, 0).is_err());
     }
 
     #[test]

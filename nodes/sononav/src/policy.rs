@@ -555,13 +555,41 @@ pub fn bench_env(steps: usize) -> anyhow::Result<()> {
         Ok(steps as f64 / t.elapsed().as_secs_f64())
     };
     let exact = rate(EnvConfig { asr: true, ..Default::default() })?;
+    // The same environment, four of them stepped together: their maps in one batch.
+    let batched = {
+        let lanes = confidence_map::batch::LANES;
+        let mut rng2 = sim_probe::noise::Rng::new(2);
+        let mut v =
+            rl_policy::env::VecNavEnv::new(&ph, StdView::Psl, EnvConfig { asr: true, ..Default::default() }, lanes)
+                .map_err(anyhow::Error::msg)?;
+        for i in 0..lanes {
+            v.reset(i, &mut rng2);
+        }
+        let rounds = steps.div_ceil(lanes);
+        let t = Instant::now();
+        for _ in 0..rounds {
+            let acts: Vec<_> = (0..lanes).map(|_| sim_probe::Action::ALL[(rng2.next_u64() % 10) as usize]).collect();
+            for (i, (_, info)) in v.step(&acts).iter().enumerate() {
+                if info.end.is_some() {
+                    v.reset(i, &mut rng2);
+                }
+            }
+        }
+        (rounds * lanes) as f64 / t.elapsed().as_secs_f64()
+    };
     let fast = rate(EnvConfig { asr: true, confidence_downsample: 2, obs_size: 75, ..Default::default() })?;
     let none = rate(EnvConfig { asr: false, ..Default::default() })?;
     println!("navigation environment steps/s, one core, full phantom, random actions");
     println!("| environment | steps/s | vs without the shadow term |\n|---|---|---|");
     println!("| exact confidence map (paper) | {exact:.0} | {:.2} |", exact / none);
+    println!(
+        "| exact map, {} environments in lockstep (maps batched, `VecNavEnv`) | {batched:.0} | {:.2} |",
+        confidence_map::batch::LANES,
+        batched / none
+    );
     println!("| reduced-accuracy ×2 map, 75 × 75 obs (cpu preset) | {fast:.0} | {:.2} |", fast / none);
     println!("| baseline: no confidence map | {none:.0} | 1.00 |");
+    println!("batched / one environment, both with the exact map: {:.2}×", batched / exact);
     Ok(())
 }
 
