@@ -1,11 +1,12 @@
-//! Lane-batched exact maps: up to [`LANES`] images of one size solved at once, for callers
-//! that have several images in hand (a vector of RL environments, a bag replay).
+//! Lane-batched exact maps: up to [`BatchSolver::lanes`] images of one size solved at once,
+//! for callers that have several images in hand (a vector of RL environments, a bag replay).
 //!
-//! Every scalar of the supernodal Cholesky factorization becomes a 256-bit vector holding
-//! that entry for each image ([`F64x4`]: f64, so each map is the one-image solver's to
-//! rounding). The pattern, the bordering with a source node and the nested-dissection
-//! ordering are [`ConfidenceSolver`]'s, so the ~2 000 supernodes' bookkeeping is paid once
-//! per batch and even the small ones' arithmetic runs on full vectors.
+//! Every scalar of the supernodal Cholesky factorization becomes a vector holding that entry
+//! for each image ([`F64x4`], one AVX2 register; [`F64x8`], one AVX-512 register, opt-in):
+//! f64, so each map is the one-image solver's to rounding. The pattern, the bordering with a
+//! source node and the nested-dissection ordering are [`ConfidenceSolver`]'s, so the ~2 000
+//! supernodes' bookkeeping is paid once per batch and even the small ones' arithmetic runs
+//! on full vectors. Without AVX2 + FMA the images are computed one at a time, same results.
 //!
 //! Input: images as for [`ConfidenceSolver::compute_into`]; output: one map per image, in
 //! [0, 1], row-major, same size.
@@ -16,6 +17,8 @@ use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
 /// The arithmetic the kernels need of one vector of factor entries, one per image.
 trait Lane: Copy + Default {
     const N: usize;
+    fn from_fn(f: impl FnMut(usize) -> f64) -> Self;
+    fn lane(&self, i: usize) -> f64;
     /// self·a + b
     fn mul_add(self, a: Self, b: Self) -> Self;
     fn sub(self, o: Self) -> Self;
@@ -26,40 +29,61 @@ trait Lane: Copy + Default {
     fn all_positive(&self) -> bool;
 }
 
-/// One factor entry of four images; 32-byte aligned so a load is one AVX register.
-#[derive(Clone, Copy, Default, Debug, PartialEq)]
-#[repr(C, align(32))]
-pub struct F64x4(pub [f64; 4]);
+/// Vectors of factor entries, one f64 per image: elementwise loops over the array, each
+/// of which compiles to one vector instruction inside the `#[target_feature]` entry points.
+macro_rules! lane_type {
+    ($(#[$m:meta])* $name:ident, $n:literal, $align:literal) => {
+        $(#[$m])*
+        #[derive(Clone, Copy, Default, Debug, PartialEq)]
+        #[repr(C, align($align))]
+        pub struct $name(pub [f64; $n]);
 
-// Elementwise loops over [f64; 4]: inlined into the AVX2 + FMA entry points below, each
-// compiles to one vector instruction.
-impl Lane for F64x4 {
-    const N: usize = 4;
-    #[inline(always)]
-    fn mul_add(self, a: Self, b: Self) -> Self {
-        F64x4(std::array::from_fn(|i| self.0[i].mul_add(a.0[i], b.0[i])))
-    }
-    #[inline(always)]
-    fn sub(self, b: Self) -> Self {
-        F64x4(std::array::from_fn(|i| self.0[i] - b.0[i]))
-    }
-    #[inline(always)]
-    fn mul(self, b: Self) -> Self {
-        F64x4(std::array::from_fn(|i| self.0[i] * b.0[i]))
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        F64x4(self.0.map(f64::sqrt))
-    }
-    #[inline(always)]
-    fn recip(self) -> Self {
-        F64x4(self.0.map(|v| 1.0 / v))
-    }
-    #[inline(always)]
-    fn all_positive(&self) -> bool {
-        self.0.iter().all(|&v| v > 0.0 && v.is_finite())
-    }
+        impl Lane for $name {
+            const N: usize = $n;
+            #[inline(always)]
+            fn from_fn(f: impl FnMut(usize) -> f64) -> Self {
+                $name(std::array::from_fn(f))
+            }
+            #[inline(always)]
+            fn lane(&self, i: usize) -> f64 {
+                self.0[i]
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                $name(std::array::from_fn(|i| self.0[i].mul_add(a.0[i], b.0[i])))
+            }
+            #[inline(always)]
+            fn sub(self, b: Self) -> Self {
+                $name(std::array::from_fn(|i| self.0[i] - b.0[i]))
+            }
+            #[inline(always)]
+            fn mul(self, b: Self) -> Self {
+                $name(std::array::from_fn(|i| self.0[i] * b.0[i]))
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $name(self.0.map(f64::sqrt))
+            }
+            #[inline(always)]
+            fn recip(self) -> Self {
+                $name(self.0.map(|v| 1.0 / v))
+            }
+            #[inline(always)]
+            fn all_positive(&self) -> bool {
+                self.0.iter().all(|&v| v > 0.0 && v.is_finite())
+            }
+        }
+    };
 }
+
+lane_type!(
+    /// One factor entry of four images: one 256-bit (AVX2) register.
+    F64x4, 4, 32
+);
+lane_type!(
+    /// One factor entry of eight images: one 512-bit (AVX-512) register.
+    F64x8, 8, 64
+);
 
 /// Supernode amalgamation for the batch: less than the one-image solver's, since the small
 /// supernodes' bookkeeping is shared by the lanes while explicit zeros cost every lane.
@@ -315,9 +339,11 @@ fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), u
 }
 
 /// x = L⁻ᵀ·y with y the factor's source row, over the interior unknowns (the source's own
-/// entry stays 0). `x` has one entry per unknown, the source included.
+/// entry stays 0). `x` has one entry per unknown, the source included. Each panel is zeroed
+/// once it has been used, while it is in cache: the next batch needs a zero factor, and a
+/// separate fill of the whole factor cost more.
 #[inline(always)]
-fn solve_impl<L: Lane>(p: &Plan, l: &[L], x: &mut [L], tmp: &mut Vec<L>) {
+fn solve_impl<L: Lane>(p: &Plan, l: &mut [L], x: &mut [L], tmp: &mut Vec<L>) {
     let src = p.n - 1;
     x.fill(L::default());
     for s in 0..p.n_supernodes() {
@@ -355,75 +381,152 @@ fn solve_impl<L: Lane>(p: &Plan, l: &[L], x: &mut [L], tmp: &mut Vec<L>) {
             }
         }
         x[b..e].copy_from_slice(tmp);
+        l[p.val_ptr[s]..p.val_ptr[s + 1]].fill(L::default());
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn factor_avx2(p: &Plan, l: &mut [F64x4], inv: &mut Vec<F64x4>) -> Result<(), usize> {
-    factor_impl(p, l, inv)
+/// The generic kernels compiled for one instruction set: inlined into `#[target_feature]`
+/// functions, the lane loops become that set's vector instructions.
+macro_rules! kernels {
+    ($factor:ident, $solve:ident, $lane:ty, $feat:literal) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feat)]
+        fn $factor(p: &Plan, l: &mut [$lane], inv: &mut Vec<$lane>) -> Result<(), usize> {
+            factor_impl(p, l, inv)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feat)]
+        fn $solve(p: &Plan, l: &mut [$lane], x: &mut [$lane], tmp: &mut Vec<$lane>) {
+            solve_impl(p, l, x, tmp)
+        }
+    };
+}
+kernels!(factor_avx2, solve_avx2, F64x4, "avx2,fma");
+kernels!(factor_avx512, solve_avx512, F64x8, "avx512f,avx2,fma");
+
+/// A lane type with the entry points for the instruction set it needs. A [`Work`] of it is
+/// built only where `available()` holds.
+trait Kernels: Lane {
+    fn available() -> bool;
+    fn factor(p: &Plan, l: &mut [Self], inv: &mut Vec<Self>) -> Result<(), usize>;
+    fn solve(p: &Plan, l: &mut [Self], x: &mut [Self], tmp: &mut Vec<Self>);
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn solve_avx2(p: &Plan, l: &[F64x4], x: &mut [F64x4], tmp: &mut Vec<F64x4>) {
-    solve_impl(p, l, x, tmp)
+macro_rules! impl_kernels {
+    ($lane:ty, $factor:ident, $solve:ident, $($feat:tt),+) => {
+        impl Kernels for $lane {
+            fn available() -> bool {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    true $(&& std::is_x86_feature_detected!($feat))+
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    false
+                }
+            }
+
+            fn factor(p: &Plan, l: &mut [Self], inv: &mut Vec<Self>) -> Result<(), usize> {
+                #[cfg(target_arch = "x86_64")]
+                #[allow(unsafe_code)]
+                // SAFETY: only `Work<Self>` calls this, and `BatchSolver` builds one only
+                // where `available()` found the features.
+                unsafe {
+                    $factor(p, l, inv)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                factor_impl(p, l, inv)
+            }
+
+            fn solve(p: &Plan, l: &mut [Self], x: &mut [Self], tmp: &mut Vec<Self>) {
+                #[cfg(target_arch = "x86_64")]
+                #[allow(unsafe_code)]
+                // SAFETY: as in `factor`.
+                unsafe {
+                    $solve(p, l, x, tmp)
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                solve_impl(p, l, x, tmp)
+            }
+        }
+    };
+}
+impl_kernels!(F64x4, factor_avx2, solve_avx2, "avx2", "fma");
+impl_kernels!(F64x8, factor_avx512, solve_avx512, "avx512f", "avx2", "fma");
+
+/// The factor and solution buffers of one lane type.
+struct Work<L> {
+    l: Vec<L>,
+    inv: Vec<L>,
+    x: Vec<L>,
+    tmp: Vec<L>,
+    /// `l` is all zero (the last solve cleared it), so the next batch can skip the fill.
+    zero: bool,
 }
 
-/// The factorization on a CPU with AVX2 and FMA (the caller checked).
-fn factor(p: &Plan, l: &mut [F64x4], inv: &mut Vec<F64x4>) -> Result<(), usize> {
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    // SAFETY: `BatchSolver` takes this path only where `has_avx2()` found AVX2 and FMA.
-    unsafe {
-        factor_avx2(p, l, inv)
+impl<L: Kernels> Work<L> {
+    fn new(p: &Plan) -> Self {
+        Work {
+            l: vec![L::default(); p.val_ptr[p.n_supernodes()]],
+            inv: Vec::new(),
+            x: vec![L::default(); p.n],
+            tmp: Vec::new(),
+            zero: true,
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    factor_impl(p, l, inv)
-}
 
-fn solve(p: &Plan, l: &[F64x4], x: &mut [F64x4], tmp: &mut Vec<F64x4>) {
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    // SAFETY: as in `factor`.
-    unsafe {
-        solve_avx2(p, l, x, tmp)
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    solve_impl(p, l, x, tmp)
-}
-
-fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
+    /// Factors and solves the lanes' assembled matrices; the instants after the scatter and
+    /// after the factorization, or the supernode with a bad pivot.
+    fn run(&mut self, p: &Plan, values: &[Vec<f64>]) -> Result<[std::time::Instant; 2], usize> {
+        if !self.zero {
+            self.l.fill(L::default());
+        }
+        let v: [&[f64]; MAX_LANES] = std::array::from_fn(|i| &values[i][..]);
+        for (k, &pos) in p.a_pos.iter().enumerate() {
+            self.l[pos as usize] = L::from_fn(|i| v[i][k]);
+        }
+        let t1 = std::time::Instant::now();
+        // A failed factorization leaves `l` dirty until the next fill.
+        self.zero = false;
+        L::factor(p, &mut self.l, &mut self.inv)?;
+        let t2 = std::time::Instant::now();
+        L::solve(p, &mut self.l, &mut self.x, &mut self.tmp);
+        self.zero = true;
+        Ok([t1, t2])
     }
 }
 
-/// Exact confidence maps of up to [`LANES`] images at a time (see the module docs).
+/// How the maps are computed on this CPU.
+enum Kernel {
+    /// No AVX2 + FMA: the lanes' arithmetic would be scalar, so one image at a time.
+    OneAtATime,
+    Avx2(Work<F64x4>),
+    Avx512(Work<F64x8>),
+}
+
+/// Exact confidence maps of up to [`BatchSolver::lanes`] images at a time (see the module
+/// docs).
 pub struct BatchSolver {
     asm: ConfidenceSolver,
-    plan: Plan,
-    avx2: bool,
-    l: Vec<F64x4>,
-    inv: Vec<F64x4>,
-    x: Vec<F64x4>,
-    tmp: Vec<F64x4>,
+    /// None for two-row images (nothing to solve).
+    plan: Option<Plan>,
+    kernel: Kernel,
     /// Per lane: the assembled matrix (pattern order) of its image.
     values: Vec<Vec<f64>>,
     /// Seconds the last batch spent assembling, factoring and solving.
     pub last_phases: [f64; 3],
 }
 
-/// Images per batch: one f64 each in a 256-bit vector.
-pub const LANES: usize = F64x4::N;
+/// The most images a batch can hold on any CPU (eight f64 in a 512-bit vector).
+pub const MAX_LANES: usize = F64x8::N;
 
 impl BatchSolver {
-    /// Prepares the solver for `height × width` images (symbolic work happens here).
+    /// Prepares the solver for `height × width` images (symbolic work happens here). It
+    /// batches 4 images with AVX2 + FMA, else computes one image at a time. (The 8-lane
+    /// AVX-512 kernel, [`BatchSolver::use_lanes`], measured no faster per map on the
+    /// project's Xeon — the factorization waits on memory, not on arithmetic — and needs
+    /// twice the factor memory, so it is opt-in.)
     pub fn new(height: usize, width: usize) -> Result<Self, Error> {
         Self::with_options(height, width, crate::ordering::DEFAULT_LEAF, Some(BATCH_RELAX))
     }
@@ -436,58 +539,81 @@ impl BatchSolver {
         leaf: usize,
         relax: Option<&[(usize, f64)]>,
     ) -> Result<Self, Error> {
-        let mut asm = ConfidenceSolver::with_options(height, width, crate::Ordering::NestedDissection, leaf, relax)?;
-        if asm.symbolic.is_none() {
-            return Err(Error::TooSmall { height, width });
-        }
-        let avx2 = has_avx2();
-        if avx2 {
-            asm.l_values = Vec::new(); // the batch keeps its own factor
-        }
-        let plan = Plan::new(&asm)?;
+        let asm = ConfidenceSolver::with_options(height, width, crate::Ordering::NestedDissection, leaf, relax)?;
+        // Two rows have no unknowns (no plan): the one-image path fills them.
+        let plan = if asm.symbolic.is_some() { Some(Plan::new(&asm)?) } else { None };
         let nnz = asm.row_idx.len();
-        Ok(BatchSolver {
-            l: vec![F64x4::default(); plan.val_ptr[plan.n_supernodes()]],
-            inv: Vec::new(),
-            x: vec![F64x4::default(); plan.n],
-            tmp: Vec::new(),
-            values: vec![vec![0.0; nnz]; LANES],
+        let mut b = BatchSolver {
+            kernel: Kernel::OneAtATime,
+            values: vec![vec![0.0; nnz]; MAX_LANES],
             last_phases: [0.0; 3],
-            avx2,
             plan,
             asm,
-        })
+        };
+        b.use_lanes(F64x4::N);
+        Ok(b)
+    }
+
+    /// Switches to the kernel of `lanes` (4: AVX2 + FMA, 8: AVX-512F) images per batch if
+    /// this CPU has its instructions; whether it did.
+    pub fn use_lanes(&mut self, lanes: usize) -> bool {
+        let Some(plan) = &self.plan else { return false };
+        let kernel = match lanes {
+            4 if F64x4::available() => Kernel::Avx2(Work::new(plan)),
+            8 if F64x8::available() => Kernel::Avx512(Work::new(plan)),
+            _ => return false,
+        };
+        self.kernel = kernel;
+        self.asm.l_values = Vec::new(); // the batch keeps its own factor
+        true
+    }
+
+    /// Computes one image at a time from now on, as on a CPU without AVX2 (for tests).
+    #[doc(hidden)]
+    pub fn force_one_at_a_time(&mut self) {
+        if self.vectorized() {
+            self.kernel = Kernel::OneAtATime;
+            let len = self.asm.symbolic.as_ref().map_or(0, |s| s.len_val());
+            self.asm.l_values = vec![0.0; len];
+        }
     }
 
     pub fn height(&self) -> usize {
         self.asm.height
     }
 
-    /// Whether the maps are computed in lanes (AVX2 + FMA found) or one at a time.
-    pub fn vectorized(&self) -> bool {
-        self.avx2
+    pub fn width(&self) -> usize {
+        self.asm.width
     }
 
-    /// Computes one image at a time from now on, as on a CPU without AVX2 (for tests).
-    #[doc(hidden)]
-    pub fn force_one_at_a_time(&mut self) {
-        if self.avx2 {
-            self.avx2 = false;
-            let len = self.asm.symbolic.as_ref().map_or(0, |s| s.len_val());
-            self.asm.l_values = vec![0.0; len];
-            self.l = Vec::new();
+    /// Images per batch: 4 (AVX2) or 8 (AVX-512, opt-in); without a lane kernel any count
+    /// up to [`MAX_LANES`], computed one by one.
+    pub fn lanes(&self) -> usize {
+        match self.kernel {
+            Kernel::Avx2(_) => F64x4::N,
+            Kernel::OneAtATime | Kernel::Avx512(_) => F64x8::N,
         }
     }
 
-    pub fn width(&self) -> usize {
-        self.asm.width
+    /// Whether the maps are computed in lanes (AVX2 + FMA found) or one at a time.
+    pub fn vectorized(&self) -> bool {
+        !matches!(self.kernel, Kernel::OneAtATime)
+    }
+
+    /// The kernel in use, in words (for reports).
+    pub fn kernel_name(&self) -> &'static str {
+        match self.kernel {
+            Kernel::OneAtATime => "one at a time (no AVX2 + FMA)",
+            Kernel::Avx2(_) => "AVX2, 4 images per batch",
+            Kernel::Avx512(_) => "AVX-512, 8 images per batch",
+        }
     }
 
     /// (supernodes, panel multiply-adds, Schur-update multiply-adds, scattered updates) of
     /// one factorization, per image.
     #[doc(hidden)]
     pub fn factor_stats(&self) -> (usize, f64, f64, f64) {
-        let p = &self.plan;
+        let Some(p) = &self.plan else { return (0, 0.0, 0.0, 0.0) };
         let (mut panel, mut upd, mut scat) = (0.0, 0.0, 0.0);
         for s in 0..p.n_supernodes() {
             let k = (p.end[s] - p.begin[s]) as f64;
@@ -501,19 +627,21 @@ impl BatchSolver {
 
     /// Entries of the factor (per image).
     pub fn factor_nnz(&self) -> usize {
-        self.l.len()
+        self.plan.as_ref().map_or(0, |p| p.val_ptr[p.n_supernodes()])
     }
 
-    /// Computes the maps of `images` (at most [`LANES`], each `height × width`) into `outs`.
-    /// One result per image: an image that cannot be mapped (wrong size, not finite) gets
-    /// its error and leaves its output untouched; the others are computed regardless.
+    /// Computes the maps of `images` (at most [`BatchSolver::lanes`], each `height × width`)
+    /// into `outs`. One result per image: an image that cannot be mapped (wrong size, not
+    /// finite) gets its error and leaves its output untouched; the others are computed
+    /// regardless.
     pub fn compute_into<T: Copy + Into<f64>>(
         &mut self,
         images: &[&[T]],
         params: &Params,
         outs: &mut [&mut [f64]],
     ) -> Vec<Result<(), Error>> {
-        assert!(images.len() <= LANES && outs.len() == images.len(), "at most {LANES} images, one output each");
+        let lanes = self.lanes();
+        assert!(images.len() <= lanes && outs.len() == images.len(), "at most {lanes} images, one output each");
         let (h, w) = (self.asm.height, self.asm.width);
         let need = h * w;
         let t0 = std::time::Instant::now();
@@ -532,43 +660,50 @@ impl BatchSolver {
             res.push(r);
         }
         let Some(first) = res.iter().position(|r| r.is_ok()) else { return res };
-        // Lanes without a good image repeat the first good one.
-        for lane in 0..LANES {
-            if lane != first && res.get(lane).is_none_or(|r| r.is_err()) {
-                let (a, b) = self.values.split_at_mut(lane.max(first));
-                if lane < first { a[lane].copy_from_slice(&b[0]) } else { b[0].copy_from_slice(&a[first]) }
+        let run = match &mut self.kernel {
+            Kernel::OneAtATime => {
+                for (r, (img, out)) in res.iter_mut().zip(images.iter().zip(outs.iter_mut())) {
+                    if r.is_ok() {
+                        *r = self.asm.compute_into(img, params, out);
+                    }
+                }
+                self.last_phases = [t0.elapsed().as_secs_f64(), 0.0, 0.0];
+                return res;
             }
-        }
-        if !self.avx2 {
-            // Without AVX2 + FMA the lanes' arithmetic would be scalar: one image at a time.
-            for (r, (img, out)) in res.iter_mut().zip(images.iter().zip(outs.iter_mut())) {
-                if r.is_ok() {
-                    *r = self.asm.compute_into(img, params, out);
+            Kernel::Avx2(_) | Kernel::Avx512(_) => {
+                // Lanes without a good image repeat the first good one.
+                for lane in 0..lanes {
+                    if lane != first && res.get(lane).is_none_or(|r| r.is_err()) {
+                        let (a, b) = self.values.split_at_mut(lane.max(first));
+                        if lane < first { a[lane].copy_from_slice(&b[0]) } else { b[0].copy_from_slice(&a[first]) }
+                    }
+                }
+                let plan = self.plan.as_ref().expect("lane kernels are built only with a plan");
+                match &mut self.kernel {
+                    Kernel::Avx2(wk) => wk.run(plan, &self.values),
+                    Kernel::Avx512(wk) => wk.run(plan, &self.values),
+                    Kernel::OneAtATime => unreachable!("handled above"),
                 }
             }
-            self.last_phases = [t0.elapsed().as_secs_f64(), 0.0, 0.0];
-            return res;
-        }
-        self.l.fill(F64x4::default());
-        let [v0, v1, v2, v3] = [&self.values[0], &self.values[1], &self.values[2], &self.values[3]];
-        for (k, &pos) in self.plan.a_pos.iter().enumerate() {
-            self.l[pos as usize] = F64x4([v0[k], v1[k], v2[k], v3[k]]);
-        }
-        let t1 = std::time::Instant::now();
-        if let Err(s) = factor(&self.plan, &mut self.l, &mut self.inv) {
-            let e = Error::Solver(format!("batched factorization: non-positive pivot in supernode {s}"));
-            return res.into_iter().map(|r| r.and(Err(e.clone()))).collect();
-        }
-        let t2 = std::time::Instant::now();
-        solve(&self.plan, &self.l, &mut self.x, &mut self.tmp);
+        };
+        let [t1, t2] = match run {
+            Ok(t) => t,
+            Err(s) => {
+                let e = Error::Solver(format!("batched factorization: non-positive pivot in supernode {s}"));
+                return res.into_iter().map(|r| r.and(Err(e.clone()))).collect();
+            }
+        };
         for (lane, (r, out)) in res.iter().zip(outs.iter_mut()).enumerate() {
             if r.is_err() {
                 continue;
             }
             out[..w].fill(1.0);
             out[(h - 1) * w..].fill(0.0);
-            for (o, &p) in out[w..(h - 1) * w].iter_mut().zip(&self.asm.perm) {
-                *o = self.x[p].0[lane];
+            let dst = &mut out[w..(h - 1) * w];
+            match &self.kernel {
+                Kernel::Avx2(wk) => dst.iter_mut().zip(&self.asm.perm).for_each(|(o, &p)| *o = wk.x[p].lane(lane)),
+                Kernel::Avx512(wk) => dst.iter_mut().zip(&self.asm.perm).for_each(|(o, &p)| *o = wk.x[p].lane(lane)),
+                Kernel::OneAtATime => unreachable!("returned above"),
             }
         }
         self.last_phases = [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64()];

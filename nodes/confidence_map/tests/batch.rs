@@ -1,7 +1,7 @@
 //! The lane-batched solver against the one-image solver (itself pinned to the official code's
 //! map and to MONAI), a closed form, the official map, and bad images inside a batch.
 
-use confidence_map::batch::{BatchSolver, LANES};
+use confidence_map::batch::{BatchSolver, MAX_LANES};
 use confidence_map::{ConfidenceSolver, Error, Params, npy, png_gray};
 use proptest::prelude::*;
 use sononav_msgs::testdata;
@@ -44,21 +44,43 @@ fn batch(solver: &mut BatchSolver, imgs: &[Vec<u8>]) -> (Vec<Vec<f64>>, Vec<Resu
     (outs, res)
 }
 
+/// The solver with each lane kernel this CPU has (AVX-512's 8 lanes, AVX2's 4).
+fn kernels(h: usize, w: usize) -> Vec<BatchSolver> {
+    let mut out = vec![];
+    for lanes in [8, 4] {
+        let mut b = BatchSolver::new(h, w).unwrap();
+        if h == 2 {
+            assert!(!b.use_lanes(lanes), "two rows: nothing to factor");
+            b.force_one_at_a_time();
+            out.push(b);
+            break;
+        }
+        if b.use_lanes(lanes) {
+            out.push(b);
+        } else {
+            eprintln!("no {lanes}-lane kernel on this CPU: not tested here");
+        }
+    }
+    out
+}
+
 #[test]
 fn batched_maps_equal_one_image_maps_at_150() {
     let (h, w) = (150, 150);
-    let imgs: Vec<Vec<u8>> = (0..LANES as u64).map(|s| bmode(h, w, s + 1)).collect();
     let mut one = ConfidenceSolver::new(h, w).unwrap();
-    let mut b = BatchSolver::new(h, w).unwrap();
-    eprintln!("vectorized: {}", b.vectorized());
-    for round in 0..2 {
-        // The second round reuses the factor buffer: nothing of the first batch may leak in.
-        let imgs: Vec<Vec<u8>> = if round == 0 { imgs.clone() } else { imgs.iter().rev().cloned().collect() };
-        let (outs, res) = batch(&mut b, &imgs);
-        for (i, (img, out)) in imgs.iter().zip(&outs).enumerate() {
-            assert!(res[i].is_ok(), "{:?}", res[i]);
-            let d = max_diff(out, &one.compute(img, &Params::default()).unwrap());
-            assert!(d <= 1e-9, "round {round}, lane {i}: max diff {d:e}");
+    for mut b in kernels(h, w) {
+        eprintln!("kernel: {}", b.kernel_name());
+        let imgs: Vec<Vec<u8>> = (0..b.lanes() as u64).map(|s| bmode(h, w, s + 1)).collect();
+        for round in 0..2 {
+            // The second round reuses the factor buffer, zeroed by the first round's solve:
+            // nothing of the first batch may leak in.
+            let imgs: Vec<Vec<u8>> = if round == 0 { imgs.clone() } else { imgs.iter().rev().cloned().collect() };
+            let (outs, res) = batch(&mut b, &imgs);
+            for (i, (img, out)) in imgs.iter().zip(&outs).enumerate() {
+                assert!(res[i].is_ok(), "{:?}", res[i]);
+                let d = max_diff(out, &one.compute(img, &Params::default()).unwrap());
+                assert!(d <= 1e-9, "{}, round {round}, lane {i}: max diff {d:e}", b.kernel_name());
+            }
         }
     }
 }
@@ -113,16 +135,22 @@ fn bad_images_get_their_own_error_and_the_rest_are_computed() {
     let res = b.compute_into(&[&imgs[0][..]], &bad, &mut [&mut outs[0][..]]);
     assert!(matches!(res[0], Err(Error::Param(_))));
     assert!(matches!(BatchSolver::new(1, 5), Err(Error::TooSmall { .. })));
+    // Two rows: no unknowns, the map is the seeds themselves.
+    let mut b2 = BatchSolver::new(2, 3).unwrap();
+    let mut o2 = vec![-1.0; 6];
+    assert!(b2.compute_into(&[&[1u8, 2, 3, 4, 5, 6][..]], &Params::default(), &mut [&mut o2[..]])[0].is_ok());
+    assert_eq!(o2, [1.0, 1.0, 1.0, 0.0, 0.0, 0.0]);
 }
 
 #[test]
 fn one_at_a_time_fallback_gives_the_same_maps() {
     let (h, w) = (50, 40);
-    let imgs: Vec<Vec<u8>> = (0..LANES as u64).map(|s| bmode(h, w, s + 20)).collect();
+    let imgs: Vec<Vec<u8>> = (0..4).map(|s| bmode(h, w, s + 20)).collect();
     let mut b = BatchSolver::new(h, w).unwrap();
     let (lanes, _) = batch(&mut b, &imgs);
     b.force_one_at_a_time();
     assert!(!b.vectorized());
+    assert!(b.lanes() >= imgs.len());
     let (single, res) = batch(&mut b, &imgs);
     assert!(res.iter().all(|r| r.is_ok()));
     for (a, s) in lanes.iter().zip(&single) {
@@ -162,15 +190,16 @@ fn neck_image_in_a_batch_matches_the_official_map_within_1e_6() {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(24))]
     #[test]
-    fn any_batch_equals_its_images_one_by_one(h in 2usize..20, w in 1usize..20, n in 1usize..=LANES, seed in any::<u64>()) {
-        let imgs: Vec<Vec<u8>> = (0..n as u64).map(|i| bmode(h, w, seed ^ i)).collect();
+    fn any_batch_equals_its_images_one_by_one(h in 2usize..20, w in 1usize..20, n in 1usize..=MAX_LANES, seed in any::<u64>()) {
         let mut one = ConfidenceSolver::new(h, w).unwrap();
-        let mut b = BatchSolver::new(h, w).unwrap();
-        let (outs, res) = batch(&mut b, &imgs);
-        for (i, (img, out)) in imgs.iter().zip(&outs).enumerate() {
-            prop_assert!(res[i].is_ok(), "{:?}", res[i]);
-            let d = max_diff(out, &one.compute(img, &Params::default()).unwrap());
-            prop_assert!(d <= 1e-9, "{}x{} lane {}: {:e}", h, w, i, d);
+        for mut b in kernels(h, w) {
+            let imgs: Vec<Vec<u8>> = (0..n.min(b.lanes()) as u64).map(|i| bmode(h, w, seed ^ i)).collect();
+            let (outs, res) = batch(&mut b, &imgs);
+            for (i, (img, out)) in imgs.iter().zip(&outs).enumerate() {
+                prop_assert!(res[i].is_ok(), "{:?}", res[i]);
+                let d = max_diff(out, &one.compute(img, &Params::default()).unwrap());
+                prop_assert!(d <= 1e-9, "{}: {}x{} lane {}: {:e}", b.kernel_name(), h, w, i, d);
+            }
         }
     }
 }

@@ -500,9 +500,10 @@ struct PendingStep {
     tilt_limited: bool,
 }
 
-/// Several environments stepped in lockstep, their exact confidence maps computed four at a
-/// time ([`confidence_map::batch::LANES`]) by [`confidence_map::batch::BatchSolver`]. Each environment is a [`NavEnv`] of its own (its
-/// own episode, pose and frames); a step of all of them gives what their own `step` would.
+/// Several environments stepped in lockstep, their exact confidence maps computed in
+/// batches of [`VecNavEnv::batch_size`] (4 with AVX2) by
+/// [`confidence_map::batch::BatchSolver`]. Each environment is a [`NavEnv`] of its own (its own episode, pose and frames); a
+/// step of all of them gives what their own `step` would.
 pub struct VecNavEnv {
     envs: Vec<NavEnv>,
     solver: confidence_map::batch::BatchSolver,
@@ -528,6 +529,17 @@ impl VecNavEnv {
         self.envs.is_empty()
     }
 
+    /// Maps per batch on this CPU: a count of environments that is a multiple of it wastes
+    /// no lanes.
+    pub fn batch_size(&self) -> usize {
+        self.solver.lanes()
+    }
+
+    /// How the maps are batched on this CPU, in words.
+    pub fn kernel_name(&self) -> &'static str {
+        self.solver.kernel_name()
+    }
+
     pub fn env(&self, i: usize) -> &NavEnv {
         &self.envs[i]
     }
@@ -545,7 +557,7 @@ impl VecNavEnv {
     /// One action per environment; returns each one's observation and step information.
     pub fn step(&mut self, actions: &[Action]) -> Vec<(Vec<u8>, StepInfo)> {
         assert_eq!(actions.len(), self.envs.len(), "one action per environment");
-        let lanes = confidence_map::batch::LANES;
+        let lanes = self.solver.lanes();
         let mut out = Vec::with_capacity(self.envs.len());
         for (chunk, acts) in self.envs.chunks_mut(lanes).zip(actions.chunks(lanes)) {
             let pending: Vec<PendingStep> = chunk.iter_mut().zip(acts).map(|(e, &a)| e.begin_step(a)).collect();
@@ -587,10 +599,10 @@ mod tests {
 
     #[test]
     fn vec_env_steps_as_its_environments_would_alone() {
-        // 5 environments: a full batch of 4 and a batch of 1. The truth is the same starts
+        // 9 environments: two full batches of 4 and a batch of 1. The truth is the same starts
         // and actions on plain NavEnvs, each map by the one-image solver.
         let cfg = EnvConfig { asr: true, ..Default::default() };
-        let n = 5;
+        let n = 9;
         let mut v = VecNavEnv::new(phantom(), StdView::Psl, cfg, n).unwrap();
         let mut solo: Vec<NavEnv> = (0..n).map(|_| NavEnv::new(phantom(), StdView::Psl, cfg).unwrap()).collect();
         let mut rng = Rng::new(7);

@@ -102,35 +102,46 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
         let fast_err = out_fast.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         let fast_mean = out_fast.iter().zip(&out).map(|(a, b)| (a - b).abs()).sum::<f64>() / (n * n) as f64;
         fast_rows.push((t_fast.median_ms, fast_err, fast_mean));
-        // Four different images: one at a time, then as one batch (per map).
-        let lanes = confidence_map::batch::LANES;
-        let imgs: Vec<Vec<f64>> = (0..lanes as u64).map(|s| synthetic_bmode(n, n, 7 + s)).collect();
-        let mut singles = vec![vec![0.0; n * n]; lanes];
-        let t_one = time_it(reps, || {
-            for (img, o) in imgs.iter().zip(singles.iter_mut()) {
-                solver.compute_into(img, &params, o).expect("valid image");
-            }
-        });
+        // Different images, one per lane: one at a time, then as one batch (per map), with
+        // each lane kernel this CPU has.
         let mut batch = confidence_map::batch::BatchSolver::new(n, n)?;
-        let mut outs = vec![vec![0.0; n * n]; lanes];
-        let refs: Vec<&[f64]> = imgs.iter().map(|v| v.as_slice()).collect();
-        let t_batch = time_it(reps, || {
-            let mut o: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
-            for r in batch.compute_into(&refs, &params, &mut o) {
-                r.expect("valid image");
+        let mut kernels: Vec<usize> = [8, 4].into_iter().filter(|&l| batch.use_lanes(l)).collect();
+        if kernels.is_empty() {
+            kernels.push(0); // no lane kernel: the fallback, one image at a time
+        }
+        for want in kernels {
+            if !batch.use_lanes(want) {
+                batch.force_one_at_a_time();
             }
-        });
-        let batch_diff = outs
-            .iter()
-            .zip(&singles)
-            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-            .fold(0.0, f64::max);
-        batch_rows.push((
-            t_one.median_ms / lanes as f64,
-            t_batch.median_ms / lanes as f64,
-            batch_diff,
-            batch.vectorized(),
-        ));
+            let lanes = batch.lanes();
+            let imgs: Vec<Vec<f64>> = (0..lanes as u64).map(|s| synthetic_bmode(n, n, 7 + s)).collect();
+            let mut singles = vec![vec![0.0; n * n]; lanes];
+            let t_one = time_it(reps, || {
+                for (img, o) in imgs.iter().zip(singles.iter_mut()) {
+                    solver.compute_into(img, &params, o).expect("valid image");
+                }
+            });
+            let mut outs = vec![vec![0.0; n * n]; lanes];
+            let refs: Vec<&[f64]> = imgs.iter().map(|v| v.as_slice()).collect();
+            let t_batch = time_it(reps, || {
+                let mut o: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
+                for r in batch.compute_into(&refs, &params, &mut o) {
+                    r.expect("valid image");
+                }
+            });
+            let batch_diff = outs
+                .iter()
+                .zip(&singles)
+                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+                .fold(0.0, f64::max);
+            batch_rows.push((
+                n,
+                batch.kernel_name(),
+                t_one.median_ms / lanes as f64,
+                t_batch.median_ms / lanes as f64,
+                batch_diff,
+            ));
+        }
         let path = dir.join(format!("img{n}.npy"));
         npy::write_f64(std::fs::File::create(&path)?, n, n, &img)?;
         inputs.push(path.clone());
@@ -191,20 +202,11 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
     for ((n, _, ours, ..), (ms, max, mean)) in rows.iter().zip(&fast_rows) {
         println!("| {n}×{n} | {ms:.2} | {:.1}× | {max:.3} | {mean:.4} |", ours.median_ms / ms);
     }
-    println!(
-        "\nbatched exact maps ({} different images per batch, `confidence_map::batch`, per map):\n",
-        confidence_map::batch::LANES
-    );
-    println!(
-        "| size | one at a time ms (median) | batched ms (median) | one / batched | max abs diff | lanes in SIMD |"
-    );
+    println!("\nbatched exact maps (one different image per lane, `confidence_map::batch`, per map):\n");
+    println!("| size | kernel | one at a time ms (median) | batched ms (median) | one / batched | max abs diff |");
     println!("|---|---|---|---|---|---|");
-    for ((n, ..), (one, b, d, simd)) in rows.iter().zip(&batch_rows) {
-        println!(
-            "| {n}×{n} | {one:.2} | {b:.2} | {:.2}× | {d:.1e} | {} |",
-            one / b,
-            if *simd { "yes" } else { "no (one at a time)" }
-        );
+    for (n, kernel, one, b, d) in &batch_rows {
+        println!("| {n}×{n} | {kernel} | {one:.2} | {b:.2} | {:.2}× | {d:.1e} |", one / b);
     }
     if let Some((_, _, v)) = monai.values().next() {
         println!(

@@ -555,9 +555,10 @@ pub fn bench_env(steps: usize) -> anyhow::Result<()> {
         Ok(steps as f64 / t.elapsed().as_secs_f64())
     };
     let exact = rate(EnvConfig { asr: true, ..Default::default() })?;
-    // The same environment, four of them stepped together: their maps in one batch.
-    let batched = {
-        let lanes = confidence_map::batch::LANES;
+    // The same environment, eight of them stepped together: their maps in two batches of 4
+    // (AVX2).
+    let (batched, kernel) = {
+        let lanes = confidence_map::batch::MAX_LANES;
         let mut rng2 = sim_probe::noise::Rng::new(2);
         let mut v =
             rl_policy::env::VecNavEnv::new(&ph, StdView::Psl, EnvConfig { asr: true, ..Default::default() }, lanes)
@@ -575,7 +576,7 @@ pub fn bench_env(steps: usize) -> anyhow::Result<()> {
                 }
             }
         }
-        (rounds * lanes) as f64 / t.elapsed().as_secs_f64()
+        ((rounds * lanes) as f64 / t.elapsed().as_secs_f64(), v.kernel_name())
     };
     let fast = rate(EnvConfig { asr: true, confidence_downsample: 2, obs_size: 75, ..Default::default() })?;
     let none = rate(EnvConfig { asr: false, ..Default::default() })?;
@@ -583,8 +584,8 @@ pub fn bench_env(steps: usize) -> anyhow::Result<()> {
     println!("| environment | steps/s | vs without the shadow term |\n|---|---|---|");
     println!("| exact confidence map (paper) | {exact:.0} | {:.2} |", exact / none);
     println!(
-        "| exact map, {} environments in lockstep (maps batched, `VecNavEnv`) | {batched:.0} | {:.2} |",
-        confidence_map::batch::LANES,
+        "| exact map, {} environments in lockstep (`VecNavEnv`, maps batched: {kernel}) | {batched:.0} | {:.2} |",
+        confidence_map::batch::MAX_LANES,
         batched / none
     );
     println!("| reduced-accuracy ×2 map, 75 × 75 obs (cpu preset) | {fast:.0} | {:.2} |", fast / none);
