@@ -10,6 +10,9 @@
 //! The linear system's pattern depends only on the image size, so [`ConfidenceSolver`] does
 //! the symbolic Cholesky work (geometric nested-dissection ordering) once per size and only
 //! the numeric factorization and solve per frame. [`roi`] has the acoustic-shadow ROI means.
+//! [`batch`] computes exact maps of several images of one size at once (one f64 per image
+//! in each SIMD lane, 1.4–1.9× the throughput with AVX2), [`fast`] the reduced-accuracy map of
+//! a downsampled image, [`node`] the ROS 2 node's core.
 
 pub mod batch;
 pub mod fast;

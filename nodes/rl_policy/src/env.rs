@@ -4,7 +4,8 @@
 //!
 //! Units: poses in metres (world_from_probe), angles in radians inside, steps and thresholds
 //! in mm and degrees in [`EnvConfig`]. Observations are the last 4 images (mono8, `obs_size`
-//! square, box-downsampled from the imaging model's 150×150 when smaller).
+//! square, box-downsampled from the imaging model's 150×150 when smaller). [`VecNavEnv`]
+//! steps several [`NavEnv`]s at once, their exact maps batched (same results, more steps/s).
 
 use confidence_map::fast::FastConfidence;
 use confidence_map::{ConfidenceSolver, Params as ConfParams, roi};

@@ -4,7 +4,8 @@
 //! - [`env`]: the navigation environment in process (no DDS): 4-frame observations, the 10
 //!   actions through sim_probe's kinematics, the hierarchical step (5 mm / 5° down to 0), the
 //!   reward with and without the acoustic-shadow term, termination, random starts, the
-//!   supervised policy. Poses in metres, thresholds in mm and degrees.
+//!   supervised policy. Poses in metres, thresholds in mm and degrees. `VecNavEnv` steps
+//!   several environments in lockstep with their exact maps computed in one batch.
 //! - [`sonoqnet`]: the network in tch (N × 4 × S × S images in [0, 1] → N × 10 Q-values), and
 //!   its inference form with BatchNorm folded in (what a loaded policy runs).
 //! - [`replay`]: experience replay storing each frame once.
