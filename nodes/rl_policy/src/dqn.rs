@@ -55,6 +55,12 @@ pub struct DqnConfig {
     pub turn_above_deg: f64,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
+    /// Episodes run side by side, each on a volume of its own (≤ `volumes`); their steps
+    /// alternate with the updates as one stream, and with the exact shadow map their maps
+    /// are computed in one batch ([`crate::env::BatchStepper`]). 1 = the paper's single
+    /// episode.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub envs: usize,
     pub seed: u64,
     /// Log and checkpoint period, in updates.
     pub log_every: usize,
@@ -62,6 +68,14 @@ pub struct DqnConfig {
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(x: &usize) -> bool {
+    *x == 1
 }
 
 impl DqnConfig {
@@ -87,6 +101,7 @@ impl DqnConfig {
             prev_dropout: 0.0,
             turn_above_deg: 0.0,
             volumes: 25,
+            envs: 1,
             seed: 0,
             log_every: 1000,
         }
@@ -118,6 +133,7 @@ impl DqnConfig {
             prev_dropout: 0.0,
             turn_above_deg: 0.0,
             volumes: 10,
+            envs: 1,
             seed: 0,
             log_every: 250,
         }
@@ -147,6 +163,9 @@ impl DqnConfig {
         if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
         {
             return Err("gamma in [0, 1), a non-empty lr schedule, volumes ≥ 1, log_every ≥ 1".into());
+        }
+        if self.envs == 0 || self.envs > self.volumes {
+            return Err(format!("envs must be in 1 … volumes ({}), not {}", self.volumes, self.envs));
         }
         Ok(())
     }
@@ -228,6 +247,30 @@ fn argmax_q(q: Tensor) -> (usize, Vec<f32>) {
     (a, q)
 }
 
+/// An episode in progress during training: its volume, frames and return so far.
+struct Actor {
+    /// Index of its volume's environment.
+    e: usize,
+    /// Replay ids of the frames of `obs`, oldest first.
+    ids: [u64; FRAMES],
+    obs: Vec<u8>,
+    /// The actions before `obs`, most recent first.
+    prevs: Prevs,
+    ep_return: f64,
+}
+
+impl Actor {
+    /// A new episode on a random volume that no other actor uses.
+    fn start(envs: &mut [NavEnv], busy: &mut [bool], rng: &mut Rng, replay: &mut Replay, frame_len: usize) -> Actor {
+        let idle: Vec<usize> = (0..envs.len()).filter(|&i| !busy[i]).collect();
+        let e = idle[(rng.next_u64() % idle.len() as u64) as usize];
+        busy[e] = true;
+        let first = envs[e].reset(rng);
+        let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
+        Actor { e, ids: [id; FRAMES], obs: first, prevs: [None; MAX_PREV_ACTIONS], ep_return: 0.0 }
+    }
+}
+
 /// Trains a policy for `view` on `phantoms`; writes into `out`: `train.csv`, `curves.png`,
 /// `checkpoint.safetensors` + `checkpoint.yaml` every `log_every` updates, and
 /// `policy.safetensors` + `policy.yaml`; with `snapshot_every` = Some(n), also the policy
@@ -295,170 +338,196 @@ pub fn train(
     let mut rows = vec![];
     let (mut loss_sum, mut loss_n, mut agree_sum) = (0.0, 0usize, 0.0);
     let mut returns: std::collections::VecDeque<(f64, f64)> = Default::default();
-    // Episode state.
-    let mut e = (rng.next_u64() % envs.len() as u64) as usize;
-    let first = envs[e].reset(&mut rng);
-    let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
-    let mut ids = [id; FRAMES];
-    let mut obs = first;
-    // The actions before the current observation, most recent first.
-    let mut prevs: Prevs = [None; MAX_PREV_ACTIONS];
-    let mut ep_return = 0.0;
+    if cfg.envs > envs.len() {
+        return Err(format!("{} episodes side by side need as many volumes, not {}", cfg.envs, envs.len()));
+    }
+    let mut stepper = if cfg.envs > 1 && cfg.env.asr && cfg.env.confidence_downsample == 1 {
+        Some(crate::env::BatchStepper::new()?)
+    } else {
+        None
+    };
+    // The episodes in progress, each on a volume no other one uses.
+    let mut busy = vec![false; envs.len()];
+    let mut actors: Vec<Actor> = Vec::with_capacity(cfg.envs);
+    for _ in 0..cfg.envs {
+        actors.push(Actor::start(&mut envs, &mut busy, &mut rng, &mut replay, frame_len));
+    }
     let mut since_update = 0usize;
     while st.update < total {
         let supervised = st.update < cfg.supervised_updates;
         let eps = if supervised { 0.0 } else { cfg.eps_at(st.self_steps) };
-        let expert = envs[e].supervised_action_turning(cfg.turn_above_deg).index();
-        let a = if supervised {
-            expert
-        } else if rng.uniform() < eps {
-            (rng.next_u64() % 10) as usize
-        } else {
-            greedy(&net, &obs, device).0
-        };
-        let (next, info) = envs[e].step(Action::from_index(a).expect("0…9"));
-        let nid = replay.add_frame(&next[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
-        let done = info.end.is_some();
-        // Bootstrapping stops only where the episode really ends (not at the step limit).
-        let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
-        replay.push(ids, prevs, a, expert, info.reward, nid, terminal);
-        prevs = shifted(prevs, a);
-        ep_return += info.reward;
-        st.steps += 1;
-        if !supervised {
-            st.self_steps += 1;
-        }
-        ids = [ids[1], ids[2], ids[3], nid];
-        obs = next;
-        if done {
-            returns.push_back((ep_return, info.d * 1000.0));
-            if returns.len() > 50 {
-                returns.pop_front();
-            }
-            st.episodes += 1;
-            e = (rng.next_u64() % envs.len() as u64) as usize;
-            let first = envs[e].reset(&mut rng);
-            let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
-            ids = [id; FRAMES];
-            obs = first;
-            prevs = [None; MAX_PREV_ACTIONS];
-            ep_return = 0.0;
-        }
-        since_update += 1;
-        if since_update < cfg.update_every || replay.len() < cfg.batch.max(cfg.replay / 50) {
-            continue;
-        }
-        since_update = 0;
-        // One update.
-        let lr = cfg.lr_at(st.update);
-        opt.set_lr(lr);
-        let b = replay.sample(cfg.batch, &mut rng);
-        let n = cfg.batch;
-        let x = to_input(&b.obs, n, s, device);
-        let x2 = to_input(&b.next, n, s, device);
-        let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
-        let r = Tensor::from_slice(&b.rewards).to_device(device);
-        let d = Tensor::from_slice(&b.done).to_device(device);
-        let (p, p2) = if cfg.net.prev_action {
-            let k = cfg.net.prev_actions;
-            let next_prevs = first_k(b.prevs.iter().zip(&b.actions).map(|(&p, &a)| shifted(p, a as usize)), k);
-            let hidden = [None; MAX_PREV_ACTIONS];
-            let seen = first_k(
-                b.prevs
-                    .iter()
-                    .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { hidden } else { p }),
-                k,
-            );
-            (Some(prev_onehot(&seen, k, device)), Some(prev_onehot(&next_prevs, k, device)))
-        } else {
-            (None, None)
-        };
-        let q_next = tch::no_grad(|| target.forward_t(&x2, p2.as_ref(), false).max_dim(1, false).0);
-        let y = r + (1.0 - d) * cfg.gamma * q_next;
-        let q_all = net.forward_t(&x, p.as_ref(), true);
-        let experts_t = Tensor::from_slice(&b.experts).to_device(device);
-        let agree = f64::try_from(
-            q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
-        )
-        .map_err(|e| e.to_string())?;
-        agree_sum += agree;
-        let q = q_all.gather(1, &acts, false).squeeze_dim(1);
-        let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
-        if cfg.margin_weight > 0.0 {
-            let experts = experts_t.unsqueeze(1);
-            let margins =
-                Tensor::full([n as i64, 10], cfg.margin, (tch::Kind::Float, device)).scatter_value(1, &experts, 0.0);
-            let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
-            let jm = (&q_all + margins).max_dim(1, false).0 - q_e;
-            loss += cfg.margin_weight * jm.mean(tch::Kind::Float);
-        }
-        opt.backward_step(&loss);
-        let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
-        if !l.is_finite() {
-            return Err(format!("the loss diverged at update {}", st.update));
-        }
-        loss_sum += l;
-        loss_n += 1;
-        st.update += 1;
-        bar.inc(1);
-        if st.update.is_multiple_of(cfg.target_every) {
-            target_vs.copy(&vs).map_err(|e| e.to_string())?;
-        }
-        if snapshot_every.is_some_and(|n| st.update.is_multiple_of(n)) {
-            let dir = out.join("snapshots").join(st.update.to_string());
-            std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-            save_policy(&vs, cfg.net, view, &dir.join(policy_name(view, cfg.env.asr)))?;
-        }
-        let mean = |f: fn(&(f64, f64)) -> f64| {
-            if returns.is_empty() { f64::NAN } else { returns.iter().map(f).sum::<f64>() / returns.len() as f64 }
-        };
-        bar.set_message(format!("loss {:.4} return {:.2} ε {:.2}", loss_sum / loss_n as f64, mean(|r| r.0), eps));
-        if st.update.is_multiple_of(cfg.log_every) || st.update == total {
-            let row = LogRow {
-                update: st.update,
-                steps: st.steps,
-                episodes: st.episodes,
-                loss: loss_sum / loss_n as f64,
-                mean_return: mean(|r| r.0),
-                final_mm: mean(|r| r.1),
-                eps,
-                lr,
-                agree: agree_sum / loss_n as f64,
+        let mut choices = Vec::with_capacity(actors.len());
+        for ac in &actors {
+            let expert = envs[ac.e].supervised_action_turning(cfg.turn_above_deg).index();
+            let a = if supervised {
+                expert
+            } else if rng.uniform() < eps {
+                (rng.next_u64() % 10) as usize
+            } else {
+                greedy(&net, &ac.obs, device).0
             };
-            let mut f =
-                std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
-            writeln!(
-                f,
-                "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e},{:.3}",
-                row.update,
-                row.steps,
-                row.episodes,
-                row.loss,
-                row.mean_return,
-                row.final_mm,
-                row.eps,
-                row.lr,
-                row.agree
+            choices.push((expert, Action::from_index(a).expect("0…9")));
+        }
+        let results = {
+            // The actors' environments, in actor order (each volume has at most one actor).
+            let mut slots: Vec<Option<&mut NavEnv>> = envs.iter_mut().map(Some).collect();
+            let mut mine: Vec<&mut NavEnv> =
+                actors.iter().map(|ac| slots[ac.e].take().expect("one actor per volume")).collect();
+            let acts: Vec<Action> = choices.iter().map(|c| c.1).collect();
+            match &mut stepper {
+                Some(b) => b.step(&mut mine, &acts),
+                None => mine.iter_mut().zip(acts).map(|(e, a)| e.step(a)).collect(),
+            }
+        };
+        for (i, ((next, info), (expert, act))) in results.into_iter().zip(choices).enumerate() {
+            let a = act.index();
+            let ac = &mut actors[i];
+            let nid = replay.add_frame(&next[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
+            // Bootstrapping stops only where the episode really ends (not at the step limit).
+            let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
+            replay.push(ac.ids, ac.prevs, a, expert, info.reward, nid, terminal);
+            ac.prevs = shifted(ac.prevs, a);
+            ac.ep_return += info.reward;
+            st.steps += 1;
+            if !supervised {
+                st.self_steps += 1;
+            }
+            ac.ids = [ac.ids[1], ac.ids[2], ac.ids[3], nid];
+            ac.obs = next;
+            if info.end.is_some() {
+                returns.push_back((ac.ep_return, info.d * 1000.0));
+                if returns.len() > 50 {
+                    returns.pop_front();
+                }
+                st.episodes += 1;
+                busy[ac.e] = false;
+                *ac = Actor::start(&mut envs, &mut busy, &mut rng, &mut replay, frame_len);
+            }
+        }
+        // One update every `update_every` steps, once the memory holds enough.
+        let mut due = 0;
+        for _ in 0..actors.len() {
+            since_update += 1;
+            if since_update >= cfg.update_every && replay.len() >= cfg.batch.max(cfg.replay / 50) {
+                since_update = 0;
+                due += 1;
+            }
+        }
+        for _ in 0..due {
+            if st.update >= total {
+                break;
+            }
+            // One update.
+            let lr = cfg.lr_at(st.update);
+            opt.set_lr(lr);
+            let b = replay.sample(cfg.batch, &mut rng);
+            let n = cfg.batch;
+            let x = to_input(&b.obs, n, s, device);
+            let x2 = to_input(&b.next, n, s, device);
+            let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
+            let r = Tensor::from_slice(&b.rewards).to_device(device);
+            let d = Tensor::from_slice(&b.done).to_device(device);
+            let (p, p2) = if cfg.net.prev_action {
+                let k = cfg.net.prev_actions;
+                let next_prevs = first_k(b.prevs.iter().zip(&b.actions).map(|(&p, &a)| shifted(p, a as usize)), k);
+                let hidden = [None; MAX_PREV_ACTIONS];
+                let seen = first_k(
+                    b.prevs
+                        .iter()
+                        .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { hidden } else { p }),
+                    k,
+                );
+                (Some(prev_onehot(&seen, k, device)), Some(prev_onehot(&next_prevs, k, device)))
+            } else {
+                (None, None)
+            };
+            let q_next = tch::no_grad(|| target.forward_t(&x2, p2.as_ref(), false).max_dim(1, false).0);
+            let y = r + (1.0 - d) * cfg.gamma * q_next;
+            let q_all = net.forward_t(&x, p.as_ref(), true);
+            let experts_t = Tensor::from_slice(&b.experts).to_device(device);
+            let agree = f64::try_from(
+                q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
             )
             .map_err(|e| e.to_string())?;
-            if !progress {
-                eprintln!(
-                    "{} update {}/{}: loss {:.4} return {:.2} final {:.1} mm ε {:.2}",
-                    view.name(),
+            agree_sum += agree;
+            let q = q_all.gather(1, &acts, false).squeeze_dim(1);
+            let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
+            if cfg.margin_weight > 0.0 {
+                let experts = experts_t.unsqueeze(1);
+                let margins = Tensor::full([n as i64, 10], cfg.margin, (tch::Kind::Float, device))
+                    .scatter_value(1, &experts, 0.0);
+                let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
+                let jm = (&q_all + margins).max_dim(1, false).0 - q_e;
+                loss += cfg.margin_weight * jm.mean(tch::Kind::Float);
+            }
+            opt.backward_step(&loss);
+            let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+            if !l.is_finite() {
+                return Err(format!("the loss diverged at update {}", st.update));
+            }
+            loss_sum += l;
+            loss_n += 1;
+            st.update += 1;
+            bar.inc(1);
+            if st.update.is_multiple_of(cfg.target_every) {
+                target_vs.copy(&vs).map_err(|e| e.to_string())?;
+            }
+            if snapshot_every.is_some_and(|n| st.update.is_multiple_of(n)) {
+                let dir = out.join("snapshots").join(st.update.to_string());
+                std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                save_policy(&vs, cfg.net, view, &dir.join(policy_name(view, cfg.env.asr)))?;
+            }
+            let mean = |f: fn(&(f64, f64)) -> f64| {
+                if returns.is_empty() { f64::NAN } else { returns.iter().map(f).sum::<f64>() / returns.len() as f64 }
+            };
+            bar.set_message(format!("loss {:.4} return {:.2} ε {:.2}", loss_sum / loss_n as f64, mean(|r| r.0), eps));
+            if st.update.is_multiple_of(cfg.log_every) || st.update == total {
+                let row = LogRow {
+                    update: st.update,
+                    steps: st.steps,
+                    episodes: st.episodes,
+                    loss: loss_sum / loss_n as f64,
+                    mean_return: mean(|r| r.0),
+                    final_mm: mean(|r| r.1),
+                    eps,
+                    lr,
+                    agree: agree_sum / loss_n as f64,
+                };
+                let mut f =
+                    std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
+                writeln!(
+                    f,
+                    "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e},{:.3}",
                     row.update,
-                    total,
+                    row.steps,
+                    row.episodes,
                     row.loss,
                     row.mean_return,
                     row.final_mm,
-                    row.eps
-                );
-            }
-            rows.push(row);
-            (loss_sum, loss_n, agree_sum) = (0.0, 0, 0.0);
-            vs.save(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
-            std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
+                    row.eps,
+                    row.lr,
+                    row.agree
+                )
                 .map_err(|e| e.to_string())?;
-            crate::plot::curves(&out.join("curves.png"), &csv_path).map_err(|e| e.to_string())?;
+                if !progress {
+                    eprintln!(
+                        "{} update {}/{}: loss {:.4} return {:.2} final {:.1} mm ε {:.2}",
+                        view.name(),
+                        row.update,
+                        total,
+                        row.loss,
+                        row.mean_return,
+                        row.final_mm,
+                        row.eps
+                    );
+                }
+                rows.push(row);
+                (loss_sum, loss_n, agree_sum) = (0.0, 0, 0.0);
+                vs.save(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
+                std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
+                    .map_err(|e| e.to_string())?;
+                crate::plot::curves(&out.join("curves.png"), &csv_path).map_err(|e| e.to_string())?;
+            }
         }
     }
     bar.finish_and_clear();
@@ -551,6 +620,7 @@ mod tests {
             prev_dropout: 0.0,
             turn_above_deg: 0.0,
             volumes: 1,
+            envs: 1,
             seed: 3,
             log_every: 4,
         }
@@ -626,6 +696,36 @@ mod tests {
         assert_eq!(p.meta.view, StdView::Psl);
         let (a, q) = p.act(&vec![100u8; 4 * 30 * 30]);
         assert!(a < 10 && q.len() == 10 && q.iter().all(|v| v.is_finite()));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn episodes_side_by_side_train_with_batched_exact_maps() {
+        let (ph, dir) = small_phantom_and_dir("dqn_envs");
+        // Exact maps, so the three episodes' maps are solved in one batch.
+        let mut cfg = tiny();
+        cfg.env.confidence_downsample = 1;
+        cfg.env.max_steps = 4; // episodes end and restart on a free volume
+        cfg.volumes = 3;
+        cfg.envs = 3;
+        let phs = vec![ph.clone(), ph.clone(), ph];
+        let rows = train(&cfg, StdView::Psl, &phs, &dir, false, false, None).unwrap();
+        let last = rows.last().unwrap();
+        assert_eq!(last.update, 8);
+        assert!(rows.iter().all(|r| r.loss.is_finite()));
+        assert_eq!(last.steps % 3, 0, "each round steps every episode once");
+        assert!(last.episodes > 0);
+        let text = std::fs::read_to_string(dir.join("checkpoint.yaml")).unwrap();
+        assert!(text.contains("envs: 3"), "the count is part of the run's settings");
+        // A single episode writes no `envs` (configs of older runs stay equal).
+        assert!(!serde_yaml::to_string(&tiny()).unwrap().contains("envs"));
+        let back: DqnConfig = serde_yaml::from_str(&serde_yaml::to_string(&tiny()).unwrap()).unwrap();
+        assert_eq!(back.envs, 1);
+        // More episodes than volumes: refused, by the config and by the training.
+        assert!(DqnConfig { envs: 4, ..cfg.clone() }.validate().unwrap_err().contains("envs"));
+        assert!(DqnConfig { envs: 0, ..cfg.clone() }.validate().is_err());
+        let err = train(&cfg, StdView::Psl, &phs[..2], &dir.join("two"), false, false, None).unwrap_err();
+        assert!(err.contains("volumes"), "{err}");
         std::fs::remove_dir_all(&dir).ok();
     }
 

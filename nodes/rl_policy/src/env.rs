@@ -501,13 +501,66 @@ struct PendingStep {
     tilt_limited: bool,
 }
 
-/// Several environments stepped in lockstep, their exact confidence maps computed in
-/// batches of [`VecNavEnv::batch_size`] (4 with AVX2) by
-/// [`confidence_map::batch::BatchSolver`]. Each environment is a [`NavEnv`] of its own (its own episode, pose and frames); a
-/// step of all of them gives what their own `step` would.
+/// Steps several [`NavEnv`]s at once, computing their exact confidence maps in batches of
+/// [`BatchStepper::lanes`] (4 with AVX2) with [`confidence_map::batch::BatchSolver`]. Each
+/// step gives what the environment's own [`NavEnv::step`] would (maps within 1e-11); an
+/// environment without the exact shadow reward (no ASR, or the ×2 map) simply steps alone.
+pub struct BatchStepper {
+    solver: confidence_map::batch::BatchSolver,
+}
+
+impl BatchStepper {
+    pub fn new() -> Result<BatchStepper, String> {
+        let solver = confidence_map::batch::BatchSolver::new(150, 150).map_err(|e| e.to_string())?;
+        Ok(BatchStepper { solver })
+    }
+
+    /// Maps per batch on this CPU: a count of environments that is a multiple of it wastes
+    /// no lanes.
+    pub fn lanes(&self) -> usize {
+        self.solver.lanes()
+    }
+
+    /// How the maps are batched on this CPU, in words.
+    pub fn kernel_name(&self) -> &'static str {
+        self.solver.kernel_name()
+    }
+
+    /// One action per environment; returns each one's observation and step information.
+    pub fn step(&mut self, envs: &mut [&mut NavEnv], actions: &[Action]) -> Vec<(Vec<u8>, StepInfo)> {
+        assert_eq!(actions.len(), envs.len(), "one action per environment");
+        let lanes = self.solver.lanes();
+        let mut out = Vec::with_capacity(envs.len());
+        for (chunk, acts) in envs.chunks_mut(lanes).zip(actions.chunks(lanes)) {
+            let exact = |e: &NavEnv| e.cfg.asr && e.cfg.confidence_downsample == 1;
+            let params = chunk[0].conf_params;
+            if chunk.len() == 1 || !chunk.iter().all(|e| exact(e) && e.conf_params == params) {
+                out.extend(chunk.iter_mut().zip(acts).map(|(e, &a)| e.step(a)));
+                continue;
+            }
+            let pending: Vec<PendingStep> = chunk.iter_mut().zip(acts).map(|(e, &a)| e.begin_step(a)).collect();
+            let (images, mut maps): (Vec<&[u8]>, Vec<&mut [f64]>) =
+                chunk.iter_mut().map(|e| (&e.image[..], &mut e.map[..])).unzip();
+            let res = self.solver.compute_into(&images, &params, &mut maps);
+            for ((e, p), r) in chunk.iter_mut().zip(pending).zip(res) {
+                let c = if r.is_ok() {
+                    e.roi_confidence(&e.map)
+                } else {
+                    e.map.fill(0.0); // as NavEnv::confidence: a blank image has no map
+                    0.0
+                };
+                out.push(e.finish_step(p, c));
+            }
+        }
+        out
+    }
+}
+
+/// Several environments on one patient stepped in lockstep by a [`BatchStepper`]. Each
+/// environment is a [`NavEnv`] of its own (its own episode, pose and frames).
 pub struct VecNavEnv {
     envs: Vec<NavEnv>,
-    solver: confidence_map::batch::BatchSolver,
+    stepper: BatchStepper,
 }
 
 impl VecNavEnv {
@@ -517,9 +570,9 @@ impl VecNavEnv {
         if !cfg.asr || cfg.confidence_downsample != 1 || count == 0 {
             return Err("VecNavEnv batches exact confidence maps: asr on, confidence_downsample 1, count ≥ 1".into());
         }
-        let solver = confidence_map::batch::BatchSolver::new(150, 150).map_err(|e| e.to_string())?;
+        let stepper = BatchStepper::new()?;
         let envs = (0..count).map(|_| NavEnv::new(ph, view, cfg)).collect::<Result<Vec<_>, _>>()?;
-        Ok(VecNavEnv { envs, solver })
+        Ok(VecNavEnv { envs, stepper })
     }
 
     pub fn len(&self) -> usize {
@@ -530,15 +583,14 @@ impl VecNavEnv {
         self.envs.is_empty()
     }
 
-    /// Maps per batch on this CPU: a count of environments that is a multiple of it wastes
-    /// no lanes.
+    /// Maps per batch ([`BatchStepper::lanes`]).
     pub fn batch_size(&self) -> usize {
-        self.solver.lanes()
+        self.stepper.lanes()
     }
 
     /// How the maps are batched on this CPU, in words.
     pub fn kernel_name(&self) -> &'static str {
-        self.solver.kernel_name()
+        self.stepper.kernel_name()
     }
 
     pub fn env(&self, i: usize) -> &NavEnv {
@@ -557,26 +609,8 @@ impl VecNavEnv {
 
     /// One action per environment; returns each one's observation and step information.
     pub fn step(&mut self, actions: &[Action]) -> Vec<(Vec<u8>, StepInfo)> {
-        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
-        let lanes = self.solver.lanes();
-        let mut out = Vec::with_capacity(self.envs.len());
-        for (chunk, acts) in self.envs.chunks_mut(lanes).zip(actions.chunks(lanes)) {
-            let pending: Vec<PendingStep> = chunk.iter_mut().zip(acts).map(|(e, &a)| e.begin_step(a)).collect();
-            let params = chunk[0].conf_params;
-            let (images, mut maps): (Vec<&[u8]>, Vec<&mut [f64]>) =
-                chunk.iter_mut().map(|e| (&e.image[..], &mut e.map[..])).unzip();
-            let res = self.solver.compute_into(&images, &params, &mut maps);
-            for ((e, p), r) in chunk.iter_mut().zip(pending).zip(res) {
-                let c = if r.is_ok() {
-                    e.roi_confidence(&e.map)
-                } else {
-                    e.map.fill(0.0); // as NavEnv::confidence: a blank image has no map
-                    0.0
-                };
-                out.push(e.finish_step(p, c));
-            }
-        }
-        out
+        let mut envs: Vec<&mut NavEnv> = self.envs.iter_mut().collect();
+        self.stepper.step(&mut envs, actions)
     }
 }
 

@@ -50,6 +50,7 @@ fn a_short_run_beats_random_actions() {
         prev_dropout: 0.0,
         turn_above_deg: 0.0,
         volumes: 1,
+        envs: 1,
         seed: 5,
         log_every: 100,
     };

@@ -103,6 +103,14 @@ pub struct TrainArgs {
     /// (see models/rl_policy/README.md; default: the supervised policy throughout).
     #[arg(long, value_name = "DEG")]
     pub turn_above: Option<f64>,
+    /// Episodes side by side, each on its own volume (1 … --volumes; default 1, the
+    /// paper's). With the exact shadow map their maps are solved in one batch: more steps/s.
+    #[arg(long, value_name = "N")]
+    pub envs: Option<usize>,
+    /// The exact confidence map in the shadow reward (the paper's; the cpu preset's default
+    /// is the reduced-accuracy ×2 map).
+    #[arg(long)]
+    pub exact_map: bool,
     #[arg(long)]
     pub resume: bool,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
@@ -155,6 +163,12 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(t) = a.turn_above {
         cfg.turn_above_deg = t;
     }
+    if let Some(n) = a.envs {
+        cfg.envs = n;
+    }
+    if a.exact_map {
+        cfg.env.confidence_downsample = 1;
+    }
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
     let available = volumes(Split::Train, a.seed, size(&a.size)?).len();
@@ -165,11 +179,12 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out)?;
     std::fs::write(a.out.join("train_config.yaml"), serde_yaml::to_string(&cfg)?)?;
     eprintln!(
-        "training {} ({}, shadow reward {}) on {} volumes: {} supervised + {} self-generated updates",
+        "training {} ({}, shadow reward {}) on {} volumes, {} episode(s) side by side: {} supervised + {} self-generated updates",
         view.name(),
         a.preset,
         !a.no_asr,
         phs.len(),
+        cfg.envs,
         cfg.supervised_updates,
         cfg.updates
     );
@@ -177,9 +192,13 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     let rows = rl_policy::dqn::train(&cfg, view, &phs, &a.out, a.resume, true, a.snapshot_every)
         .map_err(anyhow::Error::msg)?;
     if let Some(r) = rows.last() {
+        let secs = t.elapsed().as_secs_f64();
+        // A resumed run's step count includes the earlier runs: no rate for it.
+        let rate =
+            if a.resume { String::new() } else { format!(", {:.1} per s with the updates", r.steps as f64 / secs) };
         eprintln!(
-            "done in {:.0} s: last loss {:.4}, mean return {:.2}, final distance {:.1} mm; policy in {}",
-            t.elapsed().as_secs_f64(),
+            "done in {secs:.0} s ({} env steps{rate}): last loss {:.4}, mean return {:.2}, final distance {:.1} mm; policy in {}",
+            r.steps,
             r.loss,
             r.mean_return,
             r.final_mm,
