@@ -299,37 +299,23 @@ fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), u
                         }
                     }};
                 }
+                // Blocks of R rows while they fit, then single rows.
+                macro_rules! blocks {
+                    ($r:literal, $c:literal) => {{
+                        while ii + $r <= m {
+                            block!($r, $c);
+                            ii += $r;
+                        }
+                        while ii < m {
+                            block!(1, $c);
+                            ii += 1;
+                        }
+                    }};
+                }
                 match c {
-                    3 => {
-                        while ii + 4 <= m {
-                            block!(4, 3);
-                            ii += 4;
-                        }
-                        while ii < m {
-                            block!(1, 3);
-                            ii += 1;
-                        }
-                    }
-                    2 => {
-                        while ii + 4 <= m {
-                            block!(4, 2);
-                            ii += 4;
-                        }
-                        while ii < m {
-                            block!(1, 2);
-                            ii += 1;
-                        }
-                    }
-                    _ => {
-                        while ii + 8 <= m {
-                            block!(8, 1);
-                            ii += 8;
-                        }
-                        while ii < m {
-                            block!(1, 1);
-                            ii += 1;
-                        }
-                    }
+                    3 => blocks!(4, 3),
+                    2 => blocks!(4, 2),
+                    _ => blocks!(8, 1),
                 }
                 jj += c;
             }
@@ -340,8 +326,8 @@ fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), u
 
 /// x = L⁻ᵀ·y with y the factor's source row, over the interior unknowns (the source's own
 /// entry stays 0). `x` has one entry per unknown, the source included. Each panel is zeroed
-/// once it has been used, while it is in cache: the next batch needs a zero factor, and a
-/// separate fill of the whole factor cost more.
+/// once it has been used, while it is in cache, for the next batch (instead of a fill of
+/// the whole factor before it).
 #[inline(always)]
 fn solve_impl<L: Lane>(p: &Plan, l: &mut [L], x: &mut [L], tmp: &mut Vec<L>) {
     let src = p.n - 1;

@@ -2,9 +2,10 @@
 //! map and to MONAI), a closed form, the official map, and bad images inside a batch.
 
 use confidence_map::batch::{BatchSolver, MAX_LANES};
-use confidence_map::{ConfidenceSolver, Error, Params, npy, png_gray};
+use confidence_map::{ConfidenceSolver, Error, Params};
 use proptest::prelude::*;
-use sononav_msgs::testdata;
+
+mod common;
 
 /// Speckle with a bright curved reflector and its shadow, different for every seed.
 fn bmode(h: usize, w: usize, seed: u64) -> Vec<u8> {
@@ -160,13 +161,7 @@ fn one_at_a_time_fallback_gives_the_same_maps() {
 
 #[test]
 fn neck_image_in_a_batch_matches_the_official_map_within_1e_6() {
-    let (Some(png), Some(res)) =
-        (testdata::shared("confidence_map/neck_input.png"), testdata::shared("confidence_map/neck_result.npy"))
-    else {
-        return;
-    };
-    let img = png_gray::read(&png).unwrap();
-    let reference = npy::read(std::fs::File::open(res).unwrap()).unwrap();
+    let Some((img, reference)) = common::neck() else { return };
     let (h, w) = (img.height, img.width);
     // The other lanes: the image mirrored left–right and two synthetic ones.
     let mirrored: Vec<f64> = (0..h * w).map(|i| img.data[(i / w) * w + (w - 1 - i % w)]).collect();

@@ -1,19 +1,15 @@
 //! The confidence map against the official code's output on a real image, closed forms,
 //! and invariants over random images.
 
-use confidence_map::{ConfidenceSolver, Error, Ordering, Params, confidence_map, npy, png_gray};
+use confidence_map::{ConfidenceSolver, Error, Ordering, Params, confidence_map, png_gray};
 use proptest::prelude::*;
 use sononav_msgs::testdata;
 
+mod common;
+
 #[test]
 fn neck_image_matches_the_official_map_within_1e_6() {
-    let (Some(png), Some(res)) =
-        (testdata::shared("confidence_map/neck_input.png"), testdata::shared("confidence_map/neck_result.npy"))
-    else {
-        return;
-    };
-    let img = png_gray::read(&png).unwrap();
-    let reference = npy::read(std::fs::File::open(res).unwrap()).unwrap();
+    let Some((img, reference)) = common::neck() else { return };
     assert_eq!((reference.rows, reference.cols), (img.height, img.width));
     let params = Params { alpha: 2.0, beta: 90.0, gamma: 0.03 };
     for ordering in [Ordering::NestedDissection, Ordering::Amd] {
