@@ -224,7 +224,7 @@ fn dots<L: Lane, const R: usize, const C: usize>(a: [&[L]; R], b: [&[L]; C], len
 /// Numeric factorization in place (`l` holds the assembled matrix at the factor's
 /// positions). Err(s): supernode s had a non-positive pivot in some lane.
 #[inline(always)]
-fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), usize> {
+fn factor_impl<L: Lane>(p: &Plan, l: &mut [L]) -> Result<(), usize> {
     for s in 0..p.n_supernodes() {
         let (b, e) = (p.begin[s], p.end[s]);
         let k = e - b;
@@ -234,7 +234,6 @@ fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), u
         let base = p.val_ptr[s];
         let (head, tail) = l.split_at_mut(p.val_ptr[s + 1]);
         let panel = &mut head[base..];
-        inv.clear();
         // Column by column: L[i][j] = (A[i][j] − L[i][..j]·L[j][..j]) / L[j][j].
         for j in 0..k {
             let rj = j * k;
@@ -246,7 +245,6 @@ fn factor_impl<L: Lane>(p: &Plan, l: &mut [L], inv: &mut Vec<L>) -> Result<(), u
             let d = v.sqrt();
             panel[rj + j] = d;
             let id = d.recip();
-            inv.push(id);
             let mut i = j + 1;
             while i + 8 <= nr {
                 let (top, rest) = panel.split_at_mut(i * k);
@@ -377,8 +375,8 @@ macro_rules! kernels {
     ($factor:ident, $solve:ident, $lane:ty, $feat:literal) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $feat)]
-        fn $factor(p: &Plan, l: &mut [$lane], inv: &mut Vec<$lane>) -> Result<(), usize> {
-            factor_impl(p, l, inv)
+        fn $factor(p: &Plan, l: &mut [$lane]) -> Result<(), usize> {
+            factor_impl(p, l)
         }
 
         #[cfg(target_arch = "x86_64")]
@@ -395,7 +393,7 @@ kernels!(factor_avx512, solve_avx512, F64x8, "avx512f,avx2,fma");
 /// built only where `available()` holds.
 trait Kernels: Lane {
     fn available() -> bool;
-    fn factor(p: &Plan, l: &mut [Self], inv: &mut Vec<Self>) -> Result<(), usize>;
+    fn factor(p: &Plan, l: &mut [Self]) -> Result<(), usize>;
     fn solve(p: &Plan, l: &mut [Self], x: &mut [Self], tmp: &mut Vec<Self>);
 }
 
@@ -413,16 +411,16 @@ macro_rules! impl_kernels {
                 }
             }
 
-            fn factor(p: &Plan, l: &mut [Self], inv: &mut Vec<Self>) -> Result<(), usize> {
+            fn factor(p: &Plan, l: &mut [Self]) -> Result<(), usize> {
                 #[cfg(target_arch = "x86_64")]
                 #[allow(unsafe_code)]
                 // SAFETY: only `Work<Self>` calls this, and `BatchSolver` builds one only
                 // where `available()` found the features.
                 unsafe {
-                    $factor(p, l, inv)
+                    $factor(p, l)
                 }
                 #[cfg(not(target_arch = "x86_64"))]
-                factor_impl(p, l, inv)
+                factor_impl(p, l)
             }
 
             fn solve(p: &Plan, l: &mut [Self], x: &mut [Self], tmp: &mut Vec<Self>) {
@@ -444,7 +442,6 @@ impl_kernels!(F64x8, factor_avx512, solve_avx512, "avx512f", "avx2", "fma");
 /// The factor and solution buffers of one lane type.
 struct Work<L> {
     l: Vec<L>,
-    inv: Vec<L>,
     x: Vec<L>,
     tmp: Vec<L>,
     /// `l` is all zero (the last solve cleared it), so the next batch can skip the fill.
@@ -455,7 +452,6 @@ impl<L: Kernels> Work<L> {
     fn new(p: &Plan) -> Self {
         Work {
             l: vec![L::default(); p.val_ptr[p.n_supernodes()]],
-            inv: Vec::new(),
             x: vec![L::default(); p.n],
             tmp: Vec::new(),
             zero: true,
@@ -475,7 +471,7 @@ impl<L: Kernels> Work<L> {
         let t1 = std::time::Instant::now();
         // A failed factorization leaves `l` dirty until the next fill.
         self.zero = false;
-        L::factor(p, &mut self.l, &mut self.inv)?;
+        L::factor(p, &mut self.l)?;
         let t2 = std::time::Instant::now();
         L::solve(p, &mut self.l, &mut self.x, &mut self.tmp);
         self.zero = true;
@@ -506,6 +502,15 @@ pub struct BatchSolver {
 
 /// The most images a batch can hold on any CPU (eight f64 in a 512-bit vector).
 pub const MAX_LANES: usize = F64x8::N;
+
+/// The lane counts with a kernel on this CPU (for [`BatchSolver::use_lanes`]), widest first;
+/// empty without AVX2 + FMA.
+pub fn available_lanes() -> Vec<usize> {
+    [(F64x8::N, F64x8::available()), (F64x4::N, F64x4::available())]
+        .into_iter()
+        .filter_map(|(n, ok)| ok.then_some(n))
+        .collect()
+}
 
 impl BatchSolver {
     /// Prepares the solver for `height × width` images (symbolic work happens here). It
@@ -628,15 +633,22 @@ impl BatchSolver {
     ) -> Vec<Result<(), Error>> {
         let lanes = self.lanes();
         assert!(images.len() <= lanes && outs.len() == images.len(), "at most {lanes} images, one output each");
+        let t0 = std::time::Instant::now();
+        let Some(plan) = self.plan.as_ref().filter(|_| self.vectorized()) else {
+            // No lane kernel: each image by the one-image solver, which checks it itself.
+            let res = images.iter().zip(outs.iter_mut()).map(|(img, out)| self.asm.compute_into(img, params, out));
+            let res = res.collect();
+            self.last_phases = [t0.elapsed().as_secs_f64(), 0.0, 0.0];
+            return res;
+        };
         let (h, w) = (self.asm.height, self.asm.width);
         let need = h * w;
-        let t0 = std::time::Instant::now();
         let mut res: Vec<Result<(), Error>> = Vec::with_capacity(images.len());
         for (lane, (img, out)) in images.iter().zip(outs.iter()).enumerate() {
-            let r = if out.len() != need {
-                Err(Error::Size { len: out.len(), height: h, width: w, need })
-            } else if img.len() != need {
+            let r = if img.len() != need {
                 Err(Error::Size { len: img.len(), height: h, width: w, need })
+            } else if out.len() != need {
+                Err(Error::Size { len: out.len(), height: h, width: w, need })
             } else {
                 self.asm.prepare(img, params)
             };
@@ -646,31 +658,17 @@ impl BatchSolver {
             res.push(r);
         }
         let Some(first) = res.iter().position(|r| r.is_ok()) else { return res };
+        // Lanes without a good image repeat the first good one.
+        for lane in 0..lanes {
+            if lane != first && res.get(lane).is_none_or(|r| r.is_err()) {
+                let (a, b) = self.values.split_at_mut(lane.max(first));
+                if lane < first { a[lane].copy_from_slice(&b[0]) } else { b[0].copy_from_slice(&a[first]) }
+            }
+        }
         let run = match &mut self.kernel {
-            Kernel::OneAtATime => {
-                for (r, (img, out)) in res.iter_mut().zip(images.iter().zip(outs.iter_mut())) {
-                    if r.is_ok() {
-                        *r = self.asm.compute_into(img, params, out);
-                    }
-                }
-                self.last_phases = [t0.elapsed().as_secs_f64(), 0.0, 0.0];
-                return res;
-            }
-            Kernel::Avx2(_) | Kernel::Avx512(_) => {
-                // Lanes without a good image repeat the first good one.
-                for lane in 0..lanes {
-                    if lane != first && res.get(lane).is_none_or(|r| r.is_err()) {
-                        let (a, b) = self.values.split_at_mut(lane.max(first));
-                        if lane < first { a[lane].copy_from_slice(&b[0]) } else { b[0].copy_from_slice(&a[first]) }
-                    }
-                }
-                let plan = self.plan.as_ref().expect("lane kernels are built only with a plan");
-                match &mut self.kernel {
-                    Kernel::Avx2(wk) => wk.run(plan, &self.values),
-                    Kernel::Avx512(wk) => wk.run(plan, &self.values),
-                    Kernel::OneAtATime => unreachable!("handled above"),
-                }
-            }
+            Kernel::Avx2(wk) => wk.run(plan, &self.values),
+            Kernel::Avx512(wk) => wk.run(plan, &self.values),
+            Kernel::OneAtATime => unreachable!("handled above"),
         };
         let [t1, t2] = match run {
             Ok(t) => t,
@@ -685,11 +683,11 @@ impl BatchSolver {
             }
             out[..w].fill(1.0);
             out[(h - 1) * w..].fill(0.0);
-            let dst = &mut out[w..(h - 1) * w];
+            let dst = out[w..(h - 1) * w].iter_mut().zip(&self.asm.perm);
             match &self.kernel {
-                Kernel::Avx2(wk) => dst.iter_mut().zip(&self.asm.perm).for_each(|(o, &p)| *o = wk.x[p].lane(lane)),
-                Kernel::Avx512(wk) => dst.iter_mut().zip(&self.asm.perm).for_each(|(o, &p)| *o = wk.x[p].lane(lane)),
-                Kernel::OneAtATime => unreachable!("returned above"),
+                Kernel::Avx2(wk) => dst.for_each(|(o, &p)| *o = wk.x[p].lane(lane)),
+                Kernel::Avx512(wk) => dst.for_each(|(o, &p)| *o = wk.x[p].lane(lane)),
+                Kernel::OneAtATime => unreachable!("handled above"),
             }
         }
         self.last_phases = [(t1 - t0).as_secs_f64(), (t2 - t1).as_secs_f64(), t2.elapsed().as_secs_f64()];

@@ -1,7 +1,7 @@
 //! The lane-batched solver against the one-image solver (itself pinned to the official code's
 //! map and to MONAI), a closed form, the official map, and bad images inside a batch.
 
-use confidence_map::batch::{BatchSolver, MAX_LANES};
+use confidence_map::batch::{BatchSolver, MAX_LANES, available_lanes};
 use confidence_map::{ConfidenceSolver, Error, Params};
 use proptest::prelude::*;
 
@@ -45,24 +45,25 @@ fn batch(solver: &mut BatchSolver, imgs: &[Vec<u8>]) -> (Vec<Vec<f64>>, Vec<Resu
     (outs, res)
 }
 
-/// The solver with each lane kernel this CPU has (AVX-512's 8 lanes, AVX2's 4).
+/// The solver with each lane kernel this CPU has (AVX-512's 8 lanes, AVX2's 4); two-row
+/// images have none, so the fallback.
 fn kernels(h: usize, w: usize) -> Vec<BatchSolver> {
-    let mut out = vec![];
-    for lanes in [8, 4] {
+    let lanes = available_lanes();
+    eprintln!("lane kernels on this CPU: {lanes:?}");
+    if h == 2 {
         let mut b = BatchSolver::new(h, w).unwrap();
-        if h == 2 {
-            assert!(!b.use_lanes(lanes), "two rows: nothing to factor");
-            b.force_one_at_a_time();
-            out.push(b);
-            break;
-        }
-        if b.use_lanes(lanes) {
-            out.push(b);
-        } else {
-            eprintln!("no {lanes}-lane kernel on this CPU: not tested here");
-        }
+        assert!(lanes.iter().all(|&l| !b.use_lanes(l)), "two rows: nothing to factor");
+        assert!(!b.vectorized());
+        return vec![b];
     }
-    out
+    lanes
+        .into_iter()
+        .map(|l| {
+            let mut b = BatchSolver::new(h, w).unwrap();
+            assert!(b.use_lanes(l));
+            b
+        })
+        .collect()
 }
 
 #[test]

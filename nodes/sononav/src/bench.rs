@@ -105,7 +105,7 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
         // Different images, one per lane: one at a time, then as one batch (per map), with
         // each lane kernel this CPU has.
         let mut batch = confidence_map::batch::BatchSolver::new(n, n)?;
-        let mut kernels: Vec<usize> = [8, 4].into_iter().filter(|&l| batch.use_lanes(l)).collect();
+        let mut kernels = confidence_map::batch::available_lanes();
         if kernels.is_empty() {
             kernels.push(0); // no lane kernel: the fallback, one image at a time
         }

@@ -577,25 +577,25 @@ pub fn bench_env(steps: usize) -> anyhow::Result<()> {
     // The same environment, eight of them stepped together: their maps in two batches of 4
     // (AVX2).
     let (batched, kernel) = {
-        let lanes = confidence_map::batch::MAX_LANES;
+        let count = confidence_map::batch::MAX_LANES;
         let mut rng2 = sim_probe::noise::Rng::new(2);
         let mut v =
-            rl_policy::env::VecNavEnv::new(&ph, StdView::Psl, EnvConfig { asr: true, ..Default::default() }, lanes)
+            rl_policy::env::VecNavEnv::new(&ph, StdView::Psl, EnvConfig { asr: true, ..Default::default() }, count)
                 .map_err(anyhow::Error::msg)?;
-        for i in 0..lanes {
+        for i in 0..count {
             v.reset(i, &mut rng2);
         }
-        let rounds = steps.div_ceil(lanes);
+        let rounds = steps.div_ceil(count);
         let t = Instant::now();
         for _ in 0..rounds {
-            let acts: Vec<_> = (0..lanes).map(|_| sim_probe::Action::ALL[(rng2.next_u64() % 10) as usize]).collect();
+            let acts: Vec<_> = (0..count).map(|_| sim_probe::Action::ALL[(rng2.next_u64() % 10) as usize]).collect();
             for (i, (_, info)) in v.step(&acts).iter().enumerate() {
                 if info.end.is_some() {
                     v.reset(i, &mut rng2);
                 }
             }
         }
-        ((rounds * lanes) as f64 / t.elapsed().as_secs_f64(), v.kernel_name())
+        ((rounds * count) as f64 / t.elapsed().as_secs_f64(), v.kernel_name())
     };
     let fast = rate(EnvConfig { asr: true, confidence_downsample: 2, obs_size: 75, ..Default::default() })?;
     let none = rate(EnvConfig { asr: false, ..Default::default() })?;
