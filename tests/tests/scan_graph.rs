@@ -6,8 +6,10 @@
 //!    its table and figure;
 //! 2. a goal is canceled through the action and ends canceled;
 //! 3. malformed and out-of-order inputs are dropped with a diagnostic, nothing panics;
-//! 4. killing sim_probe mid-scan makes the coordinator hold and report it within 0.5 s, and
-//!    the goal ends aborted.
+//! 4. stopping sim_probe mid-scan for 2 s (SIGSTOP, SIGCONT) holds the probe, and the
+//!    acquisition then completes;
+//! 5. killing sim_probe mid-scan makes the coordinator hold and report it within 0.5 s, and
+//!    the goal ends aborted once the inputs have not come back within the resume timeout.
 
 use futures::StreamExt;
 use sim_probe::node::to_msg;
@@ -227,7 +229,42 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     }
     tokio::time::sleep(Duration::from_millis(500)).await;
 
-    // 4. The robot dies mid-scan: hold within 0.5 s, goal aborted.
+    // 4. The robot stalls mid-scan (SIGSTOP for 2 s, then SIGCONT): the coordinator holds,
+    //    then goes on when the inputs return, and the acquisition completes.
+    let id = send(&client, 0, 12).await;
+    first_feedback(&client, id, &coord).await;
+    while status.try_recv().is_some() {}
+    let pid = sim.child.as_ref().unwrap().id().to_string();
+    assert!(Command::new("kill").args(["-STOP", &pid]).status().unwrap().success());
+    let stopped = Instant::now();
+    let held = tokio::time::timeout(Duration::from_secs(2), async {
+        loop {
+            let s = status.recv().await;
+            if s.state == ScanStatus::STATE_HOLDING && s.detail.starts_with("coordinator: ") {
+                return (stopped.elapsed(), s.detail);
+            }
+        }
+    })
+    .await;
+    tokio::time::sleep(Duration::from_secs(2).saturating_sub(stopped.elapsed())).await;
+    assert!(Command::new("kill").args(["-CONT", &pid]).status().unwrap().success());
+    let (held_after, detail) =
+        held.unwrap_or_else(|_| panic!("no hold while sim_probe was stopped:\n{}", coord.text()));
+    assert!(held_after <= Duration::from_millis(500), "held after {held_after:?}: {detail}");
+    let (st, Msg(res)) = tokio::time::timeout(Duration::from_secs(120), client.async_request_result(id))
+        .await
+        .expect("result within 120 s")
+        .expect("result");
+    // The search ran to its end (a view found, or none among the candidates), not aborted.
+    assert!(
+        [AcquireViewResult::OUTCOME_SUCCEEDED, AcquireViewResult::OUTCOME_NO_CANDIDATE].contains(&res.outcome),
+        "{st:?} {res:?}\ncoordinator:\n{}",
+        coord.text()
+    );
+    assert!(coord.text().contains("resuming after"), "the coordinator says it resumed:\n{}", coord.text());
+    eprintln!("stalled 2 s: held after {held_after:?}, then completed ({:?}, {} steps)", res.outcome, res.steps);
+
+    // 5. The robot dies mid-scan: hold within 0.5 s, goal aborted (after the resume timeout).
     let id = send(&client, 2, 120).await;
     first_feedback(&client, id, &coord).await;
     while status.try_recv().is_some() {}

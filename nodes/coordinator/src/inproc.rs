@@ -70,7 +70,7 @@ pub fn run<P: Patient, S: SimProbe>(
                 Output::Target(p) => sim.move_to(&p),
                 Output::Finished(f) => done = Some(f),
                 Output::Feedback { pose, .. } => ep.trajectory.push(pose),
-                Output::Hold { .. } | Output::Dropped(_) => {}
+                Output::Hold { .. } | Output::Resumed { .. } | Output::Dropped(_) => {}
             }
         }
         let after = m.state();

@@ -15,11 +15,12 @@
 //! | state \ event    | Goal          | Cancel         | Pose                       | Image                         | Decision / Recognition            | Tick                         | GuardRejected / CouplingLost |
 //! |------------------|---------------|----------------|----------------------------|-------------------------------|-----------------------------------|------------------------------|------------------------------|
 //! | Idle             | start → AwaitImage (or reject: no/stale input) | · | keep (d) | keep (d) | ·                       | ·                            | ·                            |
-//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale / not arriving → Holding | hold → Holding             |
-//! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Holding              | hold → Holding               |
-//! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale or answers late → Holding | hold → Holding |
-//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale / not arriving → Holding | hold → Holding             |
-//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? next waypoint, or note time at the candidate | first image after arrival → result, Idle | kept for its image (e) | stale / not arriving → Holding | hold → Holding             |
+//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale → Stalled; not arriving → Holding | hold → Holding             |
+//! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Stalled              | hold → Holding               |
+//! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale → Stalled; answers late → Holding | hold → Holding |
+//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | hold → Holding             |
+//! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? next waypoint, or note time at the candidate | first image after arrival → result, Idle | kept for its image (e) | stale → Stalled; not arriving → Holding | hold → Holding             |
+//! | Stalled          | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | kept for its image (e)            | fresh and the probe where held → resume (the target again, or a new decision); else after `resume_timeout_s`, or moved → Holding | hold → Holding |
 //! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
 //!
 //! A step (DESIGN.md §8): the decision image's recognition adds the pose to the candidates when
@@ -29,6 +30,10 @@
 //! moves of at most `max_move_mm` / `max_move_deg`, which the robot's guard accepts), else a
 //! random reposition while steps remain, else the result. Without the recognizer (the RL-only
 //! rows of Table III) the result is where the step reaches 0 or the limit stops it.
+//!
+//! A stall (no image or pose for `stale_s`) holds the probe and waits: when the inputs come
+//! back within `resume_timeout_s` with the probe where it was held, the goal goes on (at most
+//! `max_resumes` times per goal); otherwise it is aborted with the reason.
 
 pub mod inproc;
 
@@ -73,6 +78,11 @@ pub struct Config {
     pub stale_s: f64,
     /// Policy and recognizer must answer a decision image within this.
     pub answer_timeout_s: f64,
+    /// A stall of the inputs holds the probe and waits this long for them to come back (the
+    /// probe where it was held) before the goal is aborted.
+    pub resume_timeout_s: f64,
+    /// How many stalls one goal may resume from; the next one aborts it.
+    pub max_resumes: u32,
     /// A recognition with P(view) above this makes the pose a candidate.
     pub p_candidate: f64,
     /// Use the view recognizer (the dual-agent method); false = RL only.
@@ -101,6 +111,8 @@ impl Default for Config {
             // Held within 0.5 s of the last input even with a 50 ms tick.
             stale_s: 0.3,
             answer_timeout_s: 2.0,
+            resume_timeout_s: 5.0,
+            max_resumes: 3,
             p_candidate: 0.5,
             use_recognizer: true,
             seed: 0,
@@ -139,6 +151,7 @@ impl Config {
             self.arrive_timeout_s,
             self.stale_s,
             self.answer_timeout_s,
+            self.resume_timeout_s,
             self.max_move_mm,
             self.max_move_deg,
         ];
@@ -163,17 +176,20 @@ pub enum State {
     Deciding,
     Repositioning,
     GoingToCandidate,
+    /// Inputs stalled mid-goal: the probe is held; the goal resumes when they come back.
+    Stalled,
     Holding,
 }
 
 impl State {
-    pub const ALL: [State; 7] = [
+    pub const ALL: [State; 8] = [
         State::Idle,
         State::Moving,
         State::AwaitImage,
         State::Deciding,
         State::Repositioning,
         State::GoingToCandidate,
+        State::Stalled,
         State::Holding,
     ];
     pub fn is_active(self) -> bool {
@@ -274,6 +290,10 @@ pub enum Output {
         candidates: Vec<Pose>,
     },
     Finished(Finish),
+    /// The inputs came back after a stall: the goal goes on (why it had stalled).
+    Resumed {
+        reason: String,
+    },
     /// An input was dropped (out of order, malformed, answer to another image).
     Dropped(String),
 }
@@ -311,6 +331,11 @@ pub struct Machine<P: Patient> {
     /// Answers that came before their image (newest last, bounded).
     early: std::collections::VecDeque<(Nanos, Early)>,
     hold_reason: String,
+    /// The state a stall interrupted, when, the pose it held, and the stalls of this goal.
+    stalled_from: State,
+    stall_since: Nanos,
+    stall_pose: Pose,
+    resumes: u32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -360,6 +385,10 @@ impl<P: Patient> Machine<P> {
             recognition: None,
             early: Default::default(),
             hold_reason: String::new(),
+            stalled_from: State::Idle,
+            stall_since: 0,
+            stall_pose: Pose::new(sim_probe::Mat3::IDENTITY, [0.0; 3]),
+            resumes: 0,
         })
     }
 
@@ -502,6 +531,7 @@ impl<P: Patient> Machine<P> {
         self.route.clear();
         self.early.clear();
         self.hold_reason.clear();
+        self.resumes = 0;
         self.fresh_search();
         let pose = self.pose().expect("fresh inputs");
         self.target = pose;
@@ -615,9 +645,10 @@ impl<P: Patient> Machine<P> {
                     self.state = State::Idle;
                 }
             }
+            State::Stalled => self.on_stalled_tick(now, out),
             _ => {
                 if let Err(e) = self.inputs_fresh(now) {
-                    return self.hold(format!("stale input: {e}"), out);
+                    return self.stall(now, format!("stale input: {e}"), out);
                 }
                 let moving = matches!(self.state, State::Moving | State::Repositioning | State::GoingToCandidate);
                 if moving && self.arrived.is_none() && secs(now - self.target_sent) > self.cfg.arrive_timeout_s {
@@ -635,6 +666,55 @@ impl<P: Patient> Machine<P> {
                     };
                     self.hold(format!("no answer from the {missing} within {} s", self.cfg.answer_timeout_s), out);
                 }
+            }
+        }
+    }
+
+    /// Stale inputs mid-goal: hold the probe and wait for them (up to `max_resumes` times).
+    fn stall(&mut self, now: Nanos, reason: String, out: &mut Vec<Output>) {
+        if self.resumes >= self.cfg.max_resumes {
+            return self.hold(format!("{reason} (after {} resumed stalls)", self.resumes), out);
+        }
+        let Some(pose) = self.pose() else { return self.hold(reason, out) };
+        out.push(Output::Hold { reason: format!("{reason}; waiting up to {} s for it", self.cfg.resume_timeout_s) });
+        self.stalled_from = self.state;
+        self.stall_since = now;
+        self.stall_pose = pose;
+        self.hold_reason = reason;
+        self.state = State::Stalled;
+    }
+
+    fn on_stalled_tick(&mut self, now: Nanos, out: &mut Vec<Output>) {
+        if self.inputs_fresh(now).is_err() {
+            if secs(now - self.stall_since) > self.cfg.resume_timeout_s {
+                let reason = format!("{} for more than {} s", self.hold_reason, self.cfg.resume_timeout_s);
+                self.hold(reason, out);
+            }
+            return;
+        }
+        let pose = self.pose().expect("fresh inputs");
+        let (d, th) = pose.distance(&self.stall_pose);
+        // The probe must be where it was held (the arrival tolerance, ×4 for the hold's settling).
+        if d * 1000.0 > 4.0 * self.cfg.arrive_mm || th.to_degrees() > 4.0 * self.cfg.arrive_deg {
+            let reason = format!("the probe moved {:.1} mm / {:.1}° while held", d * 1000.0, th.to_degrees());
+            return self.hold(reason, out);
+        }
+        self.resumes += 1;
+        out.push(Output::Resumed { reason: std::mem::take(&mut self.hold_reason) });
+        match self.stalled_from {
+            // On the way somewhere: go on there.
+            s @ (State::Moving | State::Repositioning | State::GoingToCandidate) => {
+                let t = self.target;
+                self.send(now, t, s, out);
+            }
+            // Waiting for or deciding on an image: decide again on the next one.
+            _ => {
+                self.target = pose;
+                self.arrived = Some(now + self.settle());
+                self.action = None;
+                self.recognition = None;
+                self.early.clear();
+                self.state = State::AwaitImage;
             }
         }
     }

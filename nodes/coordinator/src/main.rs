@@ -142,7 +142,7 @@ fn status_code(s: State) -> u8 {
         State::AwaitImage | State::Deciding => ScanStatus::STATE_NAVIGATING,
         State::Repositioning => ScanStatus::STATE_REPOSITIONING,
         State::GoingToCandidate => ScanStatus::STATE_GOING_TO_CANDIDATE,
-        State::Holding => ScanStatus::STATE_HOLDING,
+        State::Stalled | State::Holding => ScanStatus::STATE_HOLDING,
     }
 }
 
@@ -313,6 +313,10 @@ impl Coordinator {
                     }
                 }
                 Output::Finished(f) => self.finished(f),
+                Output::Resumed { reason } => {
+                    tracing::info!("resuming after: {reason}");
+                    self.publish_status(ScanStatus::STATE_NAVIGATING, format!("resumed after: {reason}"), None);
+                }
                 // The agents answer every image; answers to the others are routine.
                 Output::Dropped(why) if why.contains("waiting for") => tracing::debug!("dropped: {why}"),
                 Output::Dropped(why) => tracing::warn!("dropped: {why}"),
@@ -440,8 +444,10 @@ impl Coordinator {
     }
 
     fn on_status(&mut self, s: ScanStatus) {
-        let refusal = matches!(s.state, ScanStatus::STATE_HOLDING | ScanStatus::STATE_FAILED);
-        if refusal && !s.detail.starts_with(ME) {
+        // Another node failed (a refused target, a safety hold). A robot that holds for a
+        // stalled state reports HOLDING: the stall shows in this node's own inputs and is
+        // waited out there.
+        if s.state == ScanStatus::STATE_FAILED && !s.detail.starts_with(ME) {
             self.handle(Event::GuardRejected { reason: s.detail });
         }
     }

@@ -118,6 +118,11 @@ fn rig_in(s: State) -> Rig {
             let st = r.image();
             r.answer(st, 1, p);
         }
+        State::Stalled => {
+            r.goal();
+            r.tick(400);
+            r.feed(Event::Tick);
+        }
         State::Holding => {
             r.goal();
             r.feed(Event::GuardRejected { reason: "test".into() });
@@ -158,7 +163,7 @@ fn event(r: &mut Rig, kind: &str) -> Event {
 fn every_state_and_event_pair_follows_the_table() {
     use State::*;
     // Next state for each (state, event) in Event::KINDS order.
-    let table: [(State, [State; 9]); 7] = [
+    let table: [(State, [State; 9]); 8] = [
         (Idle, [AwaitImage, Idle, Idle, Idle, Idle, Idle, Idle, Idle, Idle]),
         (Moving, [Moving, Idle, AwaitImage, Moving, Moving, Moving, Moving, Holding, Holding]),
         (AwaitImage, [AwaitImage, Idle, AwaitImage, Deciding, AwaitImage, AwaitImage, AwaitImage, Holding, Holding]),
@@ -191,6 +196,7 @@ fn every_state_and_event_pair_follows_the_table() {
                 Holding,
             ],
         ),
+        (Stalled, [Stalled, Idle, Stalled, Stalled, Stalled, Stalled, Stalled, Holding, Holding]),
         (Holding, [AwaitImage, Holding, Holding, Holding, Holding, Holding, Idle, Holding, Holding]),
     ];
     assert_eq!(table.map(|t| t.0), State::ALL);
@@ -409,8 +415,9 @@ fn malformed_and_out_of_order_inputs_are_dropped_with_a_diagnostic() {
 }
 
 #[test]
-fn stale_inputs_hold_within_half_a_second() {
-    let stale_ms = (Config::default().stale_s * 1000.0) as i64;
+fn stale_inputs_hold_within_half_a_second_and_abort_when_they_do_not_come_back() {
+    let cfg = Config::default();
+    let stale_ms = (cfg.stale_s * 1000.0) as i64;
     for stale in ["pose", "image"] {
         let mut r = rig_in(State::AwaitImage);
         let t0 = r.now;
@@ -430,19 +437,88 @@ fn stale_inputs_hold_within_half_a_second() {
             }
             r.feed(Event::Tick);
             if k * 50 < stale_ms {
-                assert!(r.m.state().is_active(), "{stale}: held after only {} ms", k * 50);
+                assert!(r.m.state() != State::Stalled, "{stale}: held after only {} ms", k * 50);
             }
             if k * 50 >= stale_ms + 50 {
-                assert_eq!(r.m.state(), State::Holding, "{stale}: still active after {} ms", k * 50);
+                assert_eq!(r.m.state(), State::Stalled, "{stale}: not held after {} ms", k * 50);
             }
         }
-        assert_eq!(r.m.state(), State::Holding, "{stale}");
         assert!(r.m.hold_reason().contains(stale), "{}", r.m.hold_reason());
-        assert!(r.out.iter().any(|o| matches!(o, Output::Hold { .. })));
-        assert_eq!(r.finished().last().unwrap().outcome, Outcome2::Aborted);
+        assert!(r.out.iter().any(|o| matches!(o, Output::Hold { .. })), "the probe is held");
+        assert!(r.finished().is_empty(), "a stall does not end the goal");
+        // Nothing comes back within resume_timeout_s: aborted, with the reason.
+        r.tick((cfg.resume_timeout_s * 1000.0) as i64);
+        r.feed(Event::Tick);
+        assert_eq!(r.m.state(), State::Holding, "{stale}");
+        let f = r.finished();
+        assert_eq!(f.last().unwrap().outcome, Outcome2::Aborted);
+        assert!(f.last().unwrap().message.contains(stale), "{}", f.last().unwrap().message);
         // Goals are refused until the inputs come back.
         r.feed(Event::Goal { view: StdView::Tsp, max_steps: 0 });
         assert_eq!(r.finished().last().unwrap().outcome, Outcome2::Rejected);
+    }
+}
+
+/// A rig in `state` whose inputs then stop for `gap_ms`, and come back with the probe at `back`.
+fn stall_and_return(state: State, gap_ms: i64, back: Option<Pose>) -> Rig {
+    let mut r = rig_in(state);
+    let held = r.m.pose().unwrap();
+    r.tick(gap_ms);
+    r.feed(Event::Tick);
+    assert_eq!(r.m.state(), State::Stalled, "{state:?}: held");
+    r.tick(1);
+    let p = back.unwrap_or(held);
+    r.feed(Event::Pose { stamp: r.now, pose: p });
+    r.feed(Event::Image { stamp: r.now });
+    r.feed(Event::Tick);
+    r
+}
+
+#[test]
+fn a_stall_resumes_the_goal_when_the_inputs_return_with_the_probe_where_it_was_held() {
+    // Deciding when the inputs stop for 2 s: a new decision on the next image, then on to the end.
+    let mut r = stall_and_return(State::Deciding, 2_000, None);
+    assert_eq!(r.m.state(), State::AwaitImage);
+    assert!(r.out.iter().any(|o| matches!(o, Output::Resumed { reason } if reason.contains("stale"))));
+    let before = r.m.steps;
+    r.step(0, 0.9);
+    assert_eq!(r.m.steps, before + 1, "the goal goes on");
+    assert!(r.finished().is_empty());
+    // Moving when they stop: the same target is sent again.
+    let mut r = rig_in(State::Moving);
+    let target = r.m.target();
+    let held = r.m.pose().unwrap();
+    r.tick(2_000);
+    r.feed(Event::Tick);
+    r.out.clear();
+    r.tick(1);
+    r.feed(Event::Pose { stamp: r.now, pose: held });
+    r.feed(Event::Image { stamp: r.now });
+    r.feed(Event::Tick);
+    assert_eq!(r.m.state(), State::Moving);
+    assert!(r.out.iter().any(|o| matches!(o, Output::Target(t) if *t == target)), "{:?}", r.out);
+    // The probe is elsewhere when they come back: aborted with the reason.
+    let r = stall_and_return(State::Deciding, 1_000, Some(upright(0.02, 0.0, 0.0)));
+    assert_eq!(r.m.state(), State::Holding);
+    assert!(r.finished().last().unwrap().message.contains("moved"), "{:?}", r.finished());
+    // At most max_resumes stalls per goal; the next one aborts.
+    let cfg = Config { max_resumes: 1, ..quick() };
+    let mut r = Rig::new(cfg);
+    r.goal();
+    for round in 0..2 {
+        let held = r.m.pose().unwrap();
+        r.tick(500);
+        r.feed(Event::Tick);
+        if round == 1 {
+            assert_eq!(r.m.state(), State::Holding);
+            assert!(r.finished().last().unwrap().message.contains("after 1 resumed"), "{:?}", r.finished());
+            break;
+        }
+        r.tick(1);
+        r.feed(Event::Pose { stamp: r.now, pose: held });
+        r.feed(Event::Image { stamp: r.now });
+        r.feed(Event::Tick);
+        assert_eq!(r.m.state(), State::AwaitImage);
     }
 }
 

@@ -5,11 +5,13 @@
 //! LBRWrenchCommand: joint positions in rad, wrench in N / N·m in the flange frame) at the
 //! driver's rate, and `/probe/pose` (FK of the measured joints).
 //!
-//! - [`guard`]: the safety checks; nothing that fails them is sent.
+//! - [`guard`]: the safety checks; nothing that fails them is sent, holds included: every
+//!   command against the *measured* joints of a fresh state (its own stamp, a commanding
+//!   wrench session), the wrench against its bounds and rate, the contact force estimated
+//!   from `external_torque`.
 //! - [`commander`]: guard → IK (seeded from the measured joints) → velocity-limited joint
-//!   interpolation + contact force; stale state → hold.
-
-//!   first-order lag, skin contact along the compliant axis.
+//!   interpolation from where the robot is + a ramped contact force; anything that forbids
+//!   commanding → a hold with its reason.
 //!
 //! Kinematics (URDF, FK, IK) live in `sononav-kinematics`; the simulated robot in `sim_probe`.
 

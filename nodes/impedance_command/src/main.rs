@@ -8,6 +8,7 @@
 use anyhow::Context;
 use impedance_command::{CommandConfig, Commander, Reject, Tick};
 use serde::{Deserialize, Serialize};
+use sononav_kinematics::geom::PoseError;
 use sononav_kinematics::{Chain, Pose, Quat};
 use sononav_msgs::geometry_msgs::TransformStamped;
 use sononav_msgs::geometry_msgs::{self, PoseStamped};
@@ -16,7 +17,7 @@ use sononav_msgs::sensor_msgs::JointState;
 use sononav_msgs::sononav_msgs::ScanStatus;
 use sononav_msgs::std_msgs::{Header, StringMsg};
 use sononav_msgs::tf2_msgs::TFMessage;
-use sononav_runtime::{RosArgs, RosNode, Shutdown, qos};
+use sononav_runtime::{Live, RosArgs, RosNode, Shutdown, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default)]
@@ -50,14 +51,30 @@ fn to_msg(p: &Pose) -> geometry_msgs::Pose {
     }
 }
 
-fn from_msg(p: &geometry_msgs::Pose) -> Option<Pose> {
-    let o = &p.orientation;
-    Pose::from_position_quat([p.position.x, p.position.y, p.position.z], Quat { w: o.w, x: o.x, y: o.y, z: o.z }).ok()
+/// A target from the wire: finite, a unit quaternion (±1e-3, then normalised), in the world
+/// frame (an empty frame means the world).
+fn target_of(t: &PoseStamped, world: &str) -> Result<Pose, Reject> {
+    if !t.header.frame_id.is_empty() && t.header.frame_id != world {
+        return Err(Reject::WrongFrame(t.header.frame_id.clone(), world.to_string()));
+    }
+    let (p, o) = (&t.pose.position, &t.pose.orientation);
+    Pose::from_position_quat([p.x, p.y, p.z], Quat { w: o.w, x: o.x, y: o.y, z: o.z }).map_err(|e| match e {
+        PoseError::NonFinite => Reject::NonFinite("target pose"),
+        PoseError::NotUnit(n) => Reject::NonUnitQuaternion(n),
+    })
 }
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
-    let (mut node, cfg) = RosNode::start("impedance_command", RosArgs::from_env()?, &Config::default())?;
+    // While running, `ros2 param set` applies the motion parameters (through the commander's
+    // own validation); the guard's limits, the rate, the URDF and the stiffness the robot
+    // controller was set up with are read-only.
+    let live = Live {
+        names: vec!["velocity_fraction".into(), "contact_force_n".into()],
+        validate: Box::new(|c: &Config| c.command.validate().map_err(|e| e.to_string())),
+    };
+    let (mut node, cfg, mut updates) =
+        RosNode::start_live("impedance_command", RosArgs::from_env()?, &Config::default(), live)?;
     let (chain, urdf_text) = if cfg.urdf.is_empty() {
         (Chain::iiwa7_probe(), sononav_kinematics::chain::IIWA7_PROBE_URDF.to_string())
     } else {
@@ -66,7 +83,7 @@ async fn main() -> anyhow::Result<()> {
         (Chain::from_urdf_file(path, "lbr_link_0", "lbr_link_ee", "probe")?, text)
     };
     let joint_names: Vec<String> = chain.joints.iter().map(|j| j.name.clone()).collect();
-    let mut core = Commander::new(chain, cfg.command.clone()).map_err(anyhow::Error::msg).context("configuration")?;
+    let mut core = Commander::new(chain, cfg.command.clone()).context("configuration")?;
     let targets = node.subscription::<PoseStamped>("/probe/target_pose", qos::reliable())?;
     let states = node.subscription::<LBRState>("/lbr/state", qos::sensor_data())?;
     let command = node.publisher::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?;
@@ -99,7 +116,7 @@ async fn main() -> anyhow::Result<()> {
             })
             .collect(),
     };
-    tf_static.publish(tf_of(core.chain.static_transforms(), node.now()))?;
+    tf_static.publish(tf_of(core.chain().static_transforms(), node.now()))?;
     let cartesian = if cfg.cartesian_target_topic.is_empty() {
         None
     } else {
@@ -120,13 +137,16 @@ async fn main() -> anyhow::Result<()> {
             tracing::warn!("{e}");
         }
     };
-    let mut holding = false;
+    let mut last_kind = None;
+    let mut publish_failing = false;
+    let start = std::time::Instant::now();
+    let wall_ns = || start.elapsed().as_nanos() as i64;
     tracing::info!("commanding at {} Hz", cfg.command.rate_hz);
     loop {
         tokio::select! {
             s = states.recv() => {
                 let now = node.now();
-                match core.on_state(s.measured_joint_position, now.to_nanos()) {
+                match core.on_state(&s) {
                     Ok(()) => {
                         let _ = joint_states.publish(JointState {
                             header: Header::new(now, ""),
@@ -135,7 +155,7 @@ async fn main() -> anyhow::Result<()> {
                             velocity: vec![],
                             effort: vec![],
                         });
-                        let _ = tf.publish(tf_of(core.chain.joint_transforms(&s.measured_joint_position), now));
+                        let _ = tf.publish(tf_of(core.chain().joint_transforms(&s.measured_joint_position), now));
                         if let Some(p) = core.measured_pose() {
                             let _ = pose.publish(PoseStamped { header: Header::new(now, cfg.world_frame.clone()), pose: to_msg(&p) });
                         }
@@ -144,34 +164,61 @@ async fn main() -> anyhow::Result<()> {
                 }
             }
             t = targets.recv() => {
-                let result = match from_msg(&t.pose) {
-                    Some(p) if t.header.frame_id.is_empty() || t.header.frame_id == cfg.world_frame => core.on_target(&p, node.now().to_nanos()),
-                    Some(_) => Err(Reject::NonFinite("frame (target not in the world frame)")),
-                    None => Err(Reject::NonFinite("target pose")),
-                };
+                let result = target_of(&t, &cfg.world_frame).and_then(|p| core.on_target(&p, node.now().to_nanos(), wall_ns()));
                 match result {
                     Ok(_) => {
                         if let Some(p) = &cartesian {
                             let _ = p.publish(PoseStamped { header: Header::new(node.now(), cfg.world_frame.clone()), pose: t.pose });
                         }
                     }
-                    Err(why) => report(&why, false, &node),
+                    Err(why) => report(&why, why.is_transient(), &node),
                 }
             }
             _ = tick.tick() => {
-                match core.tick(node.now().to_nanos()) {
-                    Tick::Idle => {}
-                    Tick::Command(c) => {
-                        holding = false;
-                        let _ = command.publish(c);
-                    }
-                    Tick::Hold(c, why) => {
-                        if !holding {
-                            report(&why, true, &node);
-                            holding = true;
+                let out = core.tick(node.now().to_nanos(), wall_ns());
+                let (cmd, why) = match out {
+                    Tick::Idle => (None, None),
+                    Tick::Command(c) => (Some(c), None),
+                    Tick::Hold(c, why) => (Some(c), Some(why)),
+                    Tick::Silent(why) => (None, Some(why)),
+                };
+                // Each new kind of hold reason is reported once, until commanding resumes.
+                match &why {
+                    Some(w) => {
+                        let kind = std::mem::discriminant(w);
+                        if last_kind != Some(kind) {
+                            // A stalled state holds and waits (the coordinator sees the stall
+                            // itself); anything else also fails the goal.
+                            report(w, w.is_transient(), &node);
+                            last_kind = Some(kind);
                         }
-                        let _ = command.publish(c);
                     }
+                    None => {
+                        if last_kind.take().is_some() {
+                            tracing::info!("commanding again");
+                        }
+                    }
+                }
+                if let Some(c) = cmd
+                    && let Err(e) = command.publish(c)
+                {
+                    // Once per failure streak: the driver sees no command and stops on its own.
+                    if !publish_failing {
+                        tracing::error!("publishing /lbr/command/wrench failed: {e}");
+                    }
+                    publish_failing = true;
+                } else {
+                    publish_failing = false;
+                }
+            }
+            c = updates.recv() => {
+                match core.set_config(c.command) {
+                    Ok(()) => tracing::info!(
+                        "now velocity_fraction {}, contact_force_n {} N",
+                        core.config().velocity_fraction,
+                        core.config().contact_force_n
+                    ),
+                    Err(e) => tracing::error!("parameter change not applied: {e}"),
                 }
             }
             _ = shutdown.recv() => break,

@@ -21,8 +21,8 @@ pub mod raw;
 
 pub use args::RosArgs;
 pub use discovery::DiscoveryConfig;
-pub use node::{Publisher, RosNode, Shutdown, Subscription, shutdown_signal};
-pub use params::ParamValue;
+pub use node::{ConfigUpdates, Publisher, RosNode, Shutdown, Subscription, shutdown_signal};
+pub use params::{Live, ParamValue};
 pub use raw::{RawMessage, RawPublisher, RawSample, RawSubscription};
 /// The ROS 2 client library, for peers in tests and for services and actions.
 pub use ros2_client;

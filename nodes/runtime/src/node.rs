@@ -41,6 +41,19 @@ pub fn ros_topic_and_type(dds_topic: &str, dds_type: &str) -> Option<(String, St
     }
 }
 
+/// Configurations accepted through `ros2 param set`, in order, for the node to apply.
+pub struct ConfigUpdates<C>(tokio::sync::mpsc::UnboundedReceiver<C>);
+
+impl<C> ConfigUpdates<C> {
+    /// The next accepted configuration (pending forever on a node without live parameters).
+    pub async fn recv(&mut self) -> C {
+        match self.0.recv().await {
+            Some(c) => c,
+            None => std::future::pending().await,
+        }
+    }
+}
+
 /// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph).
 pub struct RosNode {
     node: ros2_client::Node,
@@ -55,12 +68,30 @@ impl RosNode {
     /// Starts a node named `default_name` (unless `-r __node:=` renames it), resolving its
     /// `Config` from `defaults`, params files and `-p`, and declaring every field as a ROS 2
     /// parameter. Returns the node and the resolved configuration.
+    /// Its parameters are read-only while it runs: `ros2 param set` of a new value is refused
+    /// with that reason (see [`RosNode::start_live`] for nodes that apply changes).
     pub fn start<C>(default_name: &str, args: RosArgs, defaults: &C) -> Result<(RosNode, C)>
     where
-        C: Serialize + DeserializeOwned,
+        C: Serialize + DeserializeOwned + Send + 'static,
     {
         let discovery = DiscoveryConfig::from_env()?;
         Self::start_in(&discovery, default_name, args, defaults)
+    }
+
+    /// Like [`RosNode::start`], and `ros2 param set` of a parameter in `live` is validated as a
+    /// whole configuration by `live.validate`, then delivered on the returned [`ConfigUpdates`]
+    /// for the node to use; anything else is refused with the reason.
+    pub fn start_live<C>(
+        default_name: &str,
+        args: RosArgs,
+        defaults: &C,
+        live: params::Live<C>,
+    ) -> Result<(RosNode, C, ConfigUpdates<C>)>
+    where
+        C: Serialize + DeserializeOwned + Send + 'static,
+    {
+        let discovery = DiscoveryConfig::from_env()?;
+        Self::start_live_in(&discovery, default_name, args, defaults, live)
     }
 
     /// Like [`RosNode::start`], on an explicit domain and discovery range.
@@ -71,7 +102,22 @@ impl RosNode {
         defaults: &C,
     ) -> Result<(RosNode, C)>
     where
-        C: Serialize + DeserializeOwned,
+        C: Serialize + DeserializeOwned + Send + 'static,
+    {
+        let (node, cfg, _) = Self::start_live_in(discovery, default_name, args, defaults, params::Live::none())?;
+        Ok((node, cfg))
+    }
+
+    /// Like [`RosNode::start_live`], on an explicit domain and discovery range.
+    pub fn start_live_in<C>(
+        discovery: &DiscoveryConfig,
+        default_name: &str,
+        args: RosArgs,
+        defaults: &C,
+        live: params::Live<C>,
+    ) -> Result<(RosNode, C, ConfigUpdates<C>)>
+    where
+        C: Serialize + DeserializeOwned + Send + 'static,
     {
         logging::init(args.log_level.as_deref());
         let name = args.node_name.clone().unwrap_or_else(|| default_name.to_string());
@@ -80,19 +126,29 @@ impl RosNode {
         let resolved = params::resolve(&fqn, &args, defaults)?;
         let context = create_context(discovery)?;
 
-        let declared = resolved.values.clone();
+        let current = std::sync::Arc::new(std::sync::Mutex::new(resolved.values.clone()));
+        let live = std::sync::Arc::new(live);
+        let (tx, rx) = tokio::sync::mpsc::unbounded_channel();
         let mut options = NodeOptions::new().enable_rosout(true).start_parameter_services(true);
         for (k, v) in &resolved.values {
             options = options.declare_parameter(k, v.to_ros2());
         }
+        let (cur, lv) = (current.clone(), live.clone());
         options = options.parameter_validator(Box::new(move |name, value| {
-            let Some(decl) = declared.get(name) else {
-                return Err(format!("unknown parameter {name}"));
-            };
-            ParamValue::from_ros2(value)
-                .coerce_to(decl)
-                .map(|_| ())
-                .ok_or_else(|| format!("{name} is a {}, not a {:?}", decl.type_name(), value))
+            let values = cur.lock().unwrap_or_else(|e| e.into_inner());
+            params::decide_set(&lv, &values, name, &ParamValue::from_ros2(value)).map(|_| ())
+        }));
+        // Applying runs after the validator accepted: record the value, hand the node its new
+        // configuration.
+        options = options.parameter_set_action(Box::new(move |name, value| {
+            let mut values = current.lock().unwrap_or_else(|e| e.into_inner());
+            let (next, cfg) = params::decide_set(&live, &values, name, &ParamValue::from_ros2(value))?;
+            *values = next;
+            if let Some(cfg) = cfg {
+                tracing::info!("parameter {name} set to {:?}", ParamValue::from_ros2(value));
+                let _ = tx.send(cfg);
+            }
+            Ok(())
         }));
         let node_name = NodeName::new(&namespace, &name)
             .map_err(|e| RuntimeError::Name { name: fqn.clone(), reason: format!("{e:?}") })?;
@@ -115,11 +171,77 @@ impl RosNode {
             if discovery.localhost_only { "loopback only" } else { "all interfaces" }
         );
         let config = resolved.config;
-        Ok((RosNode { node, name, namespace, args, params: resolved.values, _context: context }, config))
+        Ok((
+            RosNode { node, name, namespace, args, params: resolved.values, _context: context },
+            config,
+            ConfigUpdates(rx),
+        ))
     }
 
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// `ros2 param set` from here: sets `name` on the node `target` (`/ns/name`) through its
+    /// `set_parameters` service. `Ok(Err(reason))` when that node refuses the value.
+    pub async fn set_parameter_of(
+        &mut self,
+        target: &str,
+        name: &str,
+        value: &ParamValue,
+        timeout: std::time::Duration,
+    ) -> Result<std::result::Result<(), String>> {
+        use ros2_client::rcl_interfaces::{SetParametersRequest, SetParametersResponse};
+        let client = self.parameter_client::<SetParametersRequest, SetParametersResponse>(target, "SetParameters")?;
+        let dds = |e: String| RuntimeError::Dds(format!("{target}/set_parameters: {e}"));
+        tokio::time::timeout(timeout, client.wait_for_service(&self.node))
+            .await
+            .map_err(|_| dds(format!("no such service within {timeout:?}")))?;
+        let param = ros2_client::parameters::Parameter { name: name.to_string(), value: value.to_ros2() };
+        let request = SetParametersRequest { parameter: vec![param.into()] };
+        let response = tokio::time::timeout(timeout, client.async_call_service(request))
+            .await
+            .map_err(|_| dds(format!("no answer within {timeout:?}")))?
+            .map_err(|e| dds(format!("{e:?}")))?;
+        let r = response.results.first().ok_or_else(|| dds("empty answer".into()))?;
+        Ok(if r.successful { Ok(()) } else { Err(r.reason.clone()) })
+    }
+
+    /// `ros2 param get` from here: the value of `name` on the node `target`.
+    pub async fn parameter_of(&mut self, target: &str, name: &str, timeout: std::time::Duration) -> Result<ParamValue> {
+        use ros2_client::rcl_interfaces::{GetParametersRequest, GetParametersResponse};
+        let client = self.parameter_client::<GetParametersRequest, GetParametersResponse>(target, "GetParameters")?;
+        let dds = |e: String| RuntimeError::Dds(format!("{target}/get_parameters: {e}"));
+        tokio::time::timeout(timeout, client.wait_for_service(&self.node))
+            .await
+            .map_err(|_| dds(format!("no such service within {timeout:?}")))?;
+        let response =
+            tokio::time::timeout(timeout, client.async_call_service(GetParametersRequest { names: vec![name.into()] }))
+                .await
+                .map_err(|_| dds(format!("no answer within {timeout:?}")))?
+                .map_err(|e| dds(format!("{e:?}")))?;
+        let v = response.values.into_iter().next().ok_or_else(|| dds("empty answer".into()))?;
+        Ok(ParamValue::from_ros2(&v.into()))
+    }
+
+    fn parameter_client<Req, Resp>(&mut self, target: &str, kind: &str) -> Result<ros2_client::Client<Req, Resp>>
+    where
+        Req: ros2_client::Message + Clone + 'static,
+        Resp: ros2_client::Message + 'static,
+    {
+        let service = format!("{}_parameters", kind.trim_end_matches("Parameters").to_lowercase());
+        let name = Name::new(target, &service)
+            .map_err(|e| RuntimeError::Name { name: format!("{target}/{service}"), reason: format!("{e:?}") })?;
+        let qos = QosProfile::publisher_default().history(ros2_client::qos::History::KeepLast { depth: 1 });
+        self.node
+            .create_client(
+                ros2_client::ServiceMapping::Enhanced,
+                &name,
+                &ros2_client::ServiceTypeName::new("rcl_interfaces", kind),
+                qos.clone(),
+                qos,
+            )
+            .map_err(|e| RuntimeError::Dds(format!("cannot create a client of {target}/{service}: {e:?}")))
     }
 
     /// `/namespace/name`.

@@ -233,6 +233,73 @@ fn key_matches(key: &str, fqn: &str) -> bool {
         || key.strip_prefix("/**/").is_some_and(|k| k == base)
 }
 
+/// `C` from a full set of flattened configuration values (the standard parameters ignored).
+pub fn config_from_values<C: DeserializeOwned>(values: &BTreeMap<String, ParamValue>) -> Result<C> {
+    let own: BTreeMap<String, ParamValue> = values
+        .iter()
+        .filter(|(k, _)| !standard_parameters().contains_key(*k))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    let yaml = if own.is_empty() { Value::Null } else { unflatten(&own) };
+    serde_yaml::from_value(yaml).map_err(|e| RuntimeError::Config(e.to_string()))
+}
+
+/// What a running node does with `ros2 param set`: the parameters it applies while running
+/// (names, or prefixes ending in `.`), and its own validation of a whole configuration. Every
+/// other parameter is read-only once the node runs and a change is refused with that reason;
+/// `use_sim_time` is always live.
+pub struct Live<C> {
+    pub names: Vec<String>,
+    pub validate: Validator<C>,
+}
+
+/// A node's check of a whole configuration: `Err(reason)` refuses it.
+pub type Validator<C> = Box<dyn Fn(&C) -> std::result::Result<(), String> + Send + Sync>;
+
+impl<C> Live<C> {
+    /// Nothing changes at run time.
+    pub fn none() -> Self {
+        Live { names: vec![], validate: Box::new(|_| Ok(())) }
+    }
+
+    pub fn allows(&self, name: &str) -> bool {
+        name == "use_sim_time"
+            || self.names.iter().any(|n| n == name || (n.ends_with('.') && name.starts_with(n.as_str())))
+    }
+}
+
+/// The decision on one `ros2 param set` of `name` to `value`, given the current values: the
+/// new full set of values and the configuration they make, or the reason for refusing.
+pub fn decide_set<C: DeserializeOwned>(
+    live: &Live<C>,
+    current: &BTreeMap<String, ParamValue>,
+    name: &str,
+    value: &ParamValue,
+) -> std::result::Result<(BTreeMap<String, ParamValue>, Option<C>), String> {
+    let Some(decl) = current.get(name) else {
+        return Err(format!("unknown parameter {name}"));
+    };
+    let v = value
+        .coerce_to(decl)
+        .ok_or_else(|| format!("{name} is a {}, not a {}", decl.type_name(), value.type_name()))?;
+    if &v == decl {
+        return Ok((current.clone(), None)); // unchanged (also how the store declares values)
+    }
+    if !live.allows(name) {
+        return Err(format!(
+            "{name} is read-only while the node runs (it is read at start-up: set it with -p or a params file and restart)"
+        ));
+    }
+    let mut next = current.clone();
+    next.insert(name.to_string(), v);
+    if name == "use_sim_time" {
+        return Ok((next, None));
+    }
+    let cfg: C = config_from_values(&next).map_err(|e| format!("{name}: {e}"))?;
+    (live.validate)(&cfg).map_err(|e| format!("{name}: {e}"))?;
+    Ok((next, Some(cfg)))
+}
+
 /// The resolved parameters of one node and its configuration.
 #[derive(Debug, Clone)]
 pub struct ResolvedParams<C> {

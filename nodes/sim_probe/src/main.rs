@@ -144,6 +144,7 @@ async fn run_robot(mut node: RosNode, cfg: &Config) -> anyhow::Result<()> {
     let mut image_tick = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz));
     image_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut buf = vec![0u8; params.width * params.height];
+    let mut failing = [false; 2];
     tracing::info!(
         "robot mode: {} → /lbr/state at {} Hz, images at {} Hz",
         commands.topic(),
@@ -159,17 +160,33 @@ async fn run_robot(mut node: RosNode, cfg: &Config) -> anyhow::Result<()> {
             }
             _ = state_tick.tick() => {
                 robot.step(dt);
-                let _ = state.publish(robot.state(node.now().to_nanos()));
+                warn_once(&mut failing[0], "/lbr/state", state.publish(robot.state(node.now().to_nanos())));
             }
             _ = image_tick.tick() => {
                 slicer.slice_into(&robot.probe_pose(), &params, &mut buf);
                 let header = sononav_msgs::std_msgs::Header::new(node.now(), cfg.probe_frame.clone());
-                let _ = image.publish(Image::mono8(header, params.width as u32, params.height as u32, buf.clone()));
+                let img = Image::mono8(header, params.width as u32, params.height as u32, buf.clone());
+                warn_once(&mut failing[1], "/us/image_raw", image.publish(img));
             }
             _ = shutdown.recv() => break,
         }
     }
     Ok(())
+}
+
+/// Logs a failed publish once per streak of failures, and when it works again.
+fn warn_once<E: std::fmt::Display>(failing: &mut bool, topic: &str, r: Result<(), E>) {
+    match r {
+        Err(e) if !*failing => {
+            tracing::warn!("publishing {topic} failed: {e}");
+            *failing = true;
+        }
+        Ok(()) if *failing => {
+            tracing::info!("publishing {topic} works again");
+            *failing = false;
+        }
+        _ => {}
+    }
 }
 
 struct DdsIo {

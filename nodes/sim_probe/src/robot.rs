@@ -33,6 +33,9 @@ pub struct SimRobot {
     pub stiffness: [f64; 3],
     /// Commanded force in the world frame (N).
     force: [f64; 3],
+    /// The skin's reaction on the probe in the world frame (N): what the robot's torque
+    /// sensors measure as external.
+    reaction: [f64; 3],
 }
 
 /// A configuration with the flange pointing down in front of the robot (IK seed).
@@ -54,6 +57,7 @@ impl SimRobot {
             tau_s: 0.02,
             stiffness: [2000.0, 2000.0, 50.0],
             force: [0.0; 3],
+            reaction: [0.0; 3],
         })
     }
 
@@ -79,6 +83,9 @@ impl SimRobot {
             self.q[i] += a * (self.target[i] - self.q[i]);
         }
         let contact = self.probe_pose_of(&self.q);
+        // The skin pushes back along z by the stiffness times how far below it the equilibrium is.
+        let eq_z = self.chain.fk(&self.q).translation[2] + self.force[2] / self.stiffness[2];
+        self.reaction = [0.0, 0.0, self.stiffness[2] * (contact.translation[2] - eq_z).max(0.0)];
         // Seeded from the last contact joints, a few iterations track the contact pose; an
         // unreachable one keeps the last joints instead of spinning 300 iterations at 200 Hz
         // (which starved the node of time and stalled /lbr/state for seconds).
@@ -96,6 +103,17 @@ impl SimRobot {
         // The skin stops the probe; above it the probe hangs at the displaced equilibrium.
         let z = eq[2].max(self.kin.skin.height(x, y));
         Pose { rotation: p.rotation, translation: [x, y, z] }
+    }
+
+    /// τ_ext = Jᵀ [F; 0]: the joint torques the skin's reaction at the probe tip causes.
+    pub fn external_torque(&self) -> [f64; 7] {
+        let j = self.chain.jacobian(&self.measured);
+        std::array::from_fn(|i| (0..3).map(|r| j[r][i] * self.reaction[r]).sum())
+    }
+
+    /// The skin's reaction on the probe (world frame, N).
+    pub fn reaction(&self) -> [f64; 3] {
+        self.reaction
     }
 
     /// The probe pose in contact (where the image is taken).
@@ -116,13 +134,14 @@ impl SimRobot {
             safety_state: 0,
             operation_mode: 0,
             drive_state: 1,
-            client_command_mode: 3, // WRENCH
+            client_command_mode: 2, // WRENCH (FRI EClientCommandMode)
             overlay_type: 1,
             control_mode: 2, // CARTESIAN_IMPEDANCE
             time_stamp_sec: (stamp_ns / 1_000_000_000) as u32,
             time_stamp_nano_sec: (stamp_ns % 1_000_000_000) as u32,
             measured_joint_position: self.measured,
             ipo_joint_position: self.target,
+            external_torque: self.external_torque(),
             ..Default::default()
         }
     }

@@ -216,19 +216,17 @@ fn level_cues_window_heights_and_spinous_processes_differ_between_l2_and_l4_as_t
         let body = v2::body(&PhantomSpec { subject, model: PhantomModel::V2, ..Default::default() });
         let a = &body.subject;
         let (w2, w4) = (window(&body, 2), window(&body, 4));
-        // Each window as the subject's (source × size × jitter, ± the side's shift), and the
-        // L4 / L2 ratio as the source's within 10 %.
+        // Each window as the subject's (source × size × the level's own variation, less the
+        // side's shift), within 1.5 mm: the raster's bone-free run along world y, at 0.2 mm, over
+        // the laminae's sloped edges.
         let side = |i: usize| a.levels[i].window_height - a.left_shift[i];
         for (got, i) in [(w2, 2), (w4, 4)] {
             assert!(
-                (got / side(i) - 1.0).abs() < 0.1,
+                (got - side(i)).abs() < 1.5,
                 "subject {subject} L{i}: window {got:.2} mm, anatomy {:.2} mm",
                 side(i)
             );
         }
-        let src = SOURCE[4].window_height / SOURCE[2].window_height;
-        let jitter = (a.levels[4].window_height / a.levels[2].window_height) / src;
-        assert!((jitter - 1.0).abs() < 0.1, "subject {subject}: L4/L2 window {jitter:.3} × the source's");
         // The spinous process's depth (its posterior length), measured in the raster along its
         // axis: L2's and L4's differ by the source's amount (their ratio within 10 %).
         let sp = |i: usize| {
@@ -246,12 +244,27 @@ fn level_cues_window_heights_and_spinous_processes_differ_between_l2_and_l4_as_t
         let (s2, s4) = (sp(2), sp(4));
         let got = s2 / s4;
         let anatomy = a.levels[2].sp_length / a.levels[4].sp_length;
-        let source = SOURCE[2].sp_length / SOURCE[4].sp_length;
         assert!((got / anatomy - 1.0).abs() < 0.03, "subject {subject}: raster L2/L4 {got:.3}, anatomy {anatomy:.3}");
-        assert!(
-            (got / source - 1.0).abs() < 0.1,
-            "subject {subject}: L2/L4 spinous process {got:.3}, source {source:.3}"
-        );
+    }
+    // Each level varies on its own (as in the source's SDs), so the source's L4 / L2 differences
+    // hold for the population: the mean ratio over the benchmark's 17 subjects and more.
+    let subjects: Vec<_> = (0..60).map(|s| v2::anatomy::Subject::of(0, s)).collect();
+    let mean_ratio = |f: &dyn Fn(&v2::anatomy::Morphometry) -> f64, hi: usize, lo: usize| {
+        subjects.iter().map(|a| f(&a.levels[hi]) / f(&a.levels[lo])).sum::<f64>() / subjects.len() as f64
+    };
+    for (what, f, hi, lo) in [
+        ("window height L4 / L2", (&|l: &v2::anatomy::Morphometry| l.window_height) as &dyn Fn(&_) -> f64, 4, 2),
+        ("spinous process length L2 / L4", &|l: &v2::anatomy::Morphometry| l.sp_length, 2, 4),
+    ] {
+        let got = mean_ratio(f, hi, lo);
+        let source = f(&SOURCE[hi]) / f(&SOURCE[lo]);
+        assert!((got / source - 1.0).abs() < 0.1, "{what}: population {got:.3}, source {source:.3}");
+        // … while single subjects differ from it (the levels are not one shape scaled).
+        let spread = subjects
+            .iter()
+            .map(|a| f(&a.levels[hi]) / f(&a.levels[lo]) / source)
+            .fold(0.0f64, |m, r| m.max((r - 1.0).abs()));
+        assert!(spread > 0.1, "{what}: every subject within {spread:.3} of the source's ratio");
     }
 }
 

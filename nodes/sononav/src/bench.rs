@@ -288,12 +288,14 @@ pub fn bag(frames: usize) -> anyhow::Result<()> {
 /// AVX2 kernel, the scalar path and the straightforward per-pixel implementation, on the same
 /// poses: a random walk of the 10 actions from the PSL view (what the RL environment does) and
 /// random poses over the patient.
-pub fn slice(n: usize, small: bool) -> anyhow::Result<()> {
+pub fn slice(n: usize, small: bool, model: sim_probe::PhantomModel) -> anyhow::Result<()> {
     use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec, perturb};
     use sim_probe::{Action, ImagingParams, ProbeKinematics, Slicer, imaging::slice_reference, noise::Rng};
     let size = if small { PhantomSize::Small } else { PhantomSize::Full };
-    eprintln!("generating the {size:?} phantom …");
-    let ph = Phantom::generate(&PhantomSpec { size, ..Default::default() }).map_err(anyhow::Error::msg)?;
+    eprintln!("generating the {size:?} {model:?} phantom …");
+    let spec = PhantomSpec { size, model, ..Default::default() };
+    let ph = Phantom::generate_cached(&spec, std::path::Path::new("data/cache")).map_err(anyhow::Error::msg)?;
+    eprintln!("volume {:?} voxels", ph.volume.dims);
     let params = ImagingParams::default();
     let kin = ProbeKinematics::new(ph.skin.clone());
     let fast = Slicer::new(&ph.volume);

@@ -58,6 +58,11 @@ enum Command {
         #[command(subcommand)]
         command: TopicCommand,
     },
+    /// A running node's parameters over DDS (what `ros2 param get|set` do), without a ROS 2 install.
+    Param {
+        #[command(subcommand)]
+        command: ParamCommand,
+    },
     /// Train the view recognizer on the benchmark volumes (DESIGN.md §7).
     TrainRecognizer(recognizer::TrainArgs),
     /// Precision, recall, F1 and the confusion matrix of a recognizer on a test set.
@@ -83,6 +88,14 @@ enum Command {
         #[command(subcommand)]
         command: BenchCommand,
     },
+}
+
+#[derive(Subcommand)]
+enum ParamCommand {
+    /// Print a parameter's value, e.g. `sononav param get /impedance_command contact_force_n`.
+    Get { node: String, name: String },
+    /// Set a parameter (the value as on a `-p` command line); the node applies it or says why not.
+    Set { node: String, name: String, value: String },
 }
 
 #[derive(Subcommand)]
@@ -272,6 +285,9 @@ enum BenchCommand {
         /// Use the small phantom (1 mm voxels) instead of the full one.
         #[arg(long)]
         small: bool,
+        /// Which virtual patient to slice: v1 or v2 (cached in data/cache).
+        #[arg(long, default_value = "v1")]
+        model: String,
     },
 }
 
@@ -283,6 +299,26 @@ enum MsgsCommand {
     Show { type_name: String },
     /// Print the rosbag2 `ros2msg` schema text of a type (definition plus dependencies).
     Schema { type_name: String },
+}
+
+async fn param(command: ParamCommand) -> anyhow::Result<()> {
+    let (mut me, ()) = sononav_runtime::RosNode::start("sononav_param", sononav_runtime::RosArgs::from_env()?, &())?;
+    let wait = std::time::Duration::from_secs(10);
+    let absolute = |n: &str| if n.starts_with('/') { n.to_string() } else { format!("/{n}") };
+    match command {
+        ParamCommand::Get { node, name } => {
+            let v = me.parameter_of(&absolute(&node), &name, wait).await?;
+            println!("{}", serde_yaml::to_string(&v.to_yaml())?.trim_end());
+        }
+        ParamCommand::Set { node, name, value } => {
+            let v = sononav_runtime::ParamValue::parse_cli(&value).map_err(anyhow::Error::msg)?;
+            match me.set_parameter_of(&absolute(&node), &name, &v, wait).await? {
+                Ok(()) => println!("Set parameter successful"),
+                Err(reason) => bail!("setting parameter failed: {reason}"),
+            }
+        }
+    }
+    Ok(())
 }
 
 fn main() -> anyhow::Result<()> {
@@ -354,6 +390,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             launch::run(&file, stop)?
         }
         Command::EvaluateRecognizer(a) => recognizer::evaluate_cmd(a)?,
+        Command::Param { command } => runtime()?.block_on(param(command))?,
         Command::Topic { command } => {
             let rt = runtime()?;
             match command {
@@ -437,11 +474,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 let v: sononav_msgs::sononav_msgs::View = view.parse().map_err(anyhow::Error::msg)?;
                 latency::run(steps, domain, v as u8)?
             }
-            BenchCommand::Slice { slices, small } => {
+            BenchCommand::Slice { slices, small, model } => {
                 if slices == 0 {
                     bail!("slices must be ≥ 1");
                 }
-                bench::slice(slices, small)?;
+                let model = model.parse::<sim_probe::PhantomModel>().map_err(anyhow::Error::msg)?;
+                bench::slice(slices, small, model)?;
             }
         },
     }

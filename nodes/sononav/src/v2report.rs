@@ -221,6 +221,9 @@ pub fn look_alikes(seed: u64, cache: &Path, out: &Path) -> anyhow::Result<()> {
             40,
             7 + spec.subject as u64 * 100 + spec.session as u64,
         );
+        if per.is_empty() {
+            look_alike_figure(&ph, &slicer, &params, &out.join("look_alikes.png"))?;
+        }
         per.push((*spec, la, d));
         b.inc(1);
     }
@@ -277,7 +280,33 @@ pub fn look_alikes(seed: u64, cache: &Path, out: &Path) -> anyhow::Result<()> {
     }
     std::fs::write(out.join("look_alikes.md"), &md)?;
     print!("{md}");
-    println!("wrote {}/look_alikes.md", out.display());
+    println!("wrote {}/look_alikes.{{md,png}}", out.display());
+    Ok(())
+}
+
+/// One row per view: the reference, one level up, one level down, the mirror pose (the first
+/// inter-subject volume), so a reader sees what the SSIMs compare.
+fn look_alike_figure(ph: &Phantom, slicer: &Slicer, params: &ImagingParams, path: &Path) -> anyhow::Result<()> {
+    let body = ph.body.as_deref().context("look-alikes need a v2 patient")?;
+    let kin = ProbeKinematics::new(ph.skin.clone());
+    let k = ph.spec.target_level;
+    let (w, h, gap) = (params.width, params.height, 4);
+    let (fw, fh) = (4 * w + 3 * gap, 3 * h + 2 * gap);
+    let mut fig = vec![255u8; fw * fh];
+    for (r, &v) in StdView::ALL.iter().enumerate() {
+        let cells = [(k, 1.0), (k - 1, 1.0), (k + 1, 1.0), (k, -1.0)];
+        for (c, &(level, side)) in cells.iter().enumerate() {
+            if v == StdView::Tsp && c == 3 {
+                continue;
+            }
+            let img = slicer.slice(&v2::view_pose(body, &kin, v, level, side), params);
+            for y in 0..h {
+                let o = (r * (h + gap) + y) * fw + c * (w + gap);
+                fig[o..o + w].copy_from_slice(&img[y * w..(y + 1) * w]);
+            }
+        }
+    }
+    write_gray(path, fw, fh, &fig)?;
     Ok(())
 }
 

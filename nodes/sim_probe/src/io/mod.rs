@@ -23,6 +23,8 @@ pub enum Fault {
     Truncated { what: String, expected: usize, got: usize },
     #[error("corrupt compressed data: {0}")]
     Decompress(String),
+    #[error("{what} declares {declared} bytes, but {compressed} compressed bytes inflate to at most {most}")]
+    Inflation { what: String, declared: usize, compressed: usize, most: usize },
     #[error(transparent)]
     Volume(#[from] VolumeError),
 }
@@ -89,8 +91,22 @@ pub fn write_volume(path: &Path, volume: &Volume, compress: bool) -> Result<(), 
     }
 }
 
-/// Inflates `data` (zlib or gzip) expecting `expected` bytes.
+/// The most bytes a file's data may declare (4 GiB: a 1024³ float32 volume).
+pub const MAX_DECLARED_BYTES: usize = 1 << 32;
+
+/// The most bytes `compressed` bytes of zlib / gzip can inflate to: deflate expands at most
+/// 1032× (a 258-byte match per 2 bits), plus slack for the stream's framing.
+pub(crate) fn inflated_at_most(compressed: usize) -> usize {
+    compressed.saturating_mul(1032).saturating_add(1024)
+}
+
+/// Inflates `data` (zlib or gzip) expecting `expected` bytes. A declared size that `data`
+/// could never inflate to is refused before anything is allocated.
 pub(crate) fn inflate(data: &[u8], gzip: bool, expected: usize, what: &str) -> Result<Vec<u8>, Fault> {
+    let most = inflated_at_most(data.len());
+    if expected > most {
+        return Err(Fault::Inflation { what: what.to_string(), declared: expected, compressed: data.len(), most });
+    }
     let mut out = Vec::with_capacity(expected);
     let r = if gzip {
         flate2::read::MultiGzDecoder::new(data).take(expected as u64 + 1).read_to_end(&mut out)
@@ -161,6 +177,6 @@ pub(crate) fn pad3(dims: &[usize]) -> Result<[usize; 3], Fault> {
 pub(crate) fn checked_bytes(dims: [usize; 3], elem: usize) -> Result<usize, Fault> {
     dims.iter()
         .try_fold(elem, |acc, &d| acc.checked_mul(d))
-        .filter(|&n| n <= (1usize << 40))
-        .ok_or_else(|| Fault::Header(format!("dimensions {dims:?} are too large")))
+        .filter(|&n| n <= MAX_DECLARED_BYTES)
+        .ok_or_else(|| Fault::Header(format!("dimensions {dims:?} declare more than {MAX_DECLARED_BYTES} bytes")))
 }

@@ -60,19 +60,42 @@ impl Reader<'_> {
     }
 }
 
+/// How many bytes (header, extensions and voxels) a NIfTI-1 header says its file holds.
+fn declared_len(hdr: &[u8]) -> Result<usize, Fault> {
+    let be = i32::from_le_bytes(hdr[0..4].try_into().expect("4")) != 348;
+    let r = Reader { b: hdr, be };
+    let ndim = r.i16(40).clamp(0, 7) as usize;
+    let dims: [usize; 3] = std::array::from_fn(|a| if a < ndim { r.i16(42 + 2 * a).max(1) as usize } else { 1 });
+    let elem = element_type(r.i16(70))?;
+    let vox_offset = r.f32(108);
+    if !(vox_offset >= HDR as f64 && vox_offset < 1e9) {
+        return Err(Fault::Header(format!("vox_offset = {vox_offset}")));
+    }
+    Ok(vox_offset as usize + checked_bytes(dims, elem.size())?)
+}
+
 fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
     let inflated;
     let bytes = if gzip {
-        // The size is unknown before the header is read: inflate everything.
-        let mut out = vec![];
+        // The header first, then no more than it declares (and deflate can hold): a small
+        // file that claims a huge volume is refused before anything large is allocated.
         use std::io::Read;
-        flate2::read::MultiGzDecoder::new(file).read_to_end(&mut out).map_err(|e| {
-            if out.len() >= HDR {
-                Fault::Decompress(e.to_string())
-            } else {
-                Fault::Decompress(format!("{e} (file truncated?)"))
+        let mut dec = flate2::read::MultiGzDecoder::new(file);
+        let mut out = vec![];
+        (&mut dec)
+            .take(HDR as u64)
+            .read_to_end(&mut out)
+            .map_err(|e| Fault::Decompress(format!("{e} (file truncated?)")))?;
+        if out.len() == HDR {
+            let need = declared_len(&out)?;
+            let most = super::inflated_at_most(file.len());
+            if need > most {
+                let what = "the NIfTI-1 header".to_string();
+                return Err(Fault::Inflation { what, declared: need, compressed: file.len(), most });
             }
-        })?;
+            out.reserve(need - HDR);
+            (&mut dec).take((need - HDR) as u64).read_to_end(&mut out).map_err(|e| Fault::Decompress(e.to_string()))?;
+        }
         inflated = out;
         &inflated[..]
     } else {

@@ -92,6 +92,11 @@ pub const SOURCE: [Morphometry; 6] = [
     m([24.0, 49.0, 34.0, 17.0, 22.0, 7.5, 21.0, 13.0, 17.0, 28.0, 38.0, 42.0, 10.0]),
 ];
 
+/// Per-level variation (1σ, relative) of each [`SOURCE`] column beyond the subject's size
+/// factor: about half of the source's between-subject SDs, which also hold the shared size.
+/// Interlaminar windows vary most (their SDs are 2–3 mm on means of 8–17 mm).
+const LEVEL_CV: [f64; 13] = [0.03, 0.03, 0.03, 0.07, 0.07, 0.07, 0.05, 0.05, 0.12, 0.08, 0.05, 0.07, 0.08];
+
 /// Slope of the laminae (rad): their cranial edge lies deeper (the shingles of a PSL image).
 const LAMINA_SLOPE: f64 = 0.38;
 /// Caudal tilt of the spinous processes from the posterior axis (rad).
@@ -133,6 +138,13 @@ pub struct Subject {
     /// The iliac crests: lateral distance (mm) and height offsets, left / right.
     pub iliac: [f64; 2],
     pub texture_seed: u64,
+    /// Paraspinal muscle bulk along the spine: amplitude (mm) and phase of a wave of about two
+    /// levels' length, so the skin-to-lamina depth differs from level to level.
+    pub muscle_bulk: [f64; 2],
+    /// Left-minus-right paraspinal thickness (mm): a constant part, the amplitude of a part
+    /// that changes along the spine, and its phase. Multifidus asymmetry of a few mm (often over
+    /// 10 % in low-back-pain patients) starts at the spinous processes.
+    pub muscle_asymmetry: [f64; 3],
 }
 
 impl Subject {
@@ -142,13 +154,19 @@ impl Subject {
         let scale = (1.0 + 0.06 * r.normal()).clamp(0.86, 1.14);
         let levels = SOURCE
             .iter()
-            .map(|src| m(src.to_array().map(|v| v * scale * (1.0 + 0.025 * r.normal().clamp(-2.0, 2.0)))))
+            .map(|src| {
+                let mut v = src.to_array();
+                for (x, cv) in v.iter_mut().zip(LEVEL_CV) {
+                    *x *= scale * (1.0 + cv * r.normal().clamp(-2.0, 2.0));
+                }
+                m(v)
+            })
             .collect();
-        // Facet tropism and unequal laminae are common; ±8 % (1σ) per side and level.
-        let side = |r: &mut Rng| (0..6).map(|_| 1.0 + 0.08 * r.normal().clamp(-2.0, 2.0)).collect::<Vec<_>>();
+        // Facet tropism and unequal laminae are common; ±10 % (1σ) per side and level.
+        let side = |r: &mut Rng| (0..6).map(|_| 1.0 + 0.10 * r.normal().clamp(-2.0, 2.0)).collect::<Vec<_>>();
         let left = side(&mut r);
         let right = side(&mut r);
-        let shift = |r: &mut Rng| (0..6).map(|_| 1.5 * r.normal().clamp(-2.0, 2.0)).collect::<Vec<_>>();
+        let shift = |r: &mut Rng| (0..6).map(|_| 2.5 * r.normal().clamp(-2.0, 2.0)).collect::<Vec<_>>();
         let left_shift = shift(&mut r);
         let right_shift = shift(&mut r);
         Subject {
@@ -168,6 +186,8 @@ impl Subject {
             spine_x: r.range(-5.0, 5.0),
             iliac: [r.range(44.0, 54.0), r.range(44.0, 54.0)],
             texture_seed: r.next_u64(),
+            muscle_bulk: [r.range(1.0, 3.5), r.range(0.0, std::f64::consts::TAU)],
+            muscle_asymmetry: [3.0 * r.normal().clamp(-2.0, 2.0), 1.5 * r.normal().clamp(-2.0, 2.0), r.range(0.0, 6.3)],
         }
     }
 
@@ -319,7 +339,20 @@ impl Body {
             - 2.5 * (-(u0 / 12.0).powi(2)).exp()
             - 4.0 * a.lordosis * (-(v / 90.0).powi(2)).exp()
             + 0.8 * (u / 23.0 + 1.0).sin() * (v / 31.0 + 2.0).sin()
+            + self.muscle(u0, v)
             + s.deform_mm * (u / 37.0 + s.deform_phase[0]).sin() * (v / 53.0 + s.deform_phase[1]).sin()
+    }
+
+    /// The paraspinal muscles' extra thickness (mm) at body (u from the spine, v): a wave along
+    /// the spine over both sides, and half the left-minus-right difference added to the left
+    /// (u > 0) and taken from the right, fading towards the midline.
+    fn muscle(&self, u0: f64, v: f64) -> f64 {
+        let a = &self.subject;
+        let [bulk, phase] = a.muscle_bulk;
+        let [c, amp, ph] = a.muscle_asymmetry;
+        let lateral = (-(u0 / 45.0).powi(2)).exp();
+        lateral * bulk * (v / 24.0 + phase).sin()
+            + 0.5 * (c + amp * (v / 30.0 + ph).sin()) * (u0 / 6.0).tanh() * lateral
     }
 
     /// Fat thickness (mm) at world (x, y).

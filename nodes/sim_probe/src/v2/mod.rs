@@ -291,7 +291,7 @@ pub fn look_alikes(
 
 /// Bumped whenever the anatomy, the imaging or the reconstruction changes what a spec makes,
 /// so cached volumes of older versions are not reused.
-pub const VERSION: u32 = 7;
+pub const VERSION: u32 = 8;
 
 /// The cache file of a spec's volume in `dir` (the target level does not change the volume).
 pub fn cache_path(dir: &std::path::Path, spec: &PhantomSpec) -> std::path::PathBuf {
