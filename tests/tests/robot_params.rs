@@ -11,7 +11,7 @@ use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::lbr_fri_idl::LBRWrenchCommand;
 use sononav_msgs::std_msgs::Header;
 use sononav_runtime::{DiscoveryConfig, ParamValue, RosArgs, RosNode, qos};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 const DOMAIN: u16 = 77;
@@ -22,7 +22,12 @@ fn spawn(bin: &str, args: &[String]) -> Reap {
         Command::new(workspace_bin(bin))
             .envs(loopback_env(DOMAIN))
             .args(args)
-            .stderr(std::fs::File::create(std::env::temp_dir().join(format!("robot_params_{}_{bin}.log", std::process::id()))).unwrap())
+            .stderr(
+                std::fs::File::create(
+                    std::env::temp_dir().join(format!("robot_params_{}_{bin}.log", std::process::id())),
+                )
+                .unwrap(),
+            )
             .spawn()
             .unwrap(),
     )

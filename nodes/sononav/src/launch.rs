@@ -313,6 +313,63 @@ pub fn run(path: &Path, stop: Arc<AtomicBool>) -> anyhow::Result<()> {
 mod tests {
     use super::*;
 
+    /// 10 000 seeded hostile launch files (random bytes, and the shipped graph's file with
+    /// bytes flipped, cut, duplicated or its numbers made huge): each loads and expands, or
+    /// fails with an error, never a panic (tests/tests/fuzz_parsers.rs does the other parsers).
+    #[test]
+    fn hostile_launch_files_are_errors_not_panics() {
+        let valid =
+            std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/sim_scan.yaml")).unwrap();
+        let dir = std::env::temp_dir().join(format!("launch_fuzz_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("graph.yaml");
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut next = move || {
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            x.wrapping_mul(0x2545_f491_4f6c_dd1d)
+        };
+        let numbers = ["99999999999999999999", "-1", "NaN", "1e999", "0"];
+        let mut ok = 0;
+        for _ in 0..10_000 {
+            let mut b = valid.clone();
+            match next() % 6 {
+                0 => b = (0..next() % 400).map(|_| next() as u8).collect(),
+                1 => b.truncate((next() as usize) % b.len()),
+                2 => {
+                    for _ in 0..1 + next() % 6 {
+                        let i = (next() as usize) % b.len();
+                        b[i] ^= 1 << (next() % 8);
+                    }
+                }
+                3 => {
+                    let i = (next() as usize) % b.len();
+                    let n = ((next() as usize) % 80).min(b.len() - i);
+                    let chunk = b[i..i + n].to_vec();
+                    b.splice(i..i, chunk);
+                }
+                _ => {
+                    if let Some(i) =
+                        b.iter().position(|c| c.is_ascii_digit()).map(|f| f + (next() as usize) % (b.len() - f))
+                    {
+                        let e = (i..b.len()).find(|&k| !b[k].is_ascii_digit()).unwrap_or(b.len());
+                        b.splice(i..e, numbers[(next() % 5) as usize].bytes());
+                    }
+                }
+            }
+            std::fs::write(&p, &b).unwrap();
+            if let Ok(f) = LaunchFile::load(&p) {
+                ok += 1;
+                for n in &f.nodes {
+                    let _ = node_args(n, &dir);
+                }
+            }
+        }
+        eprintln!("launch files: 10000 hostile inputs, {ok} loaded");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn variables_expand_with_defaults_and_unset_ones_are_named() {
         let var = |n: &str| match n {
