@@ -95,6 +95,10 @@ fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
             }
             out.reserve(need - HDR);
             (&mut dec).take((need - HDR) as u64).read_to_end(&mut out).map_err(|e| Fault::Decompress(e.to_string()))?;
+            // Read on to the stream's end (bounded), so its CRC and length are checked: a cut
+            // trailer is damage even when the voxels are all there.
+            std::io::copy(&mut (&mut dec).take(1 << 20), &mut std::io::sink())
+                .map_err(|e| Fault::Decompress(format!("{e} (file truncated?)")))?;
         }
         inflated = out;
         &inflated[..]
