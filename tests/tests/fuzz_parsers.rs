@@ -212,6 +212,38 @@ fn mcap_bags() {
     });
 }
 
+/// A zstd bag whose chunk claims terabytes (or 900 MB from a few hundred bytes) when
+/// uncompressed: damage reported quickly, nothing reserved.
+#[test]
+fn mcap_chunks_that_claim_huge_sizes_are_damage() {
+    let p = tmp("bomb.mcap");
+    {
+        let mut w = sononav_bag::BagWriter::create(&p).unwrap();
+        w.add_topic_for::<sononav_msgs::geometry_msgs::PoseStamped>("/probe/pose", &sononav_bag::qos_yaml(true, 10))
+            .unwrap();
+        w.write("/probe/pose", 1, &sononav_msgs::geometry_msgs::PoseStamped::default()).unwrap();
+        w.finish().unwrap();
+    }
+    let valid = std::fs::read(&p).unwrap();
+    // The first chunk record (opcode 0x06) after the magic; its uncompressed size is 25 bytes in.
+    let mut at = 8;
+    while valid[at] != 0x06 {
+        at += 9 + u64::from_le_bytes(valid[at + 1..at + 9].try_into().unwrap()) as usize;
+    }
+    let compression_len = u32::from_le_bytes(valid[at + 37..at + 41].try_into().unwrap()) as usize;
+    assert_eq!(&valid[at + 41..at + 41 + compression_len], b"zstd");
+    for claim in [1u64 << 40, 900_000_000] {
+        let mut b = valid.clone();
+        b[at + 25..at + 33].copy_from_slice(&claim.to_le_bytes());
+        let t = std::time::Instant::now();
+        let r = sononav_bag::read_bytes(&b);
+        assert!(t.elapsed().as_millis() < 500, "{claim}: {:?}", t.elapsed());
+        let damage = r.map(|r| r.damage).unwrap_or_else(Some);
+        eprintln!("{claim}: {damage:?}");
+        assert!(damage.is_some(), "{claim}: no damage reported");
+    }
+}
+
 #[test]
 fn cdr_messages() {
     use sononav_msgs::{decode, encode};
