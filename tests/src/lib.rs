@@ -34,6 +34,22 @@ pub fn verify_image(img: &Image) -> Result<u32, String> {
     Ok(seq)
 }
 
+/// sim_probe's arguments for robot mode on `volume`, starting at `position` (m) and
+/// orientation `quat` (x, y, z, w).
+pub fn robot_sim_args(volume: &std::path::Path, position: [f64; 3], quat: [f64; 4]) -> Vec<String> {
+    let [x, y, z] = position;
+    let [qx, qy, qz, qw] = quat;
+    vec![
+        "--ros-args".into(),
+        "-p".into(),
+        "mode:=robot".into(),
+        "-p".into(),
+        format!("volume:={}", volume.display()),
+        "-p".into(),
+        format!("initial_pose:=[{x}, {y}, {z}, {qx}, {qy}, {qz}, {qw}]"),
+    ]
+}
+
 /// Kills and reaps a node process when dropped, so a failing test leaves no process behind.
 pub struct Reap(pub std::process::Child);
 

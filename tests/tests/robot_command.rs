@@ -5,7 +5,7 @@
 use sim_probe::node::{from_msg, to_msg};
 use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec};
 use sim_probe::{Mat3, Pose, ProbeKinematics, StdView};
-use sononav_integration_tests::{loopback_env, workspace_bin};
+use sononav_integration_tests::{loopback_env, robot_sim_args, workspace_bin};
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sononav_msgs::ScanStatus;
 use sononav_msgs::std_msgs::Header;
@@ -36,18 +36,7 @@ async fn measured_pose_converges_to_each_target_and_stale_state_holds() {
     let psl = ph.view(StdView::Psl);
     let q = psl.quat();
     let t = psl.translation;
-    let sim = spawn(
-        "sim_probe",
-        &[
-            "--ros-args".into(),
-            "-p".into(),
-            "mode:=robot".into(),
-            "-p".into(),
-            format!("volume:={}", vol.display()),
-            "-p".into(),
-            format!("initial_pose:=[{}, {}, {}, {}, {}, {}, {}]", t[0], t[1], t[2], q.x, q.y, q.z, q.w),
-        ],
-    );
+    let sim = spawn("sim_probe", &robot_sim_args(&vol, t, [q.x, q.y, q.z, q.w]));
     let cmd = spawn(
         "impedance_command",
         &[

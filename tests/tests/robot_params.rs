@@ -6,7 +6,7 @@
 use sim_probe::node::to_msg;
 use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec};
 use sim_probe::{Pose, ProbeKinematics, StdView};
-use sononav_integration_tests::{Reap, loopback_env, workspace_bin};
+use sononav_integration_tests::{Reap, loopback_env, robot_sim_args, workspace_bin};
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::lbr_fri_idl::LBRWrenchCommand;
 use sononav_msgs::std_msgs::Header;
@@ -33,8 +33,10 @@ fn spawn(bin: &str, args: &[String]) -> Reap {
     )
 }
 
-/// The force (N) of the next commands, once it has settled (20 in a row within 1 mN).
+/// The force (N) of the commands from now on, once it has settled (20 in a row within 1 mN).
 async fn settled_force(cmds: &sononav_runtime::Subscription<LBRWrenchCommand>) -> f64 {
+    // What was queued before now is not the answer.
+    while cmds.try_recv().is_some() {}
     let mut last = f64::NAN;
     let mut same = 0;
     loop {
@@ -61,18 +63,7 @@ async fn param_set_is_applied_and_used_or_refused_with_the_reason() {
     sim_probe::io::write_volume(&vol, &ph.volume, true).unwrap();
     let psl = ph.view(StdView::Psl);
     let (q, t) = (psl.quat(), psl.translation);
-    let _sim = spawn(
-        "sim_probe",
-        &[
-            "--ros-args".into(),
-            "-p".into(),
-            "mode:=robot".into(),
-            "-p".into(),
-            format!("volume:={}", vol.display()),
-            "-p".into(),
-            format!("initial_pose:=[{}, {}, {}, {}, {}, {}, {}]", t[0], t[1], t[2], q.x, q.y, q.z, q.w),
-        ],
-    );
+    let _sim = spawn("sim_probe", &robot_sim_args(&vol, t, [q.x, q.y, q.z, q.w]));
     let _cmd = spawn("impedance_command", &["--ros-args".into(), "-p".into(), "rate_hz:=250.0".into()]);
     let disc = DiscoveryConfig { domain_id: DOMAIN, localhost_only: true };
     let (mut me, _) = RosNode::start_in(&disc, "param_check", RosArgs::default(), &()).unwrap();

@@ -192,36 +192,47 @@ impl RosNode {
         timeout: std::time::Duration,
     ) -> Result<std::result::Result<(), String>> {
         use ros2_client::rcl_interfaces::{SetParametersRequest, SetParametersResponse};
-        let client = self.parameter_client::<SetParametersRequest, SetParametersResponse>(target, "SetParameters")?;
-        let dds = |e: String| RuntimeError::Dds(format!("{target}/set_parameters: {e}"));
-        tokio::time::timeout(timeout, client.wait_for_service(&self.node))
-            .await
-            .map_err(|_| dds(format!("no such service within {timeout:?}")))?;
         let param = ros2_client::parameters::Parameter { name: name.to_string(), value: value.to_ros2() };
         let request = SetParametersRequest { parameter: vec![param.into()] };
-        let response = tokio::time::timeout(timeout, client.async_call_service(request))
-            .await
-            .map_err(|_| dds(format!("no answer within {timeout:?}")))?
-            .map_err(|e| dds(format!("{e:?}")))?;
-        let r = response.results.first().ok_or_else(|| dds("empty answer".into()))?;
+        let response: SetParametersResponse = self.call_parameters(target, "SetParameters", request, timeout).await?;
+        let r = response
+            .results
+            .first()
+            .ok_or_else(|| RuntimeError::Dds(format!("{target}/set_parameters: empty answer")))?;
         Ok(if r.successful { Ok(()) } else { Err(r.reason.clone()) })
     }
 
     /// `ros2 param get` from here: the value of `name` on the node `target`.
     pub async fn parameter_of(&mut self, target: &str, name: &str, timeout: std::time::Duration) -> Result<ParamValue> {
         use ros2_client::rcl_interfaces::{GetParametersRequest, GetParametersResponse};
-        let client = self.parameter_client::<GetParametersRequest, GetParametersResponse>(target, "GetParameters")?;
-        let dds = |e: String| RuntimeError::Dds(format!("{target}/get_parameters: {e}"));
+        let request = GetParametersRequest { names: vec![name.into()] };
+        let response: GetParametersResponse = self.call_parameters(target, "GetParameters", request, timeout).await?;
+        let v = response.values.into_iter().next();
+        let v = v.ok_or_else(|| RuntimeError::Dds(format!("{target}/get_parameters: empty answer")))?;
+        Ok(ParamValue::from_ros2(&v.into()))
+    }
+
+    /// One call of the parameter service `kind` of the node `target`, each wait bounded.
+    async fn call_parameters<Req, Resp>(
+        &mut self,
+        target: &str,
+        kind: &str,
+        request: Req,
+        timeout: std::time::Duration,
+    ) -> Result<Resp>
+    where
+        Req: ros2_client::Message + Clone + 'static,
+        Resp: ros2_client::Message + 'static,
+    {
+        let client = self.parameter_client::<Req, Resp>(target, kind)?;
+        let dds = |e: String| RuntimeError::Dds(format!("{target} {kind}: {e}"));
         tokio::time::timeout(timeout, client.wait_for_service(&self.node))
             .await
             .map_err(|_| dds(format!("no such service within {timeout:?}")))?;
-        let response =
-            tokio::time::timeout(timeout, client.async_call_service(GetParametersRequest { names: vec![name.into()] }))
-                .await
-                .map_err(|_| dds(format!("no answer within {timeout:?}")))?
-                .map_err(|e| dds(format!("{e:?}")))?;
-        let v = response.values.into_iter().next().ok_or_else(|| dds("empty answer".into()))?;
-        Ok(ParamValue::from_ros2(&v.into()))
+        tokio::time::timeout(timeout, client.async_call_service(request))
+            .await
+            .map_err(|_| dds(format!("no answer within {timeout:?}")))?
+            .map_err(|e| dds(format!("{e:?}")))
     }
 
     fn parameter_client<Req, Resp>(&mut self, target: &str, kind: &str) -> Result<ros2_client::Client<Req, Resp>>
