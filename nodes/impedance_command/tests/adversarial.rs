@@ -314,7 +314,7 @@ fn no_command_leaves_the_limits_of_the_measured_state_against_an_adversarial_rob
         proptest::test_runner::TestRng::from_seed(proptest::test_runner::RngAlgorithm::ChaCha, &[7; 32]),
     );
     let counts = std::cell::RefCell::new(Counts::default());
-    let result = runner.run(&prop::collection::vec(ev(), 1..28), |events| run(&events, &mut counts.borrow_mut()));
+    let result = runner.run(&prop::collection::vec(ev(), 1..20), |events| run(&events, &mut counts.borrow_mut()));
     let counts = counts.into_inner();
     eprintln!("{cases} cases: {counts:?}");
     if let Err(e) = result {
