@@ -3,16 +3,15 @@
 //! self-play, a stepped learning-rate schedule, checkpoints with resume, a progress bar, a CSV
 //! log and PNG curves.
 
+use crate::ckpt::{CkptError, Reader, Writer};
 use crate::env::{EnvConfig, FRAMES, MAX_PREV_ACTIONS, NavEnv, split_observation};
-use crate::replay::Prevs;
-use crate::replay::Replay;
+use crate::replay::{Aggregate, Prevs, Replay};
 use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, prev_onehot, to_input};
 use serde::{Deserialize, Serialize};
 use sim_probe::noise::Rng;
 use sim_probe::{Action, Phantom, StdView};
 use std::io::Write;
 use std::path::Path;
-use tch::nn::OptimizerConfig;
 use tch::{Device, Tensor, nn};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,6 +52,14 @@ pub struct DqnConfig {
     /// ([`NavEnv::supervised_action_turning`]); 0 = the supervised policy throughout (the paper).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub turn_above_deg: f64,
+    /// Capacity of the aggregated expert states (DAgger): a reservoir sample of every state
+    /// the run visited, labelled with the supervised policy's action, never forgotten.
+    /// 0 = none (the paper).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub aggregate: usize,
+    /// Weight of the large-margin term (margin `margin`) on a batch of the aggregated states.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub aggregate_weight: f64,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
     /// Episodes run side by side, each on a volume of its own (≤ `volumes`); their steps
@@ -68,6 +75,10 @@ pub struct DqnConfig {
 
 fn is_zero(x: &f64) -> bool {
     *x == 0.0
+}
+
+fn is_zero_usize(x: &usize) -> bool {
+    *x == 0
 }
 
 fn one() -> usize {
@@ -100,6 +111,8 @@ impl DqnConfig {
             margin: 0.0,
             prev_dropout: 0.0,
             turn_above_deg: 0.0,
+            aggregate: 0,
+            aggregate_weight: 0.0,
             volumes: 25,
             envs: 1,
             seed: 0,
@@ -132,6 +145,8 @@ impl DqnConfig {
             margin: 0.8,
             prev_dropout: 0.0,
             turn_above_deg: 0.0,
+            aggregate: 0,
+            aggregate_weight: 0.0,
             volumes: 10,
             envs: 1,
             seed: 0,
@@ -156,6 +171,11 @@ impl DqnConfig {
         }
         if !(0.0..=1.0).contains(&self.prev_dropout) || (self.prev_dropout > 0.0 && !self.net.prev_action) {
             return Err("prev_dropout must be in [0, 1], and only for a prev_action net".into());
+        }
+        if !(self.aggregate_weight >= 0.0 && self.aggregate_weight.is_finite())
+            || (self.aggregate_weight > 0.0) != (self.aggregate > 0)
+        {
+            return Err("aggregate_weight must be ≥ 0, and > 0 exactly where aggregate > 0".into());
         }
         if !(0.0..180.0).contains(&self.turn_above_deg) {
             return Err("turn_above_deg must be in [0, 180)".into());
@@ -269,270 +289,633 @@ impl Actor {
         let id = replay.add_frame(&first[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
         Actor { e, ids: [id; FRAMES], obs: first, prevs: [None; MAX_PREV_ACTIONS], ep_return: 0.0 }
     }
+
+    fn write(&self, w: &mut Writer) {
+        w.usize(self.e);
+        self.ids.iter().for_each(|&i| w.u64(i));
+        self.prevs.iter().for_each(|p| w.u64(p.map_or(u64::MAX, |a| a as u64)));
+        w.f64(self.ep_return);
+        w.bytes(&self.obs);
+    }
+
+    fn read(r: &mut Reader, envs: usize) -> Result<Actor, CkptError> {
+        let e = r.usize("actor volume")?;
+        if e >= envs {
+            return Err(CkptError::Invalid("actor volume"));
+        }
+        let mut ids = [0; FRAMES];
+        for i in &mut ids {
+            *i = r.u64("actor frames")?;
+        }
+        let mut prevs = [None; MAX_PREV_ACTIONS];
+        for p in &mut prevs {
+            *p = match r.u64("actor previous actions")? {
+                u64::MAX => None,
+                a if a < 10 => Some(a as usize),
+                _ => return Err(CkptError::Invalid("actor previous actions")),
+            };
+        }
+        let ep_return = r.f64("actor return")?;
+        let obs = r.bytes("actor observation")?.to_vec();
+        Ok(Actor { e, ids, obs, prevs, ep_return })
+    }
+}
+
+/// How a training run is driven; none of it changes what the run computes.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Go on from `out/checkpoint/` where there is one (exactly: see [`train`]).
+    pub resume: bool,
+    pub progress: bool,
+    /// Also keep the policy every n updates as `snapshots/<update>/<view>_<asr|noasr>.*`.
+    pub snapshot_every: Option<usize>,
+    /// Full checkpoint period, in updates (a checkpoint is also written at the end and at
+    /// `stop_at`). Each holds the replay memory: hundreds of MB for the cpu preset.
+    pub checkpoint_every: usize,
+    /// Stop once this many updates are done (checkpointed), to go on later with `resume`.
+    pub stop_at: Option<usize>,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions { resume: false, progress: false, snapshot_every: None, checkpoint_every: 2000, stop_at: None }
+    }
+}
+
+/// Adam (Kingma & Ba; torch's defaults β = (0.9, 0.999), ε = 1e-8, no weight decay) written
+/// out, because tch's optimiser does not expose its moments: a checkpoint must hold them for
+/// a resumed run to take the same steps.
+struct Adam {
+    names: Vec<String>,
+    params: Vec<Tensor>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    t: u64,
+}
+
+impl Adam {
+    const B1: f64 = 0.9;
+    const B2: f64 = 0.999;
+    const EPS: f64 = 1e-8;
+
+    fn new(vs: &nn::VarStore) -> Adam {
+        let mut vars: Vec<(String, Tensor)> = vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        let m = vars.iter().map(|(_, t)| t.zeros_like()).collect();
+        let v = vars.iter().map(|(_, t)| t.zeros_like()).collect();
+        let (names, params) = vars.into_iter().unzip();
+        Adam { names, params, m, v, t: 0 }
+    }
+
+    fn backward_step(&mut self, loss: &Tensor, lr: f64) {
+        for p in &mut self.params {
+            p.zero_grad();
+        }
+        loss.backward();
+        self.t += 1;
+        let bc1 = 1.0 - Self::B1.powi(self.t as i32);
+        let bc2 = 1.0 - Self::B2.powi(self.t as i32);
+        tch::no_grad(|| {
+            for ((p, m), v) in self.params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+                let g = p.grad();
+                if !g.defined() {
+                    continue;
+                }
+                let _ = m.g_mul_scalar_(Self::B1).g_add_(&(&g * (1.0 - Self::B1)));
+                let _ = v.g_mul_scalar_(Self::B2).g_add_(&(&g * &g * (1.0 - Self::B2)));
+                let denom = (&*v / bc2).sqrt() + Self::EPS;
+                let _ = p.g_sub_(&(&*m / denom * (lr / bc1)));
+            }
+        });
+    }
+
+    fn save(&self, path: &Path) -> Result<(), String> {
+        let named: Vec<(String, &Tensor)> = self
+            .names
+            .iter()
+            .zip(&self.m)
+            .map(|(n, t)| (format!("m.{n}"), t))
+            .chain(self.names.iter().zip(&self.v).map(|(n, t)| (format!("v.{n}"), t)))
+            .collect();
+        Tensor::write_safetensors(&named, path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    fn load(&mut self, path: &Path, t: u64) -> Result<(), String> {
+        let got: std::collections::HashMap<String, Tensor> =
+            Tensor::read_safetensors(path).map_err(|e| format!("{}: {e}", path.display()))?.into_iter().collect();
+        for (i, n) in self.names.iter().enumerate() {
+            for (kind, dst) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
+                let src =
+                    got.get(&format!("{kind}.{n}")).ok_or_else(|| format!("{}: no {kind}.{n}", path.display()))?;
+                if src.size() != dst.size() {
+                    return Err(format!(
+                        "{}: {kind}.{n} has shape {:?}, not {:?}",
+                        path.display(),
+                        src.size(),
+                        dst.size()
+                    ));
+                }
+                tch::no_grad(|| dst.copy_(src));
+            }
+        }
+        self.t = t;
+        Ok(())
+    }
+}
+
+/// The large-margin term (DQfD): mean over the batch of max_a [Q(s,a) + m·1(a ≠ a_E)] − Q(s,a_E).
+fn large_margin(q_all: &Tensor, experts: &Tensor, margin: f64) -> Tensor {
+    let n = q_all.size()[0];
+    let experts = experts.unsqueeze(1);
+    let margins = Tensor::full([n, 10], margin, (tch::Kind::Float, q_all.device())).scatter_value(1, &experts, 0.0);
+    let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
+    ((q_all + margins).max_dim(1, false).0 - q_e).mean(tch::Kind::Float)
+}
+
+/// What the log rows average over since the last row.
+#[derive(Default)]
+struct LogAcc {
+    loss_sum: f64,
+    loss_n: usize,
+    agree_sum: f64,
+    /// Return and final distance (mm) of the last 50 episodes.
+    returns: std::collections::VecDeque<(f64, f64)>,
+}
+
+impl LogAcc {
+    fn mean(&self, f: fn(&(f64, f64)) -> f64) -> f64 {
+        if self.returns.is_empty() {
+            f64::NAN
+        } else {
+            self.returns.iter().map(f).sum::<f64>() / self.returns.len() as f64
+        }
+    }
+}
+
+const CSV_HEADER: &str = "update,steps,episodes,loss,mean_return,final_mm,eps,lr,agree\n";
+
+/// A training run in progress: everything a checkpoint holds.
+struct Run<'a> {
+    cfg: &'a DqnConfig,
+    view: StdView,
+    out: &'a Path,
+    device: Device,
+    vs: nn::VarStore,
+    net: SonoQNet,
+    target_vs: nn::VarStore,
+    target: SonoQNet,
+    adam: Adam,
+    envs: Vec<NavEnv>,
+    replay: Replay,
+    aggregate: Option<Aggregate>,
+    rng: Rng,
+    st: State,
+    busy: Vec<bool>,
+    actors: Vec<Actor>,
+    stepper: Option<crate::env::BatchStepper>,
+    /// Interaction steps since the last update, and updates due before the next round.
+    since_update: usize,
+    due: usize,
+    /// ε of the last round.
+    eps: f64,
+    acc: LogAcc,
 }
 
 /// Trains a policy for `view` on `phantoms`; writes into `out`: `train.csv`, `curves.png`,
-/// `checkpoint.safetensors` + `checkpoint.yaml` every `log_every` updates, and
-/// `policy.safetensors` + `policy.yaml`; with `snapshot_every` = Some(n), also the policy
-/// after every n-th update as `snapshots/<update>/<view>_<asr|noasr>.*` (the layout
-/// `sononav evaluate --policies` reads), for choosing among them on a validation set. The
-/// replay memory is not checkpointed: a resumed run refills it before updating again.
+/// `checkpoint/` every `checkpoint_every` updates, and `policy.safetensors` + `policy.yaml`;
+/// with `snapshot_every` = Some(n), also the policy after every n-th update as
+/// `snapshots/<update>/<view>_<asr|noasr>.*` (the layout `sononav evaluate --policies`
+/// reads), for choosing among them on a validation set.
+///
+/// A checkpoint holds the whole run: both nets, Adam's moments, the replay memory, the
+/// aggregated expert states, the episodes in progress, the random stream, the schedule's
+/// position and the log's running means. On the same machine and thread count, N updates,
+/// a stop and a resume to N + M give the weights and log of one run of N + M, byte for byte.
 pub fn train(
     cfg: &DqnConfig,
     view: StdView,
     phantoms: &[Phantom],
     out: &Path,
-    resume: bool,
-    progress: bool,
-    snapshot_every: Option<usize>,
+    opts: &TrainOptions,
 ) -> Result<Vec<LogRow>, String> {
-    if snapshot_every == Some(0) {
-        return Err("snapshot_every must be ≥ 1".into());
+    if opts.snapshot_every == Some(0) || opts.checkpoint_every == 0 {
+        return Err("snapshot_every and checkpoint_every must be ≥ 1".into());
     }
-    cfg.validate()?;
-    if phantoms.is_empty() {
-        return Err("no training volumes".into());
-    }
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let device = Device::cuda_if_available();
-    tch::manual_seed(cfg.seed as i64);
-    let vs = nn::VarStore::new(device);
-    let net = SonoQNet::new(&vs.root(), cfg.net)?;
-    let mut target_vs = nn::VarStore::new(device);
-    let target = SonoQNet::new(&target_vs.root(), cfg.net)?;
-    let mut st = State { update: 0, steps: 0, self_steps: 0, episodes: 0, config: cfg.clone() };
-    let state_path = out.join("checkpoint.yaml");
-    let csv_path = out.join("train.csv");
-    let mut vs = vs;
-    if resume && state_path.exists() {
-        let text = std::fs::read_to_string(&state_path).map_err(|e| e.to_string())?;
-        let s: State = serde_yaml::from_str(&text).map_err(|e| format!("{}: {e}", state_path.display()))?;
-        if s.config != *cfg {
-            return Err(format!(
-                "{}: made with other settings; use a new --out or drop --resume",
-                state_path.display()
-            ));
+    let mut run = Run::new(cfg, view, phantoms, out, opts.resume)?;
+    run.go(opts)
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        cfg: &'a DqnConfig,
+        view: StdView,
+        phantoms: &[Phantom],
+        out: &'a Path,
+        resume: bool,
+    ) -> Result<Run<'a>, String> {
+        cfg.validate()?;
+        if phantoms.is_empty() {
+            return Err("no training volumes".into());
         }
-        vs.load(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
-        st = s;
-    } else {
-        std::fs::write(&csv_path, "update,steps,episodes,loss,mean_return,final_mm,eps,lr,agree\n")
-            .map_err(|e| e.to_string())?;
+        if cfg.envs > phantoms.len() {
+            return Err(format!("{} episodes side by side need as many volumes, not {}", cfg.envs, phantoms.len()));
+        }
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        let device = Device::cuda_if_available();
+        tch::manual_seed(cfg.seed as i64);
+        let vs = nn::VarStore::new(device);
+        let net = SonoQNet::new(&vs.root(), cfg.net)?;
+        let mut target_vs = nn::VarStore::new(device);
+        let target = SonoQNet::new(&target_vs.root(), cfg.net)?;
+        target_vs.copy(&vs).map_err(|e| e.to_string())?;
+        let adam = Adam::new(&vs);
+        let envs: Vec<NavEnv> = phantoms.iter().map(|p| NavEnv::new(p, view, cfg.env)).collect::<Result<_, _>>()?;
+        let frame_len = cfg.env.obs_size * cfg.env.obs_size;
+        let stepper = if cfg.envs > 1 && cfg.env.asr && cfg.env.confidence_downsample == 1 {
+            Some(crate::env::BatchStepper::new()?)
+        } else {
+            None
+        };
+        let mut run = Run {
+            cfg,
+            view,
+            out,
+            device,
+            vs,
+            net,
+            target_vs,
+            target,
+            adam,
+            busy: vec![false; envs.len()],
+            envs,
+            replay: Replay::new(cfg.replay, frame_len),
+            aggregate: (cfg.aggregate > 0).then(|| Aggregate::new(cfg.aggregate, FRAMES * frame_len)),
+            rng: Rng::new(cfg.seed ^ 0xd0_0d),
+            st: State { update: 0, steps: 0, self_steps: 0, episodes: 0, config: cfg.clone() },
+            actors: vec![],
+            stepper,
+            since_update: 0,
+            due: 0,
+            eps: 0.0,
+            acc: LogAcc::default(),
+        };
+        let dir = checkpoint_dir(out);
+        if resume && let Some(dir) = dir {
+            run.load_checkpoint(&dir)?;
+            truncate_log(&out.join("train.csv"), run.st.update)?;
+        } else {
+            if resume && out.join("checkpoint.yaml").exists() {
+                return Err(format!(
+                    "{}: a checkpoint of an older version (weights only), which cannot resume exactly; use a new --out",
+                    out.display()
+                ));
+            }
+            std::fs::write(out.join("train.csv"), CSV_HEADER).map_err(|e| e.to_string())?;
+            for _ in 0..cfg.envs {
+                let a = Actor::start(&mut run.envs, &mut run.busy, &mut run.rng, &mut run.replay, frame_len);
+                run.actors.push(a);
+            }
+        }
+        Ok(run)
     }
-    target_vs.copy(&vs).map_err(|e| e.to_string())?;
-    let mut opt = nn::Adam::default().build(&vs, cfg.lr_at(st.update)).map_err(|e| e.to_string())?;
-    let mut envs: Vec<NavEnv> = phantoms.iter().map(|p| NavEnv::new(p, view, cfg.env)).collect::<Result<_, _>>()?;
-    let s = cfg.env.obs_size;
-    let frame_len = s * s;
-    let mut replay = Replay::new(cfg.replay, frame_len);
-    let mut rng = Rng::new(cfg.seed ^ 0xd0_0d ^ st.update as u64);
-    let total = cfg.supervised_updates + cfg.updates;
-    let bar = if progress { indicatif::ProgressBar::new(total as u64) } else { indicatif::ProgressBar::hidden() };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} updates {msg} ({eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(view.name());
-    bar.set_position(st.update as u64);
-    let mut rows = vec![];
-    let (mut loss_sum, mut loss_n, mut agree_sum) = (0.0, 0usize, 0.0);
-    let mut returns: std::collections::VecDeque<(f64, f64)> = Default::default();
-    if cfg.envs > envs.len() {
-        return Err(format!("{} episodes side by side need as many volumes, not {}", cfg.envs, envs.len()));
+
+    fn total(&self) -> usize {
+        self.cfg.supervised_updates + self.cfg.updates
     }
-    let mut stepper = if cfg.envs > 1 && cfg.env.asr && cfg.env.confidence_downsample == 1 {
-        Some(crate::env::BatchStepper::new()?)
-    } else {
-        None
-    };
-    // The episodes in progress, each on a volume no other one uses.
-    let mut busy = vec![false; envs.len()];
-    let mut actors: Vec<Actor> = Vec::with_capacity(cfg.envs);
-    for _ in 0..cfg.envs {
-        actors.push(Actor::start(&mut envs, &mut busy, &mut rng, &mut replay, frame_len));
+
+    fn go(&mut self, opts: &TrainOptions) -> Result<Vec<LogRow>, String> {
+        let total = self.total();
+        let bar =
+            if opts.progress { indicatif::ProgressBar::new(total as u64) } else { indicatif::ProgressBar::hidden() };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} updates {msg} ({eta})")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        bar.set_prefix(self.view.name());
+        bar.set_position(self.st.update as u64);
+        let mut rows = vec![];
+        let stop = opts.stop_at.unwrap_or(usize::MAX).min(total);
+        if self.st.update < stop {
+            loop {
+                while self.due > 0 && self.st.update < stop {
+                    self.due -= 1;
+                    if let Some(row) = self.update(opts)? {
+                        if !opts.progress {
+                            eprintln!(
+                                "{} update {}/{}: loss {:.4} return {:.2} final {:.1} mm ε {:.2}",
+                                self.view.name(),
+                                row.update,
+                                total,
+                                row.loss,
+                                row.mean_return,
+                                row.final_mm,
+                                row.eps
+                            );
+                        }
+                        rows.push(row);
+                    }
+                    bar.set_position(self.st.update as u64);
+                    bar.set_message(format!(
+                        "loss {:.4} return {:.2} ε {:.2}",
+                        self.acc.loss_sum / self.acc.loss_n.max(1) as f64,
+                        self.acc.mean(|r| r.0),
+                        self.eps
+                    ));
+                    if self.st.update.is_multiple_of(opts.checkpoint_every) && self.st.update < stop {
+                        self.save_checkpoint()?;
+                    }
+                }
+                if self.st.update >= stop {
+                    break;
+                }
+                self.act()?;
+            }
+            self.save_checkpoint()?;
+        }
+        bar.finish_and_clear();
+        if self.st.update >= total {
+            save_policy(&self.vs, self.cfg.net, self.view, &self.out.join("policy"))?;
+        }
+        Ok(rows)
     }
-    let mut since_update = 0usize;
-    while st.update < total {
-        let supervised = st.update < cfg.supervised_updates;
-        let eps = if supervised { 0.0 } else { cfg.eps_at(st.self_steps) };
-        let mut choices = Vec::with_capacity(actors.len());
-        for ac in &actors {
-            let expert = envs[ac.e].supervised_action_turning(cfg.turn_above_deg).index();
+
+    /// One round: every episode takes a step; the updates this makes due go to `due`.
+    fn act(&mut self) -> Result<(), String> {
+        let cfg = self.cfg;
+        let frame_len = cfg.env.obs_size * cfg.env.obs_size;
+        let supervised = self.st.update < cfg.supervised_updates;
+        self.eps = if supervised { 0.0 } else { cfg.eps_at(self.st.self_steps) };
+        let mut choices = Vec::with_capacity(self.actors.len());
+        for ac in &self.actors {
+            let expert = self.envs[ac.e].supervised_action_turning(cfg.turn_above_deg).index();
+            if let Some(agg) = &mut self.aggregate {
+                agg.offer(&ac.obs[..FRAMES * frame_len], ac.prevs, expert, &mut self.rng);
+            }
             let a = if supervised {
                 expert
-            } else if rng.uniform() < eps {
-                (rng.next_u64() % 10) as usize
+            } else if self.rng.uniform() < self.eps {
+                (self.rng.next_u64() % 10) as usize
             } else {
-                greedy(&net, &ac.obs, device).0
+                greedy(&self.net, &ac.obs, self.device).0
             };
             choices.push((expert, Action::from_index(a).expect("0…9")));
         }
         let results = {
             // The actors' environments, in actor order (each volume has at most one actor).
-            let mut slots: Vec<Option<&mut NavEnv>> = envs.iter_mut().map(Some).collect();
+            let mut slots: Vec<Option<&mut NavEnv>> = self.envs.iter_mut().map(Some).collect();
             let mut mine: Vec<&mut NavEnv> =
-                actors.iter().map(|ac| slots[ac.e].take().expect("one actor per volume")).collect();
+                self.actors.iter().map(|ac| slots[ac.e].take().expect("one actor per volume")).collect();
             let acts: Vec<Action> = choices.iter().map(|c| c.1).collect();
-            match &mut stepper {
+            match &mut self.stepper {
                 Some(b) => b.step(&mut mine, &acts),
                 None => mine.iter_mut().zip(acts).map(|(e, a)| e.step(a)).collect(),
             }
         };
         for (i, ((next, info), (expert, act))) in results.into_iter().zip(choices).enumerate() {
             let a = act.index();
-            let ac = &mut actors[i];
-            let nid = replay.add_frame(&next[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
+            let ac = &mut self.actors[i];
+            let nid = self.replay.add_frame(&next[(FRAMES - 1) * frame_len..FRAMES * frame_len]);
             // Bootstrapping stops only where the episode really ends (not at the step limit).
             let terminal = matches!(info.end, Some(crate::env::End::Goal | crate::env::End::OutOfPatient));
-            replay.push(ac.ids, ac.prevs, a, expert, info.reward, nid, terminal);
+            self.replay.push(ac.ids, ac.prevs, a, expert, info.reward, nid, terminal);
             ac.prevs = shifted(ac.prevs, a);
             ac.ep_return += info.reward;
-            st.steps += 1;
+            self.st.steps += 1;
             if !supervised {
-                st.self_steps += 1;
+                self.st.self_steps += 1;
             }
             ac.ids = [ac.ids[1], ac.ids[2], ac.ids[3], nid];
             ac.obs = next;
             if info.end.is_some() {
-                returns.push_back((ac.ep_return, info.d * 1000.0));
-                if returns.len() > 50 {
-                    returns.pop_front();
+                self.acc.returns.push_back((ac.ep_return, info.d * 1000.0));
+                if self.acc.returns.len() > 50 {
+                    self.acc.returns.pop_front();
                 }
-                st.episodes += 1;
-                busy[ac.e] = false;
-                *ac = Actor::start(&mut envs, &mut busy, &mut rng, &mut replay, frame_len);
+                self.st.episodes += 1;
+                self.busy[ac.e] = false;
+                *ac = Actor::start(&mut self.envs, &mut self.busy, &mut self.rng, &mut self.replay, frame_len);
             }
         }
         // One update every `update_every` steps, once the memory holds enough.
-        let mut due = 0;
-        for _ in 0..actors.len() {
-            since_update += 1;
-            if since_update >= cfg.update_every && replay.len() >= cfg.batch.max(cfg.replay / 50) {
-                since_update = 0;
-                due += 1;
+        for _ in 0..self.actors.len() {
+            self.since_update += 1;
+            if self.since_update >= cfg.update_every && self.replay.len() >= cfg.batch.max(cfg.replay / 50) {
+                self.since_update = 0;
+                self.due += 1;
             }
         }
-        for _ in 0..due {
-            if st.update >= total {
-                break;
+        Ok(())
+    }
+
+    /// One gradient update (TD loss, the large-margin term on the batch, the aggregated
+    /// expert states' term), the target refresh, snapshots and, when due, a log row.
+    fn update(&mut self, opts: &TrainOptions) -> Result<Option<LogRow>, String> {
+        let cfg = self.cfg;
+        let (device, n, s) = (self.device, cfg.batch, cfg.env.obs_size);
+        let lr = cfg.lr_at(self.st.update);
+        let b = self.replay.sample(n, &mut self.rng);
+        let x = to_input(&b.obs, n, s, device);
+        let x2 = to_input(&b.next, n, s, device);
+        let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
+        let r = Tensor::from_slice(&b.rewards).to_device(device);
+        let d = Tensor::from_slice(&b.done).to_device(device);
+        let k = cfg.net.prev_actions;
+        let (p, p2) = if cfg.net.prev_action {
+            let next_prevs = first_k(b.prevs.iter().zip(&b.actions).map(|(&p, &a)| shifted(p, a as usize)), k);
+            let hidden = [None; MAX_PREV_ACTIONS];
+            let rng = &mut self.rng;
+            let seen = first_k(
+                b.prevs
+                    .iter()
+                    .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { hidden } else { p }),
+                k,
+            );
+            (Some(prev_onehot(&seen, k, device)), Some(prev_onehot(&next_prevs, k, device)))
+        } else {
+            (None, None)
+        };
+        let q_next = tch::no_grad(|| self.target.forward_t(&x2, p2.as_ref(), false).max_dim(1, false).0);
+        let y = r + (1.0 - d) * cfg.gamma * q_next;
+        let q_all = self.net.forward_t(&x, p.as_ref(), true);
+        let experts_t = Tensor::from_slice(&b.experts).to_device(device);
+        let agree = f64::try_from(
+            q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
+        )
+        .map_err(|e| e.to_string())?;
+        let q = q_all.gather(1, &acts, false).squeeze_dim(1);
+        let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
+        if cfg.margin_weight > 0.0 {
+            loss += cfg.margin_weight * large_margin(&q_all, &experts_t, cfg.margin);
+        }
+        if let Some(agg) = &self.aggregate
+            && cfg.aggregate_weight > 0.0
+            && agg.len() >= n
+        {
+            let (states, prevs, experts) = agg.sample(n, &mut self.rng);
+            let xa = to_input(&states, n, s, device);
+            let pa = cfg.net.prev_action.then(|| prev_onehot(&first_k(prevs.into_iter(), k), k, device));
+            let qa = self.net.forward_t(&xa, pa.as_ref(), true);
+            let ea = Tensor::from_slice(&experts).to_device(device);
+            loss += cfg.aggregate_weight * large_margin(&qa, &ea, cfg.margin);
+        }
+        self.adam.backward_step(&loss, lr);
+        let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+        if !l.is_finite() {
+            return Err(format!("the loss diverged at update {}", self.st.update));
+        }
+        self.acc.loss_sum += l;
+        self.acc.loss_n += 1;
+        self.acc.agree_sum += agree;
+        self.st.update += 1;
+        let u = self.st.update;
+        if u.is_multiple_of(cfg.target_every) {
+            self.target_vs.copy(&self.vs).map_err(|e| e.to_string())?;
+        }
+        if opts.snapshot_every.is_some_and(|k| u.is_multiple_of(k)) {
+            let dir = self.out.join("snapshots").join(u.to_string());
+            std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            save_policy(&self.vs, cfg.net, self.view, &dir.join(policy_name(self.view, cfg.env.asr)))?;
+        }
+        if !(u.is_multiple_of(cfg.log_every) || u == self.total()) {
+            return Ok(None);
+        }
+        let acc = std::mem::take(&mut self.acc.loss_n);
+        let row = LogRow {
+            update: u,
+            steps: self.st.steps,
+            episodes: self.st.episodes,
+            loss: self.acc.loss_sum / acc as f64,
+            mean_return: self.acc.mean(|r| r.0),
+            final_mm: self.acc.mean(|r| r.1),
+            eps: self.eps,
+            lr,
+            agree: self.acc.agree_sum / acc as f64,
+        };
+        (self.acc.loss_sum, self.acc.agree_sum) = (0.0, 0.0);
+        let csv = self.out.join("train.csv");
+        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&csv).map_err(|e| e.to_string())?;
+        writeln!(
+            f,
+            "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e},{:.3}",
+            row.update, row.steps, row.episodes, row.loss, row.mean_return, row.final_mm, row.eps, row.lr, row.agree
+        )
+        .map_err(|e| e.to_string())?;
+        crate::plot::curves(&self.out.join("curves.png"), &csv).map_err(|e| e.to_string())?;
+        Ok(Some(row))
+    }
+
+    /// Writes `checkpoint/` beside the old one and then swaps them, so a kill at any moment
+    /// leaves one whole checkpoint.
+    fn save_checkpoint(&self) -> Result<(), String> {
+        let tmp = self.out.join("checkpoint.tmp");
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+        let err = |e: &dyn std::fmt::Display| format!("{}: {e}", tmp.display());
+        self.vs.save(tmp.join("online.safetensors")).map_err(|e| err(&e))?;
+        self.target_vs.save(tmp.join("target.safetensors")).map_err(|e| err(&e))?;
+        self.adam.save(&tmp.join("adam.safetensors"))?;
+        let mut w = Writer::new();
+        w.u64(self.rng.state());
+        w.u64(self.adam.t);
+        w.usize(self.since_update);
+        w.usize(self.due);
+        w.f64(self.eps);
+        w.f64(self.acc.loss_sum);
+        w.usize(self.acc.loss_n);
+        w.f64(self.acc.agree_sum);
+        w.usize(self.acc.returns.len());
+        self.acc.returns.iter().for_each(|&(a, b)| {
+            w.f64(a);
+            w.f64(b)
+        });
+        w.usize(self.busy.len());
+        self.busy.iter().for_each(|&b| w.bool(b));
+        w.usize(self.actors.len());
+        self.actors.iter().for_each(|a| a.write(&mut w));
+        self.envs.iter().for_each(|e| e.write_state(&mut w));
+        self.replay.write(&mut w);
+        if let Some(agg) = &self.aggregate {
+            agg.write(&mut w);
+        }
+        std::fs::write(tmp.join("state.bin"), &w.buf).map_err(|e| err(&e))?;
+        std::fs::write(tmp.join("state.yaml"), serde_yaml::to_string(&self.st).map_err(|e| e.to_string())?)
+            .map_err(|e| err(&e))?;
+        let dir = self.out.join("checkpoint");
+        let old = self.out.join("checkpoint.old");
+        let _ = std::fs::remove_dir_all(&old);
+        if dir.exists() {
+            std::fs::rename(&dir, &old).map_err(|e| format!("{}: {e}", dir.display()))?;
+        }
+        std::fs::rename(&tmp, &dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let _ = std::fs::remove_dir_all(&old);
+        Ok(())
+    }
+
+    fn load_checkpoint(&mut self, dir: &Path) -> Result<(), String> {
+        let at = |e: &dyn std::fmt::Display| format!("{}: {e}", dir.display());
+        let text = std::fs::read_to_string(dir.join("state.yaml")).map_err(|e| at(&e))?;
+        let st: State = serde_yaml::from_str(&text).map_err(|e| at(&e))?;
+        if st.config != *self.cfg {
+            return Err(format!("{}: made with other settings; use a new --out or drop --resume", dir.display()));
+        }
+        self.vs.load(dir.join("online.safetensors")).map_err(|e| at(&e))?;
+        self.target_vs.load(dir.join("target.safetensors")).map_err(|e| at(&e))?;
+        let bytes = std::fs::read(dir.join("state.bin")).map_err(|e| at(&e))?;
+        let mut r = Reader::new(&bytes).map_err(|e| at(&e))?;
+        let frame_len = self.cfg.env.obs_size * self.cfg.env.obs_size;
+        let mut body = || -> Result<u64, CkptError> {
+            self.rng = Rng::from_state(r.u64("random stream")?);
+            let adam_t = r.u64("optimiser step")?;
+            self.since_update = r.usize("update counter")?;
+            self.due = r.usize("updates due")?;
+            self.eps = r.f64("ε")?;
+            self.acc.loss_sum = r.f64("log")?;
+            self.acc.loss_n = r.usize("log")?;
+            self.acc.agree_sum = r.f64("log")?;
+            let n = r.count(16, "log returns")?;
+            self.acc.returns =
+                (0..n).map(|_| Ok((r.f64("log returns")?, r.f64("log returns")?))).collect::<Result<_, _>>()?;
+            r.expect(self.envs.len() as u64, "volumes")?;
+            for b in &mut self.busy {
+                *b = r.bool("busy volumes")?;
             }
-            // One update.
-            let lr = cfg.lr_at(st.update);
-            opt.set_lr(lr);
-            let b = replay.sample(cfg.batch, &mut rng);
-            let n = cfg.batch;
-            let x = to_input(&b.obs, n, s, device);
-            let x2 = to_input(&b.next, n, s, device);
-            let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
-            let r = Tensor::from_slice(&b.rewards).to_device(device);
-            let d = Tensor::from_slice(&b.done).to_device(device);
-            let (p, p2) = if cfg.net.prev_action {
-                let k = cfg.net.prev_actions;
-                let next_prevs = first_k(b.prevs.iter().zip(&b.actions).map(|(&p, &a)| shifted(p, a as usize)), k);
-                let hidden = [None; MAX_PREV_ACTIONS];
-                let seen = first_k(
-                    b.prevs
-                        .iter()
-                        .map(|&p| if cfg.prev_dropout > 0.0 && rng.uniform() < cfg.prev_dropout { hidden } else { p }),
-                    k,
-                );
-                (Some(prev_onehot(&seen, k, device)), Some(prev_onehot(&next_prevs, k, device)))
-            } else {
-                (None, None)
-            };
-            let q_next = tch::no_grad(|| target.forward_t(&x2, p2.as_ref(), false).max_dim(1, false).0);
-            let y = r + (1.0 - d) * cfg.gamma * q_next;
-            let q_all = net.forward_t(&x, p.as_ref(), true);
-            let experts_t = Tensor::from_slice(&b.experts).to_device(device);
-            let agree = f64::try_from(
-                q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
-            )
-            .map_err(|e| e.to_string())?;
-            agree_sum += agree;
-            let q = q_all.gather(1, &acts, false).squeeze_dim(1);
-            let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
-            if cfg.margin_weight > 0.0 {
-                let experts = experts_t.unsqueeze(1);
-                let margins = Tensor::full([n as i64, 10], cfg.margin, (tch::Kind::Float, device))
-                    .scatter_value(1, &experts, 0.0);
-                let q_e = q_all.gather(1, &experts, false).squeeze_dim(1);
-                let jm = (&q_all + margins).max_dim(1, false).0 - q_e;
-                loss += cfg.margin_weight * jm.mean(tch::Kind::Float);
+            r.expect(self.cfg.envs as u64, "episodes side by side")?;
+            self.actors = (0..self.cfg.envs).map(|_| Actor::read(&mut r, self.envs.len())).collect::<Result<_, _>>()?;
+            for e in &mut self.envs {
+                e.read_state(&mut r)?;
             }
-            opt.backward_step(&loss);
-            let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
-            if !l.is_finite() {
-                return Err(format!("the loss diverged at update {}", st.update));
+            self.replay = Replay::read(&mut r, self.cfg.replay, frame_len)?;
+            if self.aggregate.is_some() {
+                self.aggregate = Some(Aggregate::read(&mut r, self.cfg.aggregate, FRAMES * frame_len)?);
             }
-            loss_sum += l;
-            loss_n += 1;
-            st.update += 1;
-            bar.inc(1);
-            if st.update.is_multiple_of(cfg.target_every) {
-                target_vs.copy(&vs).map_err(|e| e.to_string())?;
-            }
-            if snapshot_every.is_some_and(|n| st.update.is_multiple_of(n)) {
-                let dir = out.join("snapshots").join(st.update.to_string());
-                std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-                save_policy(&vs, cfg.net, view, &dir.join(policy_name(view, cfg.env.asr)))?;
-            }
-            let mean = |f: fn(&(f64, f64)) -> f64| {
-                if returns.is_empty() { f64::NAN } else { returns.iter().map(f).sum::<f64>() / returns.len() as f64 }
-            };
-            bar.set_message(format!("loss {:.4} return {:.2} ε {:.2}", loss_sum / loss_n as f64, mean(|r| r.0), eps));
-            if st.update.is_multiple_of(cfg.log_every) || st.update == total {
-                let row = LogRow {
-                    update: st.update,
-                    steps: st.steps,
-                    episodes: st.episodes,
-                    loss: loss_sum / loss_n as f64,
-                    mean_return: mean(|r| r.0),
-                    final_mm: mean(|r| r.1),
-                    eps,
-                    lr,
-                    agree: agree_sum / loss_n as f64,
-                };
-                let mut f =
-                    std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
-                writeln!(
-                    f,
-                    "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e},{:.3}",
-                    row.update,
-                    row.steps,
-                    row.episodes,
-                    row.loss,
-                    row.mean_return,
-                    row.final_mm,
-                    row.eps,
-                    row.lr,
-                    row.agree
-                )
-                .map_err(|e| e.to_string())?;
-                if !progress {
-                    eprintln!(
-                        "{} update {}/{}: loss {:.4} return {:.2} final {:.1} mm ε {:.2}",
-                        view.name(),
-                        row.update,
-                        total,
-                        row.loss,
-                        row.mean_return,
-                        row.final_mm,
-                        row.eps
-                    );
-                }
-                rows.push(row);
-                (loss_sum, loss_n, agree_sum) = (0.0, 0, 0.0);
-                vs.save(out.join("checkpoint.safetensors")).map_err(|e| e.to_string())?;
-                std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
-                    .map_err(|e| e.to_string())?;
-                crate::plot::curves(&out.join("curves.png"), &csv_path).map_err(|e| e.to_string())?;
-            }
+            Ok(adam_t)
+        };
+        let adam_t = body().map_err(|e| at(&e))?;
+        r.finish().map_err(|e| at(&e))?;
+        self.adam.load(&dir.join("adam.safetensors"), adam_t)?;
+        self.st = st;
+        Ok(())
+    }
+}
+
+/// The checkpoint to resume from: `checkpoint/`, or `checkpoint.old/` where a kill came
+/// between the two renames of [`Run::save_checkpoint`].
+fn checkpoint_dir(out: &Path) -> Option<std::path::PathBuf> {
+    ["checkpoint", "checkpoint.old"].into_iter().map(|d| out.join(d)).find(|d| d.join("state.bin").exists())
+}
+
+/// Drops the log rows written after the checkpoint a run resumes from.
+fn truncate_log(csv: &Path, update: usize) -> Result<(), String> {
+    let text = std::fs::read_to_string(csv).unwrap_or_else(|_| CSV_HEADER.into());
+    let mut keep = String::from(CSV_HEADER);
+    for line in text.lines().skip(1) {
+        if line.split(',').next().and_then(|u| u.parse::<usize>().ok()).is_some_and(|u| u <= update) {
+            keep += line;
+            keep.push('\n');
         }
     }
-    bar.finish_and_clear();
-    save_policy(&vs, cfg.net, view, &out.join("policy"))?;
-    Ok(rows)
+    std::fs::write(csv, keep).map_err(|e| format!("{}: {e}", csv.display()))
 }
 
 /// The file stem of a view's policy: `<view>_<asr|noasr>` (shipped, snapshots, `--policies`).
@@ -619,6 +1002,8 @@ mod tests {
             margin: 0.8,
             prev_dropout: 0.0,
             turn_above_deg: 0.0,
+            aggregate: 0,
+            aggregate_weight: 0.0,
             volumes: 1,
             envs: 1,
             seed: 3,
@@ -660,14 +1045,24 @@ mod tests {
     fn a_tiny_run_writes_its_files_resumes_and_its_policy_loads() {
         let (ph, dir) = small_phantom_and_dir("dqn_tiny");
         let cfg = tiny();
-        let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, Some(4)).unwrap();
+        let rows = train(
+            &cfg,
+            StdView::Psl,
+            std::slice::from_ref(&ph),
+            &dir,
+            &TrainOptions { snapshot_every: Some(4), ..Default::default() },
+        )
+        .unwrap();
         assert_eq!(rows.last().unwrap().update, 8);
         assert!(rows.iter().all(|r| r.loss.is_finite()));
         for f in [
             "train.csv",
             "curves.png",
-            "checkpoint.safetensors",
-            "checkpoint.yaml",
+            "checkpoint/state.bin",
+            "checkpoint/state.yaml",
+            "checkpoint/online.safetensors",
+            "checkpoint/target.safetensors",
+            "checkpoint/adam.safetensors",
             "policy.safetensors",
             "policy.yaml",
         ] {
@@ -681,16 +1076,38 @@ mod tests {
         let bytes = |p: &Path| std::fs::read(p).unwrap();
         assert_eq!(bytes(&dir.join("snapshots/8/psl_asr.safetensors")), bytes(&dir.join("policy.safetensors")));
         assert!(!dir.join("snapshots/2").exists());
-        assert!(train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false, Some(0)).is_err());
+        assert!(
+            train(
+                &cfg,
+                StdView::Psl,
+                std::slice::from_ref(&ph),
+                &dir,
+                &TrainOptions { resume: true, snapshot_every: Some(0), ..Default::default() }
+            )
+            .is_err()
+        );
         // Resuming a finished run does no more updates and keeps the log.
-        let again = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false, None).unwrap();
+        let again = train(
+            &cfg,
+            StdView::Psl,
+            std::slice::from_ref(&ph),
+            &dir,
+            &TrainOptions { resume: true, ..Default::default() },
+        )
+        .unwrap();
         assert!(again.is_empty());
         let mut other = cfg.clone();
         other.gamma = 0.5;
         assert!(
-            train(&other, StdView::Psl, std::slice::from_ref(&ph), &dir, true, false, None)
-                .unwrap_err()
-                .contains("other settings")
+            train(
+                &other,
+                StdView::Psl,
+                std::slice::from_ref(&ph),
+                &dir,
+                &TrainOptions { resume: true, ..Default::default() }
+            )
+            .unwrap_err()
+            .contains("other settings")
         );
         let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
         assert_eq!(p.meta.view, StdView::Psl);
@@ -709,13 +1126,13 @@ mod tests {
         cfg.volumes = 3;
         cfg.envs = 3;
         let phs = vec![ph.clone(), ph.clone(), ph];
-        let rows = train(&cfg, StdView::Psl, &phs, &dir, false, false, None).unwrap();
+        let rows = train(&cfg, StdView::Psl, &phs, &dir, &TrainOptions { ..Default::default() }).unwrap();
         let last = rows.last().unwrap();
         assert_eq!(last.update, 8);
         assert!(rows.iter().all(|r| r.loss.is_finite()));
         assert_eq!(last.steps % 3, 0, "each round steps every episode once");
         assert!(last.episodes > 0);
-        let text = std::fs::read_to_string(dir.join("checkpoint.yaml")).unwrap();
+        let text = std::fs::read_to_string(dir.join("checkpoint/state.yaml")).unwrap();
         assert!(text.contains("envs: 3"), "the count is part of the run's settings");
         // A single episode writes no `envs` (configs of older runs stay equal).
         assert!(!serde_yaml::to_string(&tiny()).unwrap().contains("envs"));
@@ -724,7 +1141,8 @@ mod tests {
         // More episodes than volumes: refused, by the config and by the training.
         assert!(DqnConfig { envs: 4, ..cfg.clone() }.validate().unwrap_err().contains("envs"));
         assert!(DqnConfig { envs: 0, ..cfg.clone() }.validate().is_err());
-        let err = train(&cfg, StdView::Psl, &phs[..2], &dir.join("two"), false, false, None).unwrap_err();
+        let err =
+            train(&cfg, StdView::Psl, &phs[..2], &dir.join("two"), &TrainOptions { ..Default::default() }).unwrap_err();
         assert!(err.contains("volumes"), "{err}");
         std::fs::remove_dir_all(&dir).ok();
     }
@@ -737,7 +1155,8 @@ mod tests {
         assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree");
         cfg.env.prev_action = true;
         cfg.prev_dropout = 0.5;
-        let rows = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, None).unwrap();
+        let rows =
+            train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &TrainOptions { ..Default::default() }).unwrap();
         assert!(rows.iter().all(|r| r.loss.is_finite()));
         let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
         assert!(p.meta.net.prev_action && p.env_config(EnvConfig::default()).prev_action);
@@ -752,7 +1171,7 @@ mod tests {
         let plain = DqnConfig { net: NetConfig { prev_action: false, ..cfg.net }, ..tiny() };
         assert!(DqnConfig { prev_dropout: 0.5, ..plain.clone() }.validate().unwrap_err().contains("prev_dropout"));
         let dir2 = dir.join("plain");
-        train(&plain, StdView::Psl, std::slice::from_ref(&ph), &dir2, false, false, None).unwrap();
+        train(&plain, StdView::Psl, std::slice::from_ref(&ph), &dir2, &TrainOptions { ..Default::default() }).unwrap();
         let p2 = Policy::load(&dir2.join("policy"), Device::Cpu).unwrap();
         assert_eq!(p2.act(&frames).1, p2.act(&with(4)).1);
         std::fs::remove_dir_all(&dir).ok();
@@ -767,7 +1186,7 @@ mod tests {
         cfg.net.prev_actions = 3;
         assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree on the count");
         cfg.env.prev_actions = 3;
-        train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, None).unwrap();
+        train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &TrainOptions { ..Default::default() }).unwrap();
         let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
         assert_eq!(p.meta.net.prev_actions, 3);
         assert_eq!(p.env_config(EnvConfig::default()).prev_actions, 3);
@@ -778,5 +1197,116 @@ mod tests {
         assert_eq!(p.act(&with(&[4])).1, p.act(&with(&[4, NO, NO])).1);
         assert_ne!(p.act(&with(&[4, 1, 2])).1, p.act(&with(&[4, 1, 7])).1);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Every file of a finished run that must not depend on whether it stopped on the way.
+    fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
+        let mut v = vec![];
+        for f in ["policy.safetensors", "train.csv", "checkpoint/target.safetensors", "checkpoint/adam.safetensors"] {
+            v.push((f.to_string(), std::fs::read(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))));
+        }
+        v.push(("state.bin".into(), std::fs::read(dir.join("checkpoint/state.bin")).unwrap()));
+        v
+    }
+
+    #[test]
+    fn n_updates_stop_resume_m_is_one_run_of_n_plus_m_byte_for_byte() {
+        let (ph, dir) = small_phantom_and_dir("dqn_resume");
+        // Two episodes side by side, short ones (restarts on the way), the aggregated expert
+        // states and previous actions with dropout: every piece of state a checkpoint holds.
+        let mut cfg = tiny();
+        cfg.env.max_steps = 5;
+        cfg.volumes = 2;
+        cfg.envs = 2;
+        cfg.supervised_updates = 3;
+        cfg.updates = 9;
+        cfg.log_every = 2;
+        cfg.aggregate = 16;
+        cfg.aggregate_weight = 0.5;
+        cfg.net.prev_action = true;
+        cfg.env.prev_action = true;
+        cfg.prev_dropout = 0.5;
+        let phs = vec![ph.clone(), ph];
+        let once = dir.join("once");
+        let opts = TrainOptions { checkpoint_every: 4, ..Default::default() };
+        let rows = train(&cfg, StdView::Psl, &phs, &once, &opts).unwrap();
+        assert_eq!(rows.last().unwrap().update, 12);
+        // Stops mid-episode and, at 5, between two updates of one round; 1 is in the
+        // supervised phase.
+        for stops in [vec![5], vec![1, 7, 8]] {
+            let d = dir.join(format!("stops_{stops:?}"));
+            let mut all = vec![];
+            for (i, &at) in stops.iter().chain([&12]).enumerate() {
+                let o = TrainOptions { resume: i > 0, stop_at: Some(at), ..opts.clone() };
+                all.extend(train(&cfg, StdView::Psl, &phs, &d, &o).unwrap());
+                assert!(d.join("checkpoint/state.bin").exists());
+            }
+            assert_eq!(
+                all.iter().map(|r| r.update).collect::<Vec<_>>(),
+                rows.iter().map(|r| r.update).collect::<Vec<_>>()
+            );
+            assert_eq!(outputs(&d), outputs(&once), "stopped at {stops:?}");
+        }
+        // A checkpoint without its optimiser moments is refused, not resumed from cold.
+        let d = dir.join("weights_only");
+        train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { stop_at: Some(5), ..opts.clone() }).unwrap();
+        std::fs::remove_file(d.join("checkpoint/adam.safetensors")).unwrap();
+        let err = train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { resume: true, ..opts.clone() }).unwrap_err();
+        assert!(err.contains("adam"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_damaged_checkpoint_is_a_clear_error() {
+        let (ph, dir) = small_phantom_and_dir("dqn_damaged");
+        let mut cfg = tiny();
+        cfg.aggregate = 8;
+        cfg.aggregate_weight = 1.0;
+        let opts = TrainOptions { stop_at: Some(6), ..Default::default() };
+        train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &opts).unwrap();
+        let state = dir.join("checkpoint/state.bin");
+        let good = std::fs::read(&state).unwrap();
+        let resume = TrainOptions { resume: true, ..Default::default() };
+        for cut in [0, 7, 20, good.len() / 2, good.len() - 1] {
+            std::fs::write(&state, &good[..cut]).unwrap();
+            let err = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap_err();
+            let want = if cut < 8 { "not a sononav training checkpoint" } else { "ends early" };
+            assert!(err.contains(want), "cut at {cut}: {err}");
+        }
+        let mut longer = good.clone();
+        longer.extend_from_slice(b"junk");
+        std::fs::write(&state, &longer).unwrap();
+        assert!(
+            train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap_err().contains("after the end")
+        );
+        // Other settings (here the replay size) are refused, not half-loaded.
+        std::fs::write(&state, &good).unwrap();
+        let other = DqnConfig { replay: 128, ..cfg.clone() };
+        assert!(
+            train(&other, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume)
+                .unwrap_err()
+                .contains("other settings")
+        );
+        train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap();
+        assert!(dir.join("policy.safetensors").exists());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn adam_written_out_follows_the_closed_form() {
+        // One parameter, loss = p·g for a fixed g: after t steps of Adam with constant
+        // gradient, m̂ = g and v̂ = g², so each step moves p by lr·g/(|g| + ε).
+        let vs = nn::VarStore::new(Device::Cpu);
+        let p = vs.root().var("p", &[2], nn::Init::Const(1.0));
+        let mut adam = Adam::new(&vs);
+        let g = Tensor::from_slice(&[0.5f32, -2.0]);
+        for _ in 0..3 {
+            adam.backward_step(&(&p * &g).sum(tch::Kind::Float), 0.1);
+        }
+        let got = Vec::<f32>::try_from(&p).unwrap();
+        let want = [1.0 - 0.3 * 0.5 / (0.5 + 1e-8), 1.0 + 0.3 * 2.0 / (2.0 + 1e-8)];
+        for (g, w) in got.iter().zip(want) {
+            assert!((*g as f64 - w).abs() < 1e-6, "{got:?} vs {want:?}");
+        }
     }
 }

@@ -414,6 +414,81 @@ impl NavEnv {
         if deg > 0.0 && t.to_degrees() > deg { Action::RotZPos } else { self.supervised_action() }
     }
 
+    /// Writes the episode in progress (pose, step count and sizes, convergence history,
+    /// last confidence, previous actions, frame stack) for a checkpoint.
+    pub fn write_state(&self, w: &mut crate::ckpt::Writer) {
+        for row in self.pose.rotation.0 {
+            row.iter().for_each(|&v| w.f64(v));
+        }
+        self.pose.translation.iter().for_each(|&v| w.f64(v));
+        w.usize(self.steps);
+        w.f64(self.d_step_mm);
+        w.f64(self.th_step_deg);
+        let h = self.conv.history();
+        w.usize(h.len());
+        h.iter().flatten().for_each(|&v| w.f64(v));
+        w.f64(self.c_prev);
+        for p in self.prevs {
+            w.u64(p.map_or(u64::MAX, |a| a.index() as u64));
+        }
+        w.usize(self.frames.len());
+        self.frames.iter().for_each(|f| w.bytes(f));
+    }
+
+    /// Restores what [`NavEnv::write_state`] wrote; the image is rendered again from the pose
+    /// (the slicer is deterministic), so the next step is the one the saved run would take.
+    pub fn read_state(&mut self, r: &mut crate::ckpt::Reader) -> Result<(), crate::ckpt::CkptError> {
+        use crate::ckpt::CkptError;
+        let mut rot = [[0.0; 3]; 3];
+        for row in &mut rot {
+            for v in row.iter_mut() {
+                *v = r.f64("env pose")?;
+            }
+        }
+        let mut t = [0.0; 3];
+        for v in &mut t {
+            *v = r.f64("env pose")?;
+        }
+        let pose = Pose { rotation: sim_probe::geom::Mat3(rot), translation: t };
+        let steps = r.usize("env steps")?;
+        let (d_step_mm, th_step_deg) = (r.f64("env step size")?, r.f64("env step size")?);
+        let n = r.count(56, "env convergence history")?;
+        let mut h = Vec::with_capacity(n);
+        for _ in 0..n {
+            let mut v = [0.0; 7];
+            for x in &mut v {
+                *x = r.f64("env convergence history")?;
+            }
+            h.push(v);
+        }
+        let c_prev = r.f64("env confidence")?;
+        let mut prevs = [None; MAX_PREV_ACTIONS];
+        for p in &mut prevs {
+            *p = match r.u64("env previous actions")? {
+                u64::MAX => None,
+                i => Some(Action::from_index(i as usize).ok_or(CkptError::Invalid("env previous actions"))?),
+            };
+        }
+        let n = r.count(8, "env frames")?;
+        if n != FRAMES {
+            return Err(CkptError::Mismatch { what: "env frames", got: n as u64, want: FRAMES as u64 });
+        }
+        let len = self.cfg.obs_size * self.cfg.obs_size;
+        let frames = (0..n).map(|_| r.bytes_of(len, "env frame").map(<[u8]>::to_vec)).collect::<Result<_, _>>()?;
+        if !pose.translation.iter().chain(pose.rotation.0.iter().flatten()).all(|v| v.is_finite()) {
+            return Err(CkptError::Invalid("env pose"));
+        }
+        self.pose = pose;
+        self.steps = steps;
+        (self.d_step_mm, self.th_step_deg) = (d_step_mm, th_step_deg);
+        self.conv.restore(&h);
+        self.c_prev = c_prev;
+        self.prevs = prevs;
+        self.frames = frames;
+        self.render();
+        Ok(())
+    }
+
     /// Applies an action: reward, hierarchical step, termination.
     pub fn step(&mut self, a: Action) -> (Vec<u8>, StepInfo) {
         let pending = self.begin_step(a);

@@ -9,12 +9,14 @@
 //! - [`sonoqnet`]: the network in tch (N × 4 × S × S images in [0, 1] → N × 10 Q-values), and
 //!   its inference form with BatchNorm folded in (what a loaded policy runs).
 //! - [`replay`]: experience replay storing each frame once.
-//! - [`dqn`]: DQN training (`paper` and `cpu` presets), checkpoints, policy files.
+//! - [`dqn`]: DQN training (`paper` and `cpu` presets), exact checkpoints ([`ckpt`]: replay,
+//!   optimiser, episodes, random stream), DAgger-style aggregated expert states, policy files.
 //! - [`evaluate`]: the Table III protocol (3 random starts per test volume and view).
 //! - [`node`]: the node logic without DDS (`/us/image` → `/nav/q_values`).
 //! - [`plot`]: training curves as PNG.
 //! - [`roi_study`]: the ROI-selection study (correlation of Δc per ROI with progress).
 
+pub mod ckpt;
 pub mod dqn;
 pub mod env;
 pub mod evaluate;

@@ -129,6 +129,165 @@ impl Replay {
     }
 }
 
+impl Replay {
+    /// Writes the memory (its transitions and the frames they can refer to) for a checkpoint.
+    pub fn write(&self, w: &mut crate::ckpt::Writer) {
+        w.usize(self.frame_len);
+        w.usize(self.cap);
+        w.u64(self.next_frame);
+        w.usize(self.next);
+        w.usize(self.items.len());
+        for t in &self.items {
+            t.frames.iter().for_each(|&f| w.u64(f));
+            w.buf.extend_from_slice(&t.prevs);
+            w.buf.extend_from_slice(&[t.action, t.expert]);
+            w.u64(t.reward.to_bits() as u64);
+            w.bool(t.done);
+        }
+        // Only the ring's slots written so far.
+        let used = (self.next_frame.min(self.frame_cap as u64) as usize) * self.frame_len;
+        w.bytes(&self.frames[..used]);
+    }
+
+    /// Reads a memory written by [`Replay::write`] for `capacity` transitions of
+    /// `frame_len`-byte frames (the run's settings; anything else is an error).
+    pub fn read(
+        r: &mut crate::ckpt::Reader,
+        capacity: usize,
+        frame_len: usize,
+    ) -> Result<Replay, crate::ckpt::CkptError> {
+        use crate::ckpt::CkptError;
+        r.expect(frame_len as u64, "replay frame size")?;
+        r.expect(capacity as u64, "replay capacity")?;
+        let mut m = Replay::new(capacity, frame_len);
+        m.next_frame = r.u64("replay frame counter")?;
+        m.next = r.usize("replay position")?;
+        let n = r.count(5 * 8 + MAX_PREV_ACTIONS + 2 + 8 + 1, "replay transitions")?;
+        if n > capacity || m.next >= capacity.max(1) || (n < capacity && m.next != n % capacity) {
+            return Err(CkptError::Invalid("replay transitions"));
+        }
+        for _ in 0..n {
+            let mut frames = [0u64; 5];
+            for f in &mut frames {
+                *f = r.u64("replay transition")?;
+                if *f >= m.next_frame || m.next_frame - *f > m.frame_cap as u64 {
+                    return Err(CkptError::Invalid("replay frame id"));
+                }
+            }
+            let mut prevs = [0u8; MAX_PREV_ACTIONS];
+            prevs.copy_from_slice(r.bytes_of_raw(MAX_PREV_ACTIONS, "replay transition")?);
+            let ae = r.bytes_of_raw(2, "replay transition")?;
+            let (action, expert) = (ae[0], ae[1]);
+            let reward = f32::from_bits(
+                u32::try_from(r.u64("replay reward")?).map_err(|_| CkptError::Invalid("replay reward"))?,
+            );
+            let done = r.bool("replay transition")?;
+            if action >= 10 || expert >= 10 || prevs.iter().any(|&p| p >= 10 && p != 255) {
+                return Err(CkptError::Invalid("replay action"));
+            }
+            m.items.push(Transition { frames, prevs, action, expert, reward, done });
+        }
+        let used = (m.next_frame.min(m.frame_cap as u64) as usize) * frame_len;
+        m.frames[..used].copy_from_slice(r.bytes_of(used, "replay frames")?);
+        Ok(m)
+    }
+}
+
+/// Expert-labelled states kept for the whole run (DAgger's aggregated data set): a uniform
+/// reservoir sample (Vitter's algorithm R) of every state the training visited, the
+/// supervised phase's included, with the supervised policy's action there. Unlike the FIFO
+/// replay it does not forget the early states.
+pub struct Aggregate {
+    /// Bytes of one state (its stacked frames).
+    state_len: usize,
+    states: Vec<u8>,
+    prevs: Vec<[u8; MAX_PREV_ACTIONS]>,
+    experts: Vec<u8>,
+    cap: usize,
+    /// States offered so far.
+    seen: u64,
+}
+
+impl Aggregate {
+    pub fn new(capacity: usize, state_len: usize) -> Aggregate {
+        Aggregate { state_len, states: vec![], prevs: vec![], experts: vec![], cap: capacity, seen: 0 }
+    }
+    pub fn len(&self) -> usize {
+        self.experts.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.experts.is_empty()
+    }
+
+    /// Offers a visited state (its frames), the actions before it and the expert's label.
+    pub fn offer(&mut self, state: &[u8], prevs: Prevs, expert: usize, rng: &mut Rng) {
+        assert_eq!(state.len(), self.state_len, "state size");
+        self.seen += 1;
+        let slot = if self.experts.len() < self.cap {
+            self.states.extend_from_slice(state);
+            self.prevs.push([0; MAX_PREV_ACTIONS]);
+            self.experts.push(0);
+            self.experts.len() - 1
+        } else {
+            let j = rng.next_u64() % self.seen;
+            if j >= self.cap as u64 {
+                return;
+            }
+            j as usize
+        };
+        self.states[slot * self.state_len..(slot + 1) * self.state_len].copy_from_slice(state);
+        self.prevs[slot] = prevs.map(|p| p.map_or(255, |p| p as u8));
+        self.experts[slot] = expert as u8;
+    }
+
+    /// A uniform batch: states (N × state bytes), the actions before them, expert labels.
+    pub fn sample(&self, n: usize, rng: &mut Rng) -> (Vec<u8>, Vec<Prevs>, Vec<i64>) {
+        let (mut s, mut p, mut e) = (Vec::with_capacity(n * self.state_len), vec![], vec![]);
+        for _ in 0..n {
+            let i = (rng.next_u64() % self.experts.len() as u64) as usize;
+            s.extend_from_slice(&self.states[i * self.state_len..(i + 1) * self.state_len]);
+            p.push(self.prevs[i].map(|b| (b < 10).then_some(b as usize)));
+            e.push(self.experts[i] as i64);
+        }
+        (s, p, e)
+    }
+
+    pub fn write(&self, w: &mut crate::ckpt::Writer) {
+        w.usize(self.state_len);
+        w.usize(self.cap);
+        w.u64(self.seen);
+        w.bytes(&self.states);
+        w.bytes(&self.prevs.concat());
+        w.bytes(&self.experts);
+    }
+
+    pub fn read(
+        r: &mut crate::ckpt::Reader,
+        capacity: usize,
+        state_len: usize,
+    ) -> Result<Aggregate, crate::ckpt::CkptError> {
+        use crate::ckpt::CkptError;
+        r.expect(state_len as u64, "aggregate state size")?;
+        r.expect(capacity as u64, "aggregate capacity")?;
+        let seen = r.u64("aggregate count")?;
+        let states = r.bytes("aggregate states")?.to_vec();
+        let prevs = r.bytes("aggregate previous actions")?;
+        let experts = r.bytes("aggregate labels")?.to_vec();
+        let n = experts.len();
+        if n > capacity
+            || (n as u64) > seen
+            || (n < capacity && n as u64 != seen)
+            || states.len() != n * state_len
+            || prevs.len() != n * MAX_PREV_ACTIONS
+            || experts.iter().any(|&e| e >= 10)
+        {
+            return Err(CkptError::Invalid("aggregate"));
+        }
+        let prevs = prevs.chunks_exact(MAX_PREV_ACTIONS).map(|c| c.try_into().expect("chunk")).collect();
+        Ok(Aggregate { state_len, states, prevs, experts, cap: capacity, seen })
+    }
+}
+
 pub struct Batch {
     pub obs: Vec<u8>,
     pub next: Vec<u8>,

@@ -49,6 +49,8 @@ fn a_short_run_beats_random_actions() {
         margin: 0.8,
         prev_dropout: 0.0,
         turn_above_deg: 0.0,
+        aggregate: 0,
+        aggregate_weight: 0.0,
         volumes: 1,
         envs: 1,
         seed: 5,
@@ -56,7 +58,7 @@ fn a_short_run_beats_random_actions() {
     };
     let dir = std::env::temp_dir().join(format!("dqn_learns_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, false, false, None).unwrap();
+    train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &Default::default()).unwrap();
     let policy = Policy::load(&dir.join("policy"), tch::Device::Cpu).unwrap();
     let eval_cfg = EnvConfig { stop_at_goal: false, ..env_cfg };
     let mut env = NavEnv::new(&ph, StdView::Psl, eval_cfg).unwrap();

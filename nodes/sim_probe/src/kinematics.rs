@@ -143,6 +143,14 @@ impl Convergence {
     pub fn clear(&mut self) {
         self.poses.clear();
     }
+    /// The kept pose vectors, oldest first (for checkpoints).
+    pub fn history(&self) -> Vec<[f64; 7]> {
+        self.poses.iter().copied().collect()
+    }
+    /// Replaces the kept poses (the newest `keep` of `h`).
+    pub fn restore(&mut self, h: &[[f64; 7]]) {
+        self.poses = h[h.len().saturating_sub(self.keep)..].iter().copied().collect();
+    }
     /// Pose vector: position in mm and the unit quaternion with w ≥ 0.
     pub fn vector(p: &Pose) -> [f64; 7] {
         let q = p.quat();

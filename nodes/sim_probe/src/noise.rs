@@ -42,6 +42,13 @@ impl Rng {
     pub fn new(seed: u64) -> Rng {
         Rng(mix(seed ^ 0x005e_ed0f_500a_u64))
     }
+    /// The generator's whole state (for checkpoints: [`Rng::from_state`] continues the stream).
+    pub fn state(&self) -> u64 {
+        self.0
+    }
+    pub fn from_state(state: u64) -> Rng {
+        Rng(state)
+    }
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         mix(self.0)

@@ -111,8 +111,22 @@ pub struct TrainArgs {
     /// is the reduced-accuracy ×2 map).
     #[arg(long)]
     pub exact_map: bool,
+    /// Go on from OUT/checkpoint/ exactly where the run stopped (weights, target net, Adam's
+    /// moments, replay memory, episodes in progress, random stream, schedule).
     #[arg(long)]
     pub resume: bool,
+    /// Write a full checkpoint every N updates (and at the end and at --stop-at).
+    #[arg(long, value_name = "N", default_value_t = 2000)]
+    pub checkpoint_every: usize,
+    /// Stop (checkpointed) once N updates are done in all; go on later with --resume.
+    #[arg(long, value_name = "N")]
+    pub stop_at: Option<usize>,
+    /// Keep a reservoir of N expert-labelled visited states (DAgger) and add their
+    /// large-margin term with weight --aggregate-weight (default 1 where N > 0).
+    #[arg(long, value_name = "N")]
+    pub aggregate: Option<usize>,
+    #[arg(long, value_name = "W")]
+    pub aggregate_weight: Option<f64>,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
     /// --policies` folder), to choose among them with `select-policy`.
     #[arg(long)]
@@ -169,6 +183,13 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if a.exact_map {
         cfg.env.confidence_downsample = 1;
     }
+    if let Some(n) = a.aggregate {
+        cfg.aggregate = n;
+        cfg.aggregate_weight = if n > 0 { 1.0 } else { 0.0 };
+    }
+    if let Some(w) = a.aggregate_weight {
+        cfg.aggregate_weight = w;
+    }
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;
     let available = volumes(Split::Train, a.seed, size(&a.size)?).len();
@@ -189,8 +210,20 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         cfg.updates
     );
     let t = Instant::now();
-    let rows = rl_policy::dqn::train(&cfg, view, &phs, &a.out, a.resume, true, a.snapshot_every)
-        .map_err(anyhow::Error::msg)?;
+    let rows = rl_policy::dqn::train(
+        &cfg,
+        view,
+        &phs,
+        &a.out,
+        &rl_policy::dqn::TrainOptions {
+            resume: a.resume,
+            progress: true,
+            snapshot_every: a.snapshot_every,
+            checkpoint_every: a.checkpoint_every,
+            stop_at: a.stop_at,
+        },
+    )
+    .map_err(anyhow::Error::msg)?;
     if let Some(r) = rows.last() {
         let secs = t.elapsed().as_secs_f64();
         // A resumed run's step count includes the earlier runs: no rate for it.
