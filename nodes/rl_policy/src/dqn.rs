@@ -120,9 +120,30 @@ impl DqnConfig {
         }
     }
 
-    /// Smaller images (75 × 75), a net of half the width, the reduced-accuracy confidence map
-    /// and fewer updates: trains on two CPU cores.
+    /// Smaller images (75 × 75), a net of half the width and the reduced-accuracy confidence
+    /// map, so that it trains on CPU cores: all 25 training volumes, 2 000 supervised and
+    /// 50 000 self-generated updates (a run of many hours, resumed across days), and the
+    /// supervised policy's labels on every state the run visits kept for the whole run
+    /// (`aggregate`, DAgger) beside the TD loss. Departs from the paper there; see
+    /// models/rl_policy/README.md.
     pub fn cpu(asr: bool) -> DqnConfig {
+        DqnConfig {
+            updates: 50_000,
+            eps_steps: 40_000,
+            lr_schedule: vec![(0, 1e-3), (20_000, 5e-4), (40_000, 1e-4)],
+            // The FIFO replay forgets the supervised phase within ~7 000 updates, and with it
+            // what the expert taught; the reservoir keeps a uniform sample of all of it.
+            aggregate: 20_000,
+            aggregate_weight: 1.0,
+            volumes: 25,
+            log_every: 500,
+            ..DqnConfig::cpu_v1(asr)
+        }
+    }
+
+    /// The `cpu` preset the v1 policies were trained with (2026-12): 10 of the 25 training
+    /// volumes, 8 000 updates, no aggregated expert states.
+    pub fn cpu_v1(asr: bool) -> DqnConfig {
         DqnConfig {
             net: NetConfig { input: 75, width: 8, coord: false, prev_action: false, prev_actions: 1 },
             env: EnvConfig { asr, obs_size: 75, confidence_downsample: 2, ..Default::default() },
@@ -601,7 +622,8 @@ impl<'a> Run<'a> {
                 while self.due > 0 && self.st.update < stop {
                     self.due -= 1;
                     if let Some(row) = self.update(opts)? {
-                        if !opts.progress {
+                        // Without a terminal the bar is hidden: the rows are the progress.
+                        if !opts.progress || !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
                             eprintln!(
                                 "{} update {}/{}: loss {:.4} return {:.2} final {:.1} mm ε {:.2}",
                                 self.view.name(),
@@ -1024,6 +1046,8 @@ mod tests {
         assert!((p.eps_at(100_000) - 0.1).abs() < 1e-12 && (p.eps_at(500_000) - 0.1).abs() < 1e-12);
         p.validate().unwrap();
         DqnConfig::cpu(false).validate().unwrap();
+        DqnConfig::cpu_v1(true).validate().unwrap();
+        assert_eq!((DqnConfig::cpu(true).volumes, DqnConfig::cpu_v1(true).volumes), (25, 10));
         let mut bad = tiny();
         bad.net.input = 75;
         assert!(bad.validate().unwrap_err().contains("observation size"));

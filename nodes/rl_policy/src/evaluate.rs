@@ -28,6 +28,10 @@ pub struct Case {
     /// Errors of the start pose: where an episode began, for reading failures by start.
     pub start_d_mm: f64,
     pub start_theta_deg: f64,
+    /// The final pose's offset from the goal in the anatomy's frame.
+    pub offset: Offset,
+    /// Why the episode ended where it did.
+    pub outcome: EndClass,
     /// Every step of the episode (empty where the mover's path keeps none, as through the
     /// coordinator).
     #[serde(skip)]
@@ -75,6 +79,118 @@ pub fn run_episode(env: &mut NavEnv, start: sim_probe::Pose, mover: &mut Mover, 
     }
 }
 
+/// A pose's offset from the goal in the anatomy's frame (the session's yaw taken out): `lateral`
+/// across the spine and `along` it (mm, cranial positive), and the yaw about the vertical
+/// (degrees, in (−180, 180]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Offset {
+    pub lateral_mm: f64,
+    pub along_mm: f64,
+    pub yaw_deg: f64,
+}
+
+/// What the final pose of an episode is, in the order the classes are tested.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+pub enum EndClass {
+    /// ≤ 5 mm and ≤ 5° (the paper's success).
+    Reached,
+    /// The position is within 5 mm; only the orientation is off.
+    OrientationOnly,
+    /// PSL and PSAP: on the other side's site (lateral within 7.5 mm of the goal mirrored
+    /// across the midline, at the goal's level).
+    MirrorSide,
+    /// Along the spine within a quarter pitch of a whole number (≠ 0) of vertebral pitches
+    /// from the goal, and laterally within 7.5 mm: the view at another level.
+    WrongLevel,
+    Other,
+}
+
+impl EndClass {
+    pub const ALL: [EndClass; 5] =
+        [EndClass::Reached, EndClass::OrientationOnly, EndClass::MirrorSide, EndClass::WrongLevel, EndClass::Other];
+    pub fn name(self) -> &'static str {
+        match self {
+            EndClass::Reached => "reached",
+            EndClass::OrientationOnly => "orientation only",
+            EndClass::MirrorSide => "mirror side",
+            EndClass::WrongLevel => "wrong level",
+            EndClass::Other => "other",
+        }
+    }
+}
+
+/// The offset of `p` from `goal` in the anatomy's frame of `ph`: world x, y turned by the
+/// session's yaw (v1 and v2 place the patient so: lateral = x, cranial = y before it).
+pub fn anatomy_offset(ph: &Phantom, goal: &sim_probe::Pose, p: &sim_probe::Pose) -> Offset {
+    let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
+    let (dx, dy) =
+        ((p.translation[0] - goal.translation[0]) * 1000.0, (p.translation[1] - goal.translation[1]) * 1000.0);
+    // The probe's x axis (its image's lateral direction) projected on the table.
+    let heading = |q: &sim_probe::Pose| q.rotation.0[1][0].atan2(q.rotation.0[0][0]);
+    let mut yaw = (heading(p) - heading(goal)).to_degrees();
+    yaw -= 360.0 * ((yaw + 180.0) / 360.0).floor();
+    if yaw == -180.0 {
+        yaw = 180.0;
+    }
+    Offset { lateral_mm: cs * dx + sn * dy, along_mm: -sn * dx + cs * dy, yaw_deg: yaw }
+}
+
+/// Classifies a final pose: `off` from the goal, errors `d_mm` / `theta_deg`, the goal's
+/// lateral offset from the midline (`goal_lateral_mm`, the TSP goal's line: 0 for TSP) and
+/// the subject's vertebral pitch.
+pub fn classify(off: Offset, d_mm: f64, theta_deg: f64, goal_lateral_mm: f64, pitch_mm: f64) -> EndClass {
+    if d_mm <= 5.0 && theta_deg <= 5.0 {
+        return EndClass::Reached;
+    }
+    if d_mm <= 5.0 {
+        return EndClass::OrientationOnly;
+    }
+    let k = (off.along_mm / pitch_mm).round();
+    let level_off = (off.along_mm - k * pitch_mm).abs() <= 0.25 * pitch_mm;
+    // The final lateral position from the midline is goal + offset; mirrored it is −goal.
+    let mirrored = (goal_lateral_mm + off.lateral_mm + goal_lateral_mm).abs() <= 7.5;
+    if goal_lateral_mm.abs() >= 5.0 && mirrored && level_off && k == 0.0 {
+        return EndClass::MirrorSide;
+    }
+    if k != 0.0 && level_off && off.lateral_mm.abs() <= 7.5 {
+        return EndClass::WrongLevel;
+    }
+    EndClass::Other
+}
+
+/// The outcome of a final pose on `ph` for `view`.
+pub fn outcome_on(ph: &Phantom, view: StdView, p: &sim_probe::Pose) -> (Offset, EndClass) {
+    let goal = ph.view(view);
+    let off = anatomy_offset(ph, &goal, p);
+    let (d, t) = p.distance(&goal);
+    let mid = anatomy_offset(ph, &ph.view(StdView::Tsp), &goal).lateral_mm;
+    (off, classify(off, d * 1000.0, t.to_degrees(), mid, ph.anatomy.pitch))
+}
+
+/// The outcome classes per view: counts and shares, one table per method.
+pub fn outcome_markdown(method: &str, cases: &[Case]) -> String {
+    let mut t = format!("| {method} | cases |");
+    for o in EndClass::ALL {
+        t += &format!(" {} |", o.name());
+    }
+    t += "\n|---|---|";
+    t += &"---|".repeat(EndClass::ALL.len());
+    t += "\n";
+    for v in StdView::ALL {
+        let c: Vec<&Case> = cases.iter().filter(|c| c.view == v).collect();
+        if c.is_empty() {
+            continue;
+        }
+        t += &format!("| {} | {} |", v.name(), c.len());
+        for o in EndClass::ALL {
+            let n = c.iter().filter(|c| c.outcome == o).count();
+            t += &format!(" {n} ({:.0} %) |", 100.0 * n as f64 / c.len() as f64);
+        }
+        t += "\n";
+    }
+    t
+}
+
 /// The random source of the starts for volume `v` and `view`: every method draws the same.
 pub fn starts_rng(seed: u64, v: usize, view: StdView) -> Rng {
     Rng::new(seed ^ (v as u64 * 7919) ^ view as u64)
@@ -107,6 +223,7 @@ pub fn protocol(
             let (steps, trace) = episode(&mut env, start, &mut act_rng)?;
             let (d, t) = env.pose().distance(&env.goal);
             let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
+            let (offset, outcome) = outcome_on(ph, view, &env.pose());
             out.push(Case {
                 volume: v,
                 view,
@@ -116,6 +233,8 @@ pub fn protocol(
                 steps,
                 start_d_mm: d0 * 1000.0,
                 start_theta_deg: t0.to_degrees(),
+                offset,
+                outcome,
                 trace,
             });
         }
@@ -156,6 +275,8 @@ pub struct Summary {
     pub d_mm: (f64, f64),
     pub theta_deg: (f64, f64),
     pub ssim: (f64, f64),
+    /// Share of the cases that reached the view (≤ 5 mm and ≤ 5°).
+    pub reached: f64,
     pub cases: usize,
 }
 
@@ -167,6 +288,7 @@ pub fn summarize(method: &str, cases: &[Case]) -> Vec<Summary> {
         d_mm: mean_std(&c.iter().map(|c| c.d_mm).collect::<Vec<_>>()),
         theta_deg: mean_std(&c.iter().map(|c| c.theta_deg).collect::<Vec<_>>()),
         ssim: mean_std(&c.iter().map(|c| c.ssim).collect::<Vec<_>>()),
+        reached: c.iter().filter(|c| c.outcome == EndClass::Reached).count() as f64 / c.len().max(1) as f64,
         cases: c.len(),
     };
     for v in StdView::ALL {
@@ -181,12 +303,24 @@ pub fn summarize(method: &str, cases: &[Case]) -> Vec<Summary> {
 
 pub fn markdown(rows: &[Summary]) -> String {
     let mut t = String::from(
-        "| method | view | position error (mm) | orientation error (°) | SSIM | cases |\n|---|---|---|---|---|---|\n",
+        "| method | view | position error (mm) | SE | orientation error (°) | SE | SSIM | reached | cases |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
+        let se = |sd: f64| sd / (r.cases as f64).sqrt();
         t += &format!(
-            "| {} | {} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.3} ± {:.3} | {} |\n",
-            r.method, r.view, r.d_mm.0, r.d_mm.1, r.theta_deg.0, r.theta_deg.1, r.ssim.0, r.ssim.1, r.cases
+            "| {} | {} | {:.2} ± {:.2} | {:.2} | {:.2} ± {:.2} | {:.2} | {:.3} ± {:.3} | {:.0} % | {} |\n",
+            r.method,
+            r.view,
+            r.d_mm.0,
+            r.d_mm.1,
+            se(r.d_mm.1),
+            r.theta_deg.0,
+            r.theta_deg.1,
+            se(r.theta_deg.1),
+            r.ssim.0,
+            r.ssim.1,
+            100.0 * r.reached,
+            r.cases
         );
     }
     t
@@ -239,5 +373,56 @@ mod tests {
         let rnd_steps: usize = rnd.iter().map(|c| c.steps).sum();
         // Random actions match the supervised one about one time in ten.
         assert!(rnd_agree * 4 < rnd_steps, "{rnd_agree} of {rnd_steps}");
+    }
+
+    #[test]
+    fn final_poses_are_classed_by_their_offset_in_the_anatomy() {
+        use sim_probe::{Mat3, Pose};
+        let spec = sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, session: 1, ..Default::default() };
+        let ph = Phantom::generate(&spec).unwrap();
+        assert!(ph.session.yaw_deg.abs() > 0.1, "a session with a yaw, so the frame matters");
+        let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
+        let pitch = ph.anatomy.pitch;
+        // `goal` moved by (lateral, along) mm in the anatomy and turned by `yaw` degrees.
+        let moved = |goal: &Pose, lat: f64, along: f64, yaw: f64| {
+            let (dx, dy) = (cs * lat - sn * along, sn * lat + cs * along);
+            let t = goal.translation;
+            Pose {
+                rotation: Mat3::from_axis_angle([0.0, 0.0, 1.0], yaw.to_radians()).mul(&goal.rotation),
+                translation: [t[0] + dx / 1000.0, t[1] + dy / 1000.0, t[2]],
+            }
+        };
+        let psl = ph.view(StdView::Psl);
+        let tsp = ph.view(StdView::Tsp);
+        let off = anatomy_offset(&ph, &psl, &moved(&psl, 3.0, -7.0, 30.0));
+        assert!((off.lateral_mm - 3.0).abs() < 1e-9 && (off.along_mm + 7.0).abs() < 1e-9, "{off:?}");
+        assert!((off.yaw_deg - 30.0).abs() < 1e-6, "{off:?}");
+        assert!((anatomy_offset(&ph, &psl, &moved(&psl, 0.0, 0.0, -170.0)).yaw_deg + 170.0).abs() < 1e-6);
+        let class = |v: StdView, p: &Pose| outcome_on(&ph, v, p).1;
+        assert_eq!(class(StdView::Psl, &psl), EndClass::Reached);
+        assert_eq!(class(StdView::Psl, &moved(&psl, 2.0, 2.0, 3.0)), EndClass::Reached);
+        assert_eq!(class(StdView::Psl, &moved(&psl, 2.0, 2.0, 20.0)), EndClass::OrientationOnly);
+        for k in [-2.0, -1.0, 1.0] {
+            assert_eq!(class(StdView::Tsp, &moved(&tsp, 1.0, k * pitch + 3.0, 0.0)), EndClass::WrongLevel, "{k}");
+            assert_eq!(class(StdView::Psl, &moved(&psl, -2.0, k * pitch, 10.0)), EndClass::WrongLevel, "{k}");
+        }
+        assert_eq!(class(StdView::Tsp, &moved(&tsp, 0.0, 0.5 * pitch, 0.0)), EndClass::Other);
+        assert_eq!(class(StdView::Tsp, &moved(&tsp, 15.0, pitch, 0.0)), EndClass::Other);
+        // PSL mirrored across the midline (the TSP line): the other side's site.
+        let g = anatomy_offset(&ph, &tsp, &psl).lateral_mm;
+        assert!(g.abs() > 5.0, "PSL lies off the midline: {g}");
+        assert_eq!(class(StdView::Psl, &moved(&psl, -2.0 * g + 2.0, 1.0, 0.0)), EndClass::MirrorSide);
+        assert_eq!(class(StdView::Psl, &moved(&psl, -g, 1.0, 0.0)), EndClass::Other, "on the midline");
+        // The protocol records the class of each case.
+        let sup =
+            evaluate_view(std::slice::from_ref(&ph), StdView::Tsp, EnvConfig::default(), 2, 1, &mut Mover::Supervised)
+                .unwrap();
+        for c in &sup {
+            assert_eq!(c.outcome, classify(c.offset, c.d_mm, c.theta_deg, 0.0, pitch), "{c:?}");
+            let d = (c.offset.lateral_mm.powi(2) + c.offset.along_mm.powi(2)).sqrt();
+            assert!(d <= c.d_mm + 1e-9, "the offset on the table is part of the distance: {c:?}");
+        }
+        let table = outcome_markdown("supervised", &sup);
+        assert!(table.contains("| TSP | 2 |") && table.contains("wrong level"), "{table}");
     }
 }

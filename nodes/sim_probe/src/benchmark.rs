@@ -2,7 +2,9 @@
 //! 25 training volumes of 14 subjects; an intra-subject test set of 8 new sessions of 3
 //! training subjects; an inter-subject test set of 8 volumes of 3 unseen subjects. Beside the
 //! paper's split, a validation set of 10 further new sessions of training subjects 0–4 (those
-//! the `cpu` policy preset trains on), for choosing among trained models without the test sets.
+//! the `cpu` policy preset trains on), for choosing among trained models without the test sets;
+//! 8 held-out subjects for choosing snapshots by generalisation (`Select`) and a population of
+//! 24 unseen subjects for measuring it (`Population`).
 
 use crate::phantom::{PhantomModel, PhantomSize, PhantomSpec};
 use serde::{Deserialize, Serialize};
@@ -16,6 +18,12 @@ pub enum Split {
     Inter,
     /// Sessions 5 and 6 of training subjects 0–4: like `Intra`, disjoint from every other split.
     Val,
+    /// Subjects 100–107 (session 0): held out from training and from every test, for choosing
+    /// among training snapshots by how they do on subjects they have not seen.
+    Select,
+    /// Subjects 1000–1023 (session 0): a population of unseen subjects, never used for
+    /// training or choosing, where generalisation is measured.
+    Population,
 }
 
 impl Split {
@@ -25,6 +33,8 @@ impl Split {
             Split::Intra => "intra",
             Split::Inter => "inter",
             Split::Val => "val",
+            Split::Select => "select",
+            Split::Population => "population",
         }
     }
 }
@@ -37,13 +47,19 @@ impl std::str::FromStr for Split {
             "intra" => Ok(Split::Intra),
             "inter" => Ok(Split::Inter),
             "val" => Ok(Split::Val),
-            _ => Err(format!("unknown split {s:?} (train, intra, inter or val)")),
+            "select" => Ok(Split::Select),
+            "population" => Ok(Split::Population),
+            _ => Err(format!("unknown split {s:?} (train, intra, inter, val, select or population)")),
         }
     }
 }
 
 /// Training subjects are 0…13; unseen subjects 14…16.
 pub const TRAIN_SUBJECTS: u32 = 14;
+/// The held-out subjects snapshots are chosen on ([`Split::Select`]).
+pub const SELECT_SUBJECTS: std::ops::Range<u32> = 100..108;
+/// The unseen population ([`Split::Population`]).
+pub const POPULATION_SUBJECTS: std::ops::Range<u32> = 1000..1024;
 
 /// The volumes of one split of a model's benchmark (v2: cache them with
 /// [`crate::Phantom::generate_cached`]; the whole v2 benchmark is `sononav phantom --benchmark`).
@@ -82,6 +98,8 @@ pub fn volumes(split: Split, seed: u64, size: PhantomSize) -> Vec<PhantomSpec> {
                 v.extend((5..7).map(|k| spec(s, k)));
             }
         }
+        Split::Select => v.extend(SELECT_SUBJECTS.map(|s| spec(s, 0))),
+        Split::Population => v.extend(POPULATION_SUBJECTS.map(|s| spec(s, 0))),
     }
     v
 }
@@ -113,5 +131,19 @@ mod tests {
             assert!(ids(&val).is_disjoint(&ids(other)), "val sessions are new");
         }
         assert_eq!("val".parse::<Split>(), Ok(Split::Val));
+        // Choosing and the population: subjects of their own, disjoint from each other and
+        // from every subject of the paper's split.
+        let sel = volumes(Split::Select, 7, PhantomSize::Small);
+        let pop = volumes(Split::Population, 7, PhantomSize::Small);
+        assert_eq!((subjects(&sel).len(), subjects(&pop).len()), (8, 24));
+        for other in [&t, &a, &e, &val, &pop] {
+            assert!(subjects(&sel).is_disjoint(&subjects(other)));
+        }
+        for other in [&t, &a, &e, &val] {
+            assert!(subjects(&pop).is_disjoint(&subjects(other)));
+        }
+        for s in ["select", "population"] {
+            assert_eq!(s.parse::<Split>().unwrap().name(), s);
+        }
     }
 }

@@ -4,8 +4,8 @@ use anyhow::{Context, bail};
 use rl_policy::dqn::{DqnConfig, Policy, policy_name};
 use rl_policy::env::{EnvConfig, NavEnv};
 use rl_policy::evaluate::{Mover, evaluate_view, markdown, summarize};
-use sim_probe::benchmark::{Split, volumes};
-use sim_probe::{Phantom, PhantomSize, StdView};
+use sim_probe::benchmark::{Split, volumes, volumes_of};
+use sim_probe::{Phantom, PhantomModel, PhantomSize, StdView};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -26,42 +26,70 @@ fn size(s: &str) -> anyhow::Result<PhantomSize> {
     }
 }
 
-/// Generates the first `n` volumes of a split, with a progress bar.
+/// Generates the first `n` volumes of a split (v1), with a progress bar.
 pub fn phantoms(split: Split, seed: u64, size: PhantomSize, n: usize) -> anyhow::Result<Vec<Phantom>> {
-    phantoms_from(split, seed, size, 0, n)
+    Source::v1().phantoms(split, seed, size, 0, n)
 }
 
-/// Generates `n` volumes of a split after skipping the first `skip`, with a progress bar.
-pub fn phantoms_from(
-    split: Split,
-    seed: u64,
-    size: PhantomSize,
-    skip: usize,
-    n: usize,
-) -> anyhow::Result<Vec<Phantom>> {
-    let specs: Vec<_> = volumes(split, seed, size).into_iter().skip(skip).take(n).collect();
-    let bar = indicatif::ProgressBar::new(specs.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("generating {msg} volumes [{bar:30}] {pos}/{len} ({eta})")?
-            .progress_chars("=> "),
-    );
-    bar.set_message(split.name());
-    let mut out = vec![];
-    for s in specs {
-        out.push(Phantom::generate(&s).map_err(anyhow::Error::msg)?);
-        bar.inc(1);
+/// Which virtual patients a command runs on: the phantom model and, for v2, where its
+/// volumes are cached.
+#[derive(clap::Args, Clone)]
+pub struct Source {
+    /// The virtual-patient model: v1 or v2.
+    #[arg(long, default_value = "v1")]
+    pub model: String,
+    /// Where v2 volumes are cached (made on first use, about 30 s each; reused by spec).
+    #[arg(long, default_value = "data/cache")]
+    pub cache: PathBuf,
+}
+
+impl Source {
+    pub fn v1() -> Source {
+        Source { model: "v1".into(), cache: "data/cache".into() }
     }
-    bar.finish_and_clear();
-    Ok(out)
+
+    pub fn model(&self) -> anyhow::Result<PhantomModel> {
+        self.model.parse::<PhantomModel>().map_err(anyhow::Error::msg)
+    }
+
+    /// `n` volumes of a split after skipping the first `skip`, with a progress bar.
+    pub fn phantoms(
+        &self,
+        split: Split,
+        seed: u64,
+        size: PhantomSize,
+        skip: usize,
+        n: usize,
+    ) -> anyhow::Result<Vec<Phantom>> {
+        let model = self.model()?;
+        let specs: Vec<_> = volumes_of(model, split, seed, size).into_iter().skip(skip).take(n).collect();
+        let bar = indicatif::ProgressBar::new(specs.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("loading {msg} volumes [{bar:30}] {pos}/{len} ({eta})")?
+                .progress_chars("=> "),
+        );
+        bar.set_message(format!("{} {}", self.model, split.name()));
+        let mut out = vec![];
+        for s in specs {
+            out.push(Phantom::generate_cached(&s, &self.cache).map_err(anyhow::Error::msg)?);
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        Ok(out)
+    }
 }
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
     #[arg(long)]
     pub view: String,
-    /// cpu (75 × 75, narrow net, minutes here) or paper (the paper's numbers: a GPU job).
+    /// cpu (75 × 75, narrow net, all 25 volumes, 52 000 updates with aggregated expert
+    /// states: hours here, resumable), cpu-v1 (what the v1 policies were trained with: 10
+    /// volumes, 8 000 updates) or paper (the paper's numbers: a GPU job).
     #[arg(long, default_value = "cpu")]
     pub preset: String,
+    #[command(flatten)]
+    pub source: Source,
     /// Without the acoustic-shadow reward.
     #[arg(long)]
     pub no_asr: bool,
@@ -146,8 +174,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     let view = parse_view(&a.view)?;
     let mut cfg = match a.preset.as_str() {
         "cpu" => DqnConfig::cpu(!a.no_asr),
+        "cpu-v1" => DqnConfig::cpu_v1(!a.no_asr),
         "paper" => DqnConfig::paper(!a.no_asr),
-        p => bail!("--preset {p:?}: cpu or paper"),
+        p => bail!("--preset {p:?}: cpu, cpu-v1 or paper"),
     };
     if let Some(u) = a.updates {
         cfg.updates = u;
@@ -196,7 +225,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if cfg.volumes > available {
         bail!("--volumes {}: the benchmark has {available} training volumes", cfg.volumes);
     }
-    let phs = phantoms(Split::Train, a.seed, size(&a.size)?, cfg.volumes)?;
+    let phs = a.source.phantoms(Split::Train, a.seed, size(&a.size)?, 0, cfg.volumes)?;
     std::fs::create_dir_all(&a.out)?;
     std::fs::write(a.out.join("train_config.yaml"), serde_yaml::to_string(&cfg)?)?;
     eprintln!(
@@ -272,10 +301,14 @@ pub struct EvalArgs {
     /// or supervised (random and supervised are always added as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
+    #[command(flatten)]
+    pub source: Source,
     /// intra (new sessions of training subjects), inter (unseen subjects), val (10 further new
     /// sessions of the cpu preset's training subjects, disjoint from the test sets: for
     /// choosing among trained policies) or train-rest (the 15 training volumes the cpu preset
-    /// does not train on, mostly subjects it has not seen).
+    /// does not train on, mostly subjects it has not seen), select (8 held-out subjects
+    /// snapshots are chosen on) or population (24 unseen subjects, one volume each: where
+    /// generalisation is measured; use --starts 4).
     #[arg(long, default_value = "inter")]
     pub setting: String,
     /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
@@ -296,9 +329,9 @@ pub struct EvalArgs {
 
 pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
     let (split, skip) = match a.setting.as_str() {
-        "train-rest" => (Split::Train, DqnConfig::cpu(true).volumes),
-        "intra" | "inter" | "val" => (a.setting.parse().map_err(anyhow::Error::msg)?, 0),
-        s => bail!("--setting {s:?}: intra, inter, val or train-rest"),
+        "train-rest" => (Split::Train, DqnConfig::cpu_v1(true).volumes),
+        "intra" | "inter" | "val" | "select" | "population" => (a.setting.parse().map_err(anyhow::Error::msg)?, 0),
+        s => bail!("--setting {s:?}: intra, inter, val, train-rest, select or population"),
     };
     let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
     let mut methods: Vec<String> = a.method.clone();
@@ -307,7 +340,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
             methods.push(m.into());
         }
     }
-    let phs = phantoms_from(split, a.protocol.seed, size(&a.protocol.size)?, skip, usize::MAX)?;
+    let phs = a.source.phantoms(split, a.protocol.seed, size(&a.protocol.size)?, skip, usize::MAX)?;
     let mut rows = vec![];
     let mut all_cases = vec![];
     let mut recognizer: Option<anyhow::Result<view_recognizer::node::Recognizer>> = None;
@@ -365,7 +398,12 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         rows.extend(summarize(m, &cases));
         all_cases.push((m.clone(), cases));
     }
-    let table = markdown(&rows);
+    let mut table = markdown(&rows);
+    table += "\nWhere each episode ended (`rl_policy::evaluate::EndClass`: reached ≤ 5 mm / 5°; orientation only ≤ 5 mm; mirror side; wrong level, a whole number of vertebral pitches along the spine; other):\n\n";
+    for (m, cases) in &all_cases {
+        table += &rl_policy::evaluate::outcome_markdown(m, cases);
+        table += "\n";
+    }
     println!(
         "## Table III protocol, {} setting ({} volumes × {} starts per view)\n",
         a.setting,
@@ -383,7 +421,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         // episodes (the +dl methods run through the coordinator, which keeps no trace):
         // where a policy leaves the supervised path.
         let mut csv = String::from(
-            "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg\n",
+            "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg,lateral_mm,along_mm,yaw_deg,class\n",
         );
         let mut steps = String::from(
             "method,view,volume,start,step,position_mm,orientation_deg,step_mm,action,supervised_action\n",
@@ -394,8 +432,17 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                 let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
                 let (view, volume) = (c.view.name(), c.volume + skip);
                 csv += &format!(
-                    "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3}\n",
-                    c.d_mm, c.theta_deg, c.ssim, c.steps, c.start_d_mm, c.start_theta_deg
+                    "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3},{:.3},{:.3},{:.3},{}\n",
+                    c.d_mm,
+                    c.theta_deg,
+                    c.ssim,
+                    c.steps,
+                    c.start_d_mm,
+                    c.start_theta_deg,
+                    c.offset.lateral_mm,
+                    c.offset.along_mm,
+                    c.offset.yaw_deg,
+                    c.outcome.name()
                 );
                 for (i, t) in c.trace.iter().enumerate() {
                     steps += &format!(
@@ -427,6 +474,12 @@ pub struct SelectArgs {
     /// Only snapshots from this update on.
     #[arg(long, default_value_t = 0)]
     pub from: usize,
+    /// The split to choose on: select (held-out subjects: generalisation) or val (new
+    /// sessions of the cpu-v1 preset's training subjects).
+    #[arg(long, default_value = "select")]
+    pub split: String,
+    #[command(flatten)]
+    pub source: Source,
     #[command(flatten)]
     pub protocol: ProtocolArgs,
     /// Copy the best candidate's <view>_<asr|noasr>.{safetensors,yaml} into this folder.
@@ -434,8 +487,8 @@ pub struct SelectArgs {
     pub out: Option<PathBuf>,
 }
 
-/// Ranks training snapshots by the Table III protocol on the validation split (never a test
-/// split): mean final position error, with the random policy on the same starts as reference.
+/// Ranks training snapshots by the Table III protocol on the held-out subjects (`select`) or
+/// the validation sessions (`val`), never a test split: mean final position error, with the random policy on the same starts as reference.
 pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     let view = parse_view(&a.view)?;
     let asr = !a.no_asr;
@@ -457,7 +510,11 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     if candidates.is_empty() {
         bail!("no {name} snapshots from update {} in {:?}", a.from, a.runs);
     }
-    let phs = phantoms(Split::Val, a.protocol.seed, size(&a.protocol.size)?, usize::MAX)?;
+    let split: Split = a.split.parse().map_err(anyhow::Error::msg)?;
+    if !matches!(split, Split::Select | Split::Val) {
+        bail!("--split {}: select or val (never a test split)", a.split);
+    }
+    let phs = a.source.phantoms(split, a.protocol.seed, size(&a.protocol.size)?, 0, usize::MAX)?;
     let env = EnvConfig { asr: false, ..DqnConfig::cpu(asr).env };
     let mean =
         |c: &[rl_policy::evaluate::Case]| rl_policy::evaluate::mean_std(&c.iter().map(|c| c.d_mm).collect::<Vec<_>>());
@@ -483,9 +540,10 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     rows.sort_by(|x, y| x.0.total_cmp(&y.0));
     println!(
-        "## {} {} on the validation split ({} volumes × {} starts; random policy {random:.2} mm)\n",
+        "## {} {} on the {} split ({} volumes × {} starts; random policy {random:.2} mm)\n",
         view.name(),
         if asr { "rl+asr" } else { "rl" },
+        split.name(),
         phs.len(),
         a.protocol.starts
     );
@@ -581,8 +639,17 @@ fn serde_json_like(rows: &[rl_policy::evaluate::Summary]) -> String {
         .iter()
         .map(|r| {
             format!(
-                "{{\"method\": \"{}\", \"view\": \"{}\", \"position_mm\": [{:.4}, {:.4}], \"orientation_deg\": [{:.4}, {:.4}], \"ssim\": [{:.5}, {:.5}], \"cases\": {}}}",
-                r.method, r.view, r.d_mm.0, r.d_mm.1, r.theta_deg.0, r.theta_deg.1, r.ssim.0, r.ssim.1, r.cases
+                "{{\"method\": \"{}\", \"view\": \"{}\", \"position_mm\": [{:.4}, {:.4}], \"orientation_deg\": [{:.4}, {:.4}], \"ssim\": [{:.5}, {:.5}], \"reached\": {:.4}, \"cases\": {}}}",
+                r.method,
+                r.view,
+                r.d_mm.0,
+                r.d_mm.1,
+                r.theta_deg.0,
+                r.theta_deg.1,
+                r.ssim.0,
+                r.ssim.1,
+                r.reached,
+                r.cases
             )
         })
         .collect();
