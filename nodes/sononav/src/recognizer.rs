@@ -20,9 +20,21 @@ pub struct DataArgs {
     /// Where built datasets are cached (git-ignored).
     #[arg(long, default_value = "data/recognizer")]
     pub cache: PathBuf,
+    /// The virtual-patient model: v1 or v2.
+    #[arg(long, default_value = "v1")]
+    pub model: String,
+    /// Where v2 volumes are cached.
+    #[arg(long, default_value = "data/cache")]
+    pub phantom_cache: PathBuf,
 }
 
 impl DataArgs {
+    fn patients(&self) -> anyhow::Result<view_recognizer::dataset::Patients> {
+        Ok(view_recognizer::dataset::Patients {
+            model: self.model.parse().map_err(anyhow::Error::msg)?,
+            cache: self.phantom_cache.clone(),
+        })
+    }
     fn size(&self) -> anyhow::Result<PhantomSize> {
         match self.size.as_str() {
             "full" => Ok(PhantomSize::Full),
@@ -68,6 +80,10 @@ pub struct TrainArgs {
     /// Stop after N epochs without a better validation F1 (cpu preset: 4).
     #[arg(long)]
     pub patience: Option<usize>,
+    /// Add N look-alike backgrounds per site and training volume: each view one vertebral
+    /// pitch up and down the spine and (PSL, PSAP) the other side's site (default 0, the paper).
+    #[arg(long, value_name = "N")]
+    pub hard_negatives: Option<usize>,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -110,16 +126,34 @@ fn fnv(s: &str) -> u64 {
 
 /// Builds (or loads from the cache) a split's dataset, with a progress bar.
 pub fn dataset(split: Split, data: &DataArgs, cap: Option<usize>) -> anyhow::Result<Dataset> {
-    let protocol = Protocol::default();
+    dataset_with(split, data, cap, &Protocol::default())
+}
+
+/// [`dataset`] with a protocol of its own (e.g. with hard negatives).
+pub fn dataset_with(split: Split, data: &DataArgs, cap: Option<usize>, protocol: &Protocol) -> anyhow::Result<Dataset> {
+    let protocol = *protocol;
     let imaging = ImagingParams::default();
     let size = data.size()?;
+    let patients = data.patients()?;
+    // v1's keys stay as they were, so its cached sets stay valid.
+    let model = match patients.model {
+        sim_probe::PhantomModel::V1 => String::new(),
+        m => format!("{m:?}{}", sim_probe::v2::VERSION),
+    };
     let key = format!(
-        "{split:?}{}{size:?}{cap:?}{}{}",
+        "{split:?}{}{size:?}{cap:?}{}{}{model}",
         data.seed,
         serde_yaml::to_string(&protocol)?,
         serde_yaml::to_string(&imaging)?
     );
-    let file = data.cache.join(format!("{}_seed{}_{}_{:016x}.bin", split.name(), data.seed, data.size, fnv(&key)));
+    let file = data.cache.join(format!(
+        "{}{}_seed{}_{}_{:016x}.bin",
+        if model.is_empty() { String::new() } else { format!("{}_", data.model) },
+        split.name(),
+        data.seed,
+        data.size,
+        fnv(&key)
+    ));
     if file.exists() {
         match Dataset::load(&file) {
             Ok(ds) => {
@@ -135,8 +169,9 @@ pub fn dataset(split: Split, data: &DataArgs, cap: Option<usize>) -> anyhow::Res
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} volumes ({eta})")?.progress_chars("=> "),
     );
     bar.set_message(format!("building the {} set", split.name()));
-    let ds = build_split(split, data.seed, size, &protocol, &imaging, cap, |d, _| bar.set_position(d as u64))
-        .map_err(anyhow::Error::msg)?;
+    let ds =
+        build_split(split, data.seed, size, &patients, &protocol, &imaging, cap, |d, _| bar.set_position(d as u64))
+            .map_err(anyhow::Error::msg)?;
     bar.finish_and_clear();
     std::fs::create_dir_all(&data.cache).with_context(|| format!("creating {}", data.cache.display()))?;
     ds.save(&file).with_context(|| format!("writing {}", file.display()))?;
@@ -208,8 +243,12 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(p) = a.patience {
         cfg.patience = Some(p);
     }
+    if let Some(n) = a.hard_negatives {
+        cfg.hard_negatives = n;
+    }
     cfg.validate().map_err(anyhow::Error::msg)?;
-    let all = dataset(Split::Train, &a.data, cfg.background_cap)?;
+    let protocol = Protocol { hard_negatives: cfg.hard_negatives, ..Protocol::default() };
+    let all = dataset_with(Split::Train, &a.data, cfg.background_cap, &protocol)?;
     // The benchmark's unseen subjects stay for the test; validation is on held-out training
     // subjects, or else on new sessions of the training subjects.
     let (train_set, val, val_name) = if cfg.holdout_subjects.is_empty() {
@@ -270,13 +309,24 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
     use view_recognizer::Class;
     let threshold = Protocol::default().ssim_min;
     let imaging = ImagingParams::default();
-    let specs = sim_probe::benchmark::volumes(split, data.seed, data.size()?);
+    let patients = data.patients()?;
+    let specs = sim_probe::benchmark::volumes_of(patients.model, split, data.seed, data.size()?);
     let mut refs = vec![];
     // SSIM of each view with itself moved half a pitch and one pitch along the spine.
     let mut shifted = [[(f64::INFINITY, f64::NEG_INFINITY); 2]; 3];
-    for spec in &specs {
-        let ph = sim_probe::Phantom::generate(spec).map_err(anyhow::Error::msg)?;
+    // The explicit look-alikes: each view one level up and down and on the other side.
+    let mut explicit = Dataset { size: imaging.width, ..Default::default() };
+    let mut explicit_kind = vec![];
+    let protocol = Protocol::default();
+    for (vi, spec) in specs.iter().enumerate() {
+        let ph = sim_probe::Phantom::generate_cached(spec, &patients.cache).map_err(anyhow::Error::msg)?;
         let slicer = sim_probe::Slicer::new(&ph.volume);
+        for (v, kind, p) in view_recognizer::dataset::look_alike_poses(&ph, 5, 0x7e57 ^ vi as u64) {
+            if protocol.label(&p, &ph.views, |_| 1.0) == Some(Class::Background) {
+                explicit.push(&slicer.slice(&p, &imaging), Class::Background, vi as u16);
+                explicit_kind.push((v, kind));
+            }
+        }
         let kin = sim_probe::ProbeKinematics::new(ph.skin.clone());
         let r = ph.reference_images(&slicer, &imaging).map(|(_, img)| img);
         let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
@@ -346,6 +396,52 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
         rest.macro_scores().f1
     );
     println!("{}", rest.markdown());
+    // Each view's look-alikes: how many the net calls that view (a false positive) or any view.
+    let pred_x = train::predict(net, &explicit, 64);
+    println!("## The views' own look-alikes ({} images: 5 per site and test volume)\n", explicit.len());
+    println!("| view | look-alike | images | predicted as the view | as any view |\n|---|---|---|---|---|");
+    let kinds = [
+        (view_recognizer::dataset::LookAlike::Level(1), "one level cranial"),
+        (view_recognizer::dataset::LookAlike::Level(-1), "one level caudal"),
+        (view_recognizer::dataset::LookAlike::Mirror, "other side"),
+    ];
+    let mut fp = [0u64; 3];
+    for v in sim_probe::StdView::ALL {
+        for (kind, name) in kinds {
+            let idx: Vec<usize> = (0..explicit.len()).filter(|&i| explicit_kind[i] == (v, kind)).collect();
+            if idx.is_empty() {
+                continue;
+            }
+            let own = idx.iter().filter(|&&i| pred_x[i] == Class::from(v)).count();
+            let any = idx.iter().filter(|&&i| pred_x[i] != Class::Background).count();
+            println!(
+                "| {} | {name} | {} | {own} ({:.0} %) | {any} ({:.0} %) |",
+                v.name(),
+                idx.len(),
+                pct(own as u64, idx.len() as u64),
+                pct(any as u64, idx.len() as u64)
+            );
+        }
+    }
+    for &p in &pred_x {
+        if p != Class::Background {
+            fp[p as usize] += 1;
+        }
+    }
+    // Precision of each view on the test set, and with the explicit look-alikes added to it.
+    let full = train::confusion(net, test);
+    println!("\n| class | precision (test set) | precision with the look-alikes |\n|---|---|---|");
+    for k in 0..3 {
+        let col: u64 = (0..4).map(|t| full.m[t][k]).sum();
+        let tp = full.m[k][k];
+        println!(
+            "| {} | {:.3} | {:.3} |",
+            Class::ALL[k].name(),
+            tp as f64 / col.max(1) as f64,
+            tp as f64 / (col + fp[k]).max(1) as f64
+        );
+    }
+    println!();
     Ok(())
 }
 

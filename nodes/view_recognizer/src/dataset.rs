@@ -28,6 +28,16 @@ pub struct Protocol {
     pub ssim_min: f64,
     pub background_mm: f64,
     pub background_deg: f64,
+    /// Hard negatives beyond the paper: per volume, `hard_negatives` jittered copies of each
+    /// view moved one vertebral pitch up and down the spine and, for PSL and PSAP, to the other
+    /// side's site ([`look_alike_poses`]), added as background (where the protocol labels
+    /// them so). 0 = none (the paper).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub hard_negatives: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl Default for Protocol {
@@ -43,6 +53,7 @@ impl Default for Protocol {
             ssim_min: 0.5,
             background_mm: 20.0,
             background_deg: 20.0,
+            hard_negatives: 0,
         }
     }
 }
@@ -262,6 +273,52 @@ impl Dataset {
     }
 }
 
+/// Where a look-alike pose comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LookAlike {
+    /// One vertebral pitch cranial (+1) or caudal (−1) of the view.
+    Level(i8),
+    /// PSL or PSAP mirrored across the midline (the TSP line): the other side's site.
+    Mirror,
+}
+
+/// Poses that look like a view but are not (upright on the skin): each view moved one
+/// vertebral pitch up and down the spine in the anatomy's frame and, for PSL and PSAP,
+/// mirrored across the midline; `n` copies of each, the first exact and the others jittered
+/// by up to ±2 mm and ±4° of yaw (seeded).
+pub fn look_alike_poses(ph: &Phantom, n: usize, seed: u64) -> Vec<(StdView, LookAlike, Pose)> {
+    let kin = ProbeKinematics::new(ph.skin.clone());
+    let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
+    let tsp = ph.view(StdView::Tsp).translation;
+    let mut rng = sim_probe::noise::Rng::new(seed ^ 0x100c_a11e);
+    let mut out = vec![];
+    for &(v, goal) in &ph.views {
+        // Lateral offset of the view from the midline (mm).
+        let g = cs * (goal.translation[0] - tsp[0]) * 1000.0 + sn * (goal.translation[1] - tsp[1]) * 1000.0;
+        let mut kinds =
+            vec![(LookAlike::Level(1), 0.0, ph.anatomy.pitch), (LookAlike::Level(-1), 0.0, -ph.anatomy.pitch)];
+        if v != StdView::Tsp {
+            kinds.push((LookAlike::Mirror, -2.0 * g, 0.0));
+        }
+        for (kind, lat, along) in kinds {
+            for k in 0..n {
+                let (jl, ja, jy) = if k == 0 {
+                    (0.0, 0.0, 0.0)
+                } else {
+                    (rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), rng.range(-4.0, 4.0))
+                };
+                let (l, a) = (lat + jl, along + ja);
+                let mut q = goal;
+                q.translation[0] += (cs * l - sn * a) / 1000.0;
+                q.translation[1] += (sn * l + cs * a) / 1000.0;
+                q.rotation = sim_probe::Mat3::from_axis_angle([0.0, 0.0, 1.0], jy.to_radians()).mul(&q.rotation);
+                out.push((v, kind, kin.on_skin(&q)));
+            }
+        }
+    }
+    out
+}
+
 /// How many background samples to keep per volume (None = all), chosen by a seeded shuffle.
 pub fn build_volume(
     ph: &Phantom,
@@ -305,14 +362,37 @@ pub fn build_volume(
         slicer.slice_into(&p, imaging, &mut img);
         ds.push(&img, Class::Background, volume_index);
     }
+    for (_, _, p) in look_alike_poses(ph, protocol.hard_negatives, seed ^ volume_index as u64) {
+        // Only where the protocol calls it background (far from every view).
+        if protocol.label(&p, &ph.views, |_| 1.0) == Some(Class::Background) {
+            slicer.slice_into(&p, imaging, &mut img);
+            ds.push(&img, Class::Background, volume_index);
+        }
+    }
     ds
 }
 
+/// Which virtual patients a split's dataset is built from: the phantom model and, for v2,
+/// where its volumes are cached ([`Phantom::generate_cached`]).
+#[derive(Debug, Clone)]
+pub struct Patients {
+    pub model: sim_probe::PhantomModel,
+    pub cache: std::path::PathBuf,
+}
+
+impl Default for Patients {
+    fn default() -> Self {
+        Patients { model: sim_probe::PhantomModel::V1, cache: "data/cache".into() }
+    }
+}
+
 /// Builds the dataset of a benchmark split, volume by volume (`progress(done, total)` after each).
+#[allow(clippy::too_many_arguments)]
 pub fn build_split(
     split: sim_probe::benchmark::Split,
     seed: u64,
     size: sim_probe::PhantomSize,
+    patients: &Patients,
     protocol: &Protocol,
     imaging: &ImagingParams,
     background_cap: Option<usize>,
@@ -320,10 +400,10 @@ pub fn build_split(
 ) -> Result<Dataset, String> {
     protocol.validate()?;
     imaging.validate()?;
-    let specs = sim_probe::benchmark::volumes(split, seed, size);
+    let specs = sim_probe::benchmark::volumes_of(patients.model, split, seed, size);
     let mut ds = Dataset { size: imaging.width, ..Default::default() };
     for (i, spec) in specs.iter().enumerate() {
-        let ph = Phantom::generate(spec)?;
+        let ph = Phantom::generate_cached(spec, &patients.cache)?;
         ds.append(build_volume(&ph, protocol, imaging, background_cap, i as u16, seed));
         progress(i + 1, specs.len());
     }
@@ -463,5 +543,60 @@ mod tests {
         assert_eq!(c[3], 50);
         let again = build_volume(&ph, &p, &imaging, Some(50), 0, 1);
         assert_eq!(again.images, ds.images, "deterministic");
+    }
+
+    #[test]
+    fn look_alikes_are_the_views_one_pitch_away_and_on_the_other_side() {
+        let spec = sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, session: 1, ..Default::default() };
+        let ph = Phantom::generate(&spec).unwrap();
+        let poses = look_alike_poses(&ph, 3, 9);
+        // 3 views × 2 levels + PSL and PSAP mirrored, 3 copies each.
+        assert_eq!(poses.len(), 8 * 3);
+        let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
+        // (lateral, along) of `p` from `q` in the anatomy (mm).
+        let frame = |p: &Pose, q: &Pose| {
+            let (dx, dy) =
+                ((p.translation[0] - q.translation[0]) * 1000.0, (p.translation[1] - q.translation[1]) * 1000.0);
+            (cs * dx + sn * dy, -sn * dx + cs * dy)
+        };
+        let tsp = ph.view(StdView::Tsp);
+        for (k, &(v, kind, p)) in poses.iter().enumerate() {
+            let goal = ph.view(v);
+            let (lat, along) = frame(&p, &goal);
+            let tol = if k % 3 == 0 { 1e-6 } else { 2.0 + 1e-6 };
+            match kind {
+                LookAlike::Level(s) => {
+                    assert!(lat.abs() <= tol && (along - s as f64 * ph.anatomy.pitch).abs() <= tol, "{v:?} {kind:?}");
+                }
+                LookAlike::Mirror => {
+                    assert_ne!(v, StdView::Tsp);
+                    let g = frame(&goal, &tsp).0;
+                    assert!((frame(&p, &tsp).0 + g).abs() <= tol && along.abs() <= tol, "{v:?}: {lat} vs {g}");
+                }
+            }
+            // On the skin, upright like the candidates; a level away is always background
+            // (a pitch is > 20 mm), the other side can fall in the protocol's dropped band.
+            let on = ProbeKinematics::new(ph.skin.clone()).on_skin(&p);
+            assert!((on.translation[2] - p.translation[2]).abs() < 1e-9);
+            if matches!(kind, LookAlike::Level(_)) {
+                assert_eq!(
+                    Protocol::default().label(&p, &ph.views, |_| 1.0),
+                    Some(Class::Background),
+                    "{v:?} {kind:?}"
+                );
+            }
+        }
+        let background = poses
+            .iter()
+            .filter(|(_, _, p)| Protocol::default().label(p, &ph.views, |_| 1.0) == Some(Class::Background))
+            .count();
+        assert!(background >= 18, "{background}");
+        // As hard negatives they join a volume's backgrounds (not capped) and nothing else.
+        let imaging = ImagingParams::default();
+        let plain = build_volume(&ph, &Protocol::default(), &imaging, Some(20), 0, 1);
+        let hard = build_volume(&ph, &Protocol { hard_negatives: 3, ..Protocol::default() }, &imaging, Some(20), 0, 1);
+        let (a, b) = (plain.counts(), hard.counts());
+        assert_eq!((a[0], a[1], a[2], a[3] + background), (b[0], b[1], b[2], b[3]));
+        assert_eq!(&hard.images[..plain.images.len()], &plain.images[..]);
     }
 }

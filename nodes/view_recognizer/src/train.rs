@@ -22,6 +22,10 @@ pub enum Optimizer {
 /// (their 3 of the 25 training volumes).
 pub const HOLDOUT_SUBJECTS: [u32; 3] = [11, 12, 13];
 
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// A training run's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -52,6 +56,10 @@ pub struct TrainConfig {
     /// With `keep_best`: stop after this many epochs without a better validation F1.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub patience: Option<usize>,
+    /// Look-alike backgrounds per site and volume in the training data
+    /// ([`crate::dataset::Protocol::hard_negatives`]; 0 = none, the paper).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub hard_negatives: usize,
 }
 
 impl TrainConfig {
@@ -72,6 +80,7 @@ impl TrainConfig {
             holdout_subjects: vec![],
             keep_best: false,
             patience: None,
+            hard_negatives: 0,
         }
     }
 
@@ -95,6 +104,7 @@ impl TrainConfig {
             holdout_subjects: HOLDOUT_SUBJECTS.to_vec(),
             keep_best: true,
             patience: Some(4),
+            hard_negatives: 0,
         }
     }
 
@@ -393,6 +403,7 @@ mod tests {
             lr: 3e-3,
             keep_best,
             patience: None,
+            hard_negatives: 0,
             ..TrainConfig::cpu(false)
         }
     }
