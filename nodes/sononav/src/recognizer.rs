@@ -431,14 +431,14 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
     // Precision of each view on the test set, and with the explicit look-alikes added to it.
     let full = train::confusion(net, test);
     println!("\n| class | precision (test set) | precision with the look-alikes |\n|---|---|---|");
-    for k in 0..3 {
+    for (k, fp_k) in fp.iter().enumerate() {
         let col: u64 = (0..4).map(|t| full.m[t][k]).sum();
         let tp = full.m[k][k];
         println!(
             "| {} | {:.3} | {:.3} |",
             Class::ALL[k].name(),
             tp as f64 / col.max(1) as f64,
-            tp as f64 / (col + fp[k]).max(1) as f64
+            tp as f64 / (col + fp_k).max(1) as f64
         );
     }
     println!();
