@@ -2,16 +2,21 @@
 # The main job: the hardware-free autonomous scan, end to end.
 #
 #   1. set-up (idempotent) and a build of whatever is missing;
-#   2. the default virtual patient (phantom) into data/demo/phantom;
+#   2. the demo's virtual patient (subject 17: a patient that no shipped model trained on or
+#      was chosen on) into data/demo/phantom_subject17;
 #   3. `sononav launch launch_scripts/sim_scan.yaml`: simulated iiwa + probe, us_image,
 #      confidence_map, rl_policy, view_recognizer, coordinator, impedance_command and a bag
 #      recorder, over loopback DDS;
-#   4. `sononav acquire psl psap tsp`: the three views in turn through /scan/acquire_view,
-#      a table (steps, final position / orientation error, SSIM, outcome) and a figure per view;
+#   4. `sononav acquire psl psap tsp --start-away 30,30`: the three views in turn through
+#      /scan/acquire_view, each from a random start at least 30 mm and 30° from the view (the
+#      probe is placed there first), a table (steps, final position / orientation error, SSIM,
+#      outcome) and a figure per view;
 #   5. stops the graph (SIGINT: the bag is finished) and rebuilds the table from the bag alone.
 #
 # Output: data/demo/ (results.yaml, psl.png, psap.png, tsp.png, scan.mcap, launch.log).
-# Environment: ROS_DOMAIN_ID (default 42), SONONAV_DEMO_OUT, SONONAV_MAX_STEPS (default 120).
+# Environment: ROS_DOMAIN_ID (default 42), SONONAV_DEMO_OUT, SONONAV_MAX_STEPS (default 120),
+# SONONAV_DEMO_SUBJECT (default 17), SONONAV_DEMO_SEED (the starts; default 0),
+# SONONAV_DEMO_REPEAT (rounds of the three views; default 1).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -31,12 +36,14 @@ say "building the nodes (dev profile, shared with the tests)"
 cargo build --workspace --bins --quiet
 BIN="$ROOT/target/debug"
 
-if [ ! -f "$OUT/phantom/phantom.mha" ]; then
-    say "generating the default phantom"
-    "$BIN/sononav" phantom --out "$OUT/phantom"
+SUBJECT="${SONONAV_DEMO_SUBJECT:-17}"
+PH="$OUT/phantom_subject$SUBJECT"
+if [ ! -f "$PH/phantom.mha" ]; then
+    say "generating the demo's patient (subject $SUBJECT)"
+    "$BIN/sononav" phantom --subject "$SUBJECT" --out "$PH"
 fi
-export SONONAV_PHANTOM="$OUT/phantom/phantom.mha"
-export SONONAV_VIEWS="$OUT/phantom/views.yaml"
+export SONONAV_PHANTOM="$PH/phantom.mha"
+export SONONAV_VIEWS="$PH/views.yaml"
 export SONONAV_BAG="$OUT/scan.mcap"
 rm -f "$SONONAV_BAG" "$OUT/results.yaml"
 
@@ -52,10 +59,11 @@ stop_graph() {
 }
 trap stop_graph EXIT
 
-say "acquiring PSL, PSAP and TSP"
+say "acquiring PSL, PSAP and TSP, each from a random start ≥ 30 mm and 30° from it"
 status=0
 "$BIN/sononav" acquire psl psap tsp --max-steps "${SONONAV_MAX_STEPS:-120}" \
-    --phantom "$OUT/phantom" --out "$OUT" || status=$?
+    --start-away 30,30 --seed "${SONONAV_DEMO_SEED:-0}" --repeat "${SONONAV_DEMO_REPEAT:-1}" \
+    --phantom "$PH" --out "$OUT" || status=$?
 
 say "stopping the graph"
 stop_graph
@@ -69,7 +77,7 @@ fi
 say "the same table from the bag alone ($SONONAV_BAG)"
 "$BIN/sononav" bag info "$SONONAV_BAG"
 if [ -f "$OUT/results.yaml" ]; then
-    "$BIN/sononav" acquire --from-bag "$SONONAV_BAG" --phantom "$OUT/phantom" --expect "$OUT/results.yaml" || status=1
+    "$BIN/sononav" acquire --from-bag "$SONONAV_BAG" --phantom "$PH" --expect "$OUT/results.yaml" || status=1
 fi
 say "every message of the bag decoded by a third-party reader (mcap-ros2-support) with its schema"
 "$ROOT/.venv/bin/python" launch_scripts/mcap_decode_all.py "$SONONAV_BAG" \

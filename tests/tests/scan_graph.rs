@@ -169,7 +169,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     let out = dir.join("acquire");
     let acq = Command::new(workspace_bin("sononav"))
         .envs(loopback_env(DOMAIN))
-        .args(["acquire", "psl", "--max-steps", "12", "--timeout", "120", "--phantom"])
+        .args(["acquire", "psl", "--max-steps", "12", "--timeout", "120", "--start-away", "30,30", "--phantom"])
         .arg(&ph_dir)
         .arg("--out")
         .arg(&out)
@@ -184,7 +184,11 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     assert!(outcome == "succeeded" || outcome == "no candidate", "{outcome}");
     assert!(rows[0]["steps"].as_u64().unwrap() >= 1);
     assert!(rows[0]["position_error_mm"].as_f64().unwrap().is_finite());
+    // The operator's command placed the probe ≥ 30 mm and 30° from the view first.
+    let start = rows[0]["start_error"].as_sequence().expect("a start error");
+    assert!(start[0].as_f64().unwrap() >= 30.0 && start[1].as_f64().unwrap() >= 30.0, "{start:?}");
     assert!(said.contains("| PSL |"), "the table is printed:\n{said}");
+    assert!(said.contains("reached (≤ 5 mm and ≤ 5°)"), "the summary is printed:\n{said}");
     assert!(std::fs::metadata(out.join("psl.png")).unwrap().len() > 1000, "the figure is written");
 
     // The scan as markers: the imaging plane, the trail, the candidates, the 3 true views.

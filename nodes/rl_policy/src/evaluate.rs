@@ -196,6 +196,20 @@ pub fn starts_rng(seed: u64, v: usize, view: StdView) -> Rng {
     Rng::new(seed ^ (v as u64 * 7919) ^ view as u64)
 }
 
+/// How an evaluation draws its starts: this many per volume, optionally at least (m, rad)
+/// from the view (an honest start, not next to it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Starts {
+    pub per_volume: usize,
+    pub min_away: Option<(f64, f64)>,
+}
+
+impl From<usize> for Starts {
+    fn from(per_volume: usize) -> Starts {
+        Starts { per_volume, min_away: None }
+    }
+}
+
 /// The protocol's loop: for each volume, `starts` random starts (seeded by volume, so every
 /// method sees the same starts); `episode` runs one acquisition from a start and leaves the
 /// environment at the final pose (its image rendered), returning the steps taken and the
@@ -204,10 +218,11 @@ pub fn protocol(
     phantoms: &[Phantom],
     view: StdView,
     cfg: EnvConfig,
-    starts: usize,
+    starts: impl Into<Starts>,
     seed: u64,
     mut episode: impl FnMut(&mut NavEnv, sim_probe::Pose, &mut Rng) -> Result<(usize, Vec<TraceStep>), String>,
 ) -> Result<Vec<Case>, String> {
+    let starts: Starts = starts.into();
     let cfg = EnvConfig { stop_at_goal: false, ..cfg };
     let imaging = sim_probe::ImagingParams::default();
     let mut out = vec![];
@@ -217,8 +232,14 @@ pub fn protocol(
         let reference = slicer.slice(&ph.view(view), &imaging);
         let mut starts_rng = starts_rng(seed, v, view);
         let mut act_rng = Rng::new(seed ^ 0xac7 ^ v as u64);
-        for _ in 0..starts {
-            let start = env.random_start(&mut starts_rng);
+        for _ in 0..starts.per_volume {
+            let start = match starts.min_away {
+                None => env.random_start(&mut starts_rng),
+                Some((m, r)) => env
+                    .kin
+                    .random_upright_away(env.bounds(), &env.goal, m, r, &mut starts_rng)
+                    .ok_or_else(|| format!("no start {} mm / {}° from the view", m * 1000.0, r.to_degrees()))?,
+            };
             let (d0, t0) = start.distance(&env.goal);
             let (steps, trace) = episode(&mut env, start, &mut act_rng)?;
             let (d, t) = env.pose().distance(&env.goal);
@@ -247,7 +268,7 @@ pub fn evaluate_view(
     phantoms: &[Phantom],
     view: StdView,
     cfg: EnvConfig,
-    starts: usize,
+    starts: impl Into<Starts>,
     seed: u64,
     mover: &mut Mover,
 ) -> Result<Vec<Case>, String> {

@@ -122,6 +122,22 @@ impl ProbeKinematics {
         let y = by[0] + rng.range(0.2, 0.8) * (by[1] - by[0]);
         self.upright(x, y, rng.range(0.0, std::f64::consts::TAU))
     }
+
+    /// A [`ProbeKinematics::random_upright`] start at least `min_m` and `min_rad` from `goal`
+    /// (an honest start: not next to the view). None when 10 000 draws found none.
+    pub fn random_upright_away(
+        &self,
+        bounds: ([f64; 2], [f64; 2]),
+        goal: &Pose,
+        min_m: f64,
+        min_rad: f64,
+        rng: &mut crate::noise::Rng,
+    ) -> Option<Pose> {
+        (0..10_000).map(|_| self.random_upright(bounds, rng)).find(|p| {
+            let (d, t) = p.distance(goal);
+            d >= min_m && t >= min_rad
+        })
+    }
 }
 
 /// The hierarchical step's convergence rule (DESIGN.md §5): the last `keep` poses are kept;
@@ -175,5 +191,29 @@ impl Convergence {
             }
         }
         n >= self.pairs
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::phantom::{Phantom, PhantomSize, PhantomSpec, StdView};
+
+    #[test]
+    fn starts_away_from_a_goal_are_far_enough_and_on_the_skin() {
+        let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+        let kin = super::ProbeKinematics::new(ph.skin.clone());
+        let mut rng = crate::noise::Rng::new(4);
+        for v in StdView::ALL {
+            let goal = ph.view(v);
+            for _ in 0..50 {
+                let p = kin.random_upright_away(ph.skin.bounds(), &goal, 0.03, 30f64.to_radians(), &mut rng).unwrap();
+                let (d, t) = p.distance(&goal);
+                assert!(d >= 0.03 && t.to_degrees() >= 30.0, "{d} m, {}°", t.to_degrees());
+                let [x, y, z] = p.translation;
+                assert!((z - kin.upright(x, y, 0.0).translation[2]).abs() < 1e-9, "on the skin");
+            }
+        }
+        // Farther than the patient allows: none, not a loop for ever.
+        assert!(kin.random_upright_away(ph.skin.bounds(), &ph.view(StdView::Psl), 10.0, 0.0, &mut rng).is_none());
     }
 }

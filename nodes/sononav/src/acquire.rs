@@ -48,6 +48,27 @@ pub struct AcquireArgs {
     /// With --from-bag: fail unless the bag's table equals this results.yaml.
     #[arg(long, requires = "from_bag")]
     expect: Option<PathBuf>,
+    /// Before each goal, move the probe (through /probe/target_pose, as an operator would) to
+    /// a random start at least MM and DEG from the view's true pose (needs --phantom).
+    #[arg(long, value_name = "MM,DEG", requires = "phantom")]
+    start_away: Option<String>,
+    /// Acquire the views this many times over (each from a new start with --start-away) and
+    /// report the share that reached each view (≤ 5 mm and ≤ 5°).
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// `30,30` → (0.030 m, 30° in radians).
+fn parse_away(s: &str) -> anyhow::Result<(f64, f64)> {
+    let (a, b) = s.split_once(',').with_context(|| format!("--start-away {s:?}: MM,DEG"))?;
+    let (mm, deg): (f64, f64) = (a.trim().parse()?, b.trim().parse()?);
+    if !(mm >= 0.0 && deg >= 0.0 && mm.is_finite() && deg < 180.0) {
+        bail!("--start-away {s:?}: MM ≥ 0 and 0 ≤ DEG < 180");
+    }
+    Ok((mm / 1000.0, deg.to_radians()))
 }
 
 /// One view's result, as printed and written.
@@ -65,6 +86,16 @@ pub struct Row {
     pub orientation_error_deg: Option<f64>,
     pub ssim: Option<f64>,
     pub message: String,
+    /// With --start-away: how far the start was from the view (mm, degrees).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_error: Option<(f64, f64)>,
+}
+
+impl Row {
+    /// ≤ 5 mm and ≤ 5° from the view's true pose (the paper's success).
+    fn reached(&self) -> bool {
+        self.position_error_mm.is_some_and(|d| d <= 5.0) && self.orientation_error_deg.is_some_and(|t| t <= 5.0)
+    }
 }
 
 fn outcome_name(o: u8) -> &'static str {
@@ -81,6 +112,7 @@ fn outcome_name(o: u8) -> &'static str {
 struct Truth {
     views: ViewsFile,
     slicer: Slicer,
+    kin: sim_probe::ProbeKinematics,
 }
 
 impl Truth {
@@ -89,7 +121,9 @@ impl Truth {
         let text = std::fs::read_to_string(&vf).with_context(|| format!("reading {}", vf.display()))?;
         let views: ViewsFile = serde_yaml::from_str(&text).with_context(|| format!("parsing {}", vf.display()))?;
         let vol = sim_probe::io::read_volume(&dir.join(&views.volume))?;
-        Ok(Truth { views, slicer: Slicer::new(&vol) })
+        let skin = sim_probe::SkinMap::extract(&vol, sim_probe::phantom::SKIN_THRESHOLD, 0.002)
+            .with_context(|| format!("the skin of {}", views.volume))?;
+        Ok(Truth { views, slicer: Slicer::new(&vol), kin: sim_probe::ProbeKinematics::new(skin) })
     }
 
     fn goal(&self, v: StdView) -> anyhow::Result<Pose> {
@@ -172,6 +206,91 @@ fn print_table(rows: &[Row]) {
     }
 }
 
+/// Per view: how many acquisitions reached it, and the mean SSIM of their final images.
+fn print_summary(rows: &[Row], views: &[StdView]) {
+    println!("\n| view | reached (≤ 5 mm and ≤ 5°) | SSIM of the final image | start (mm, °) |\n|---|---|---|---|");
+    for v in views {
+        let name = v.name().to_ascii_lowercase();
+        let r: Vec<&Row> = rows.iter().filter(|r| r.view == name).collect();
+        let n = r.len();
+        let ok = r.iter().filter(|r| r.reached()).count();
+        let ssim: Vec<f64> = r.iter().filter_map(|r| r.ssim).collect();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+        let starts: Vec<(f64, f64)> = r.iter().filter_map(|r| r.start_error).collect();
+        let start = if starts.is_empty() {
+            "where the last goal ended".to_string()
+        } else {
+            let (d, t): (Vec<f64>, Vec<f64>) = starts.into_iter().unzip();
+            format!("{:.0}, {:.0} on average", mean(&d), mean(&t))
+        };
+        println!(
+            "| {} | {ok} of {n} ({:.0} %) | {:.3} | {start} |",
+            v.name(),
+            100.0 * ok as f64 / n.max(1) as f64,
+            mean(&ssim)
+        );
+    }
+}
+
+/// Moves the probe to `start` through /probe/target_pose in moves of at most 50 mm / 30°
+/// (within impedance_command's guard), each held until /probe/pose is within 2 mm / 2°.
+async fn place(
+    kin: &sim_probe::ProbeKinematics,
+    target: &sononav_runtime::Publisher<sononav_msgs::geometry_msgs::PoseStamped>,
+    poses: &sononav_runtime::Subscription<sononav_msgs::geometry_msgs::PoseStamped>,
+    node: &RosNode,
+    start: &Pose,
+) -> anyhow::Result<()> {
+    // The newest pose: the reader keeps older ones while no one reads.
+    let current = || async {
+        let mut m =
+            tokio::time::timeout(Duration::from_secs(5), poses.recv()).await.context("no /probe/pose for 5 s")?;
+        while let Some(newer) = poses.try_recv() {
+            m = newer;
+        }
+        from_msg(&m.pose).map_err(anyhow::Error::from)
+    };
+    let from = current().await?;
+    let yaw = |p: &Pose| {
+        let a = p.rotation.col(1);
+        (-a[0]).atan2(a[1])
+    };
+    let dyaw =
+        (yaw(start) - yaw(&from) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let (d, t) = from.distance(start);
+    let n = ((d / 0.05).max(t / 30f64.to_radians())).ceil().max(1.0) as usize;
+    let (p0, p1) = (from.translation, start.translation);
+    for k in 1..=n {
+        let s = k as f64 / n as f64;
+        let way = if k == n {
+            *start
+        } else {
+            kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), yaw(&from) + s * dyaw)
+        };
+        let msg = sononav_msgs::geometry_msgs::PoseStamped {
+            header: sononav_msgs::std_msgs::Header::new(node.now(), "world"),
+            pose: sim_probe::node::to_msg(&way),
+        };
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
+        loop {
+            target.publish(msg.clone()).map_err(|e| anyhow::anyhow!("/probe/target_pose: {e:?}"))?;
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            let (d, t) = current().await?.distance(&way);
+            if d <= 0.002 && t <= 2f64.to_radians() {
+                break;
+            }
+            if tokio::time::Instant::now() > deadline {
+                bail!(
+                    "the probe did not reach its start within 20 s ({:.1} mm, {:.1}° away)",
+                    d * 1000.0,
+                    t.to_degrees()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
 /// What one goal went through, for the figure.
 struct Track {
     start: Option<Pose>,
@@ -197,10 +316,14 @@ pub fn run(a: AcquireArgs) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     let (rows, tracks) = rt.block_on(acquire_all(&a, &views, truth.as_ref()))?;
     print_table(&rows);
+    if truth.is_some() {
+        print_summary(&rows, &views);
+    }
     if let Some(out) = &a.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
         std::fs::write(out.join("results.yaml"), serde_yaml::to_string(&rows)?)?;
         if let Some(t) = &truth {
+            // The first round's figures (a repeat's rounds look alike).
             for (row, (v, track)) in rows.iter().zip(views.iter().zip(&tracks)) {
                 let path = out.join(format!("{}.png", v.name().to_ascii_lowercase()));
                 figure(&path, t, *v, row, track)?;
@@ -249,7 +372,9 @@ async fn acquire_all(
     if up.is_err() {
         bail!("no /probe/pose and /us/image within {} s (is the robot side running?)", a.wait);
     }
-    drop(poses);
+    let target = node.publisher::<sononav_msgs::geometry_msgs::PoseStamped>("/probe/target_pose", qos::reliable())?;
+    let away = a.start_away.as_deref().map(parse_away).transpose()?;
+    let mut rng = sim_probe::noise::Rng::new(a.seed ^ 0x57a7);
     // Give discovery of the feedback topic a moment too.
     tokio::time::sleep(Duration::from_millis(1000)).await;
     let mut ring: VecDeque<(i64, Vec<u8>)> = VecDeque::new();
@@ -257,8 +382,29 @@ async fn acquire_all(
     let mut rows = vec![];
     let mut tracks = vec![];
     let mut shutdown = sononav_runtime::Shutdown::new()?;
-    for &view in views {
+    let rounds = views.iter().cycle().take(views.len() * a.repeat.max(1));
+    for (k, &view) in rounds.enumerate() {
         let name = view.name().to_ascii_lowercase();
+        let mut start_error = None;
+        if let (Some((mm, rad)), Some(t)) = (away, truth) {
+            let goal_pose = t.goal(view)?;
+            let start =
+                t.kin.random_upright_away(t.kin.skin.bounds(), &goal_pose, mm, rad, &mut rng).with_context(|| {
+                    format!("no start {} mm / {}° from {name} on this patient", mm * 1000.0, rad.to_degrees())
+                })?;
+            place(&t.kin, &target, &poses, &node, &start)
+                .await
+                .with_context(|| format!("placing the probe for {name}"))?;
+            let (d, th) = start.distance(&goal_pose);
+            start_error = Some((d * 1000.0, th.to_degrees()));
+            last_pose = Some(start);
+            eprintln!(
+                "[acquire] {name} (round {}): start {:.0} mm / {:.0}° from the view",
+                k / views.len() + 1,
+                d * 1000.0,
+                th.to_degrees()
+            );
+        }
         let goal = AcquireViewGoal { view: view as u8, max_steps: a.max_steps };
         // A goal refused (inputs not fresh yet, or the coordinator still holding) is retried.
         let mut tries = 0;
@@ -349,6 +495,7 @@ async fn acquire_all(
             orientation_error_deg: None,
             ssim: None,
             message: res.message.clone(),
+            start_error,
         };
         if let Some(t) = truth
             && fin.is_some()
@@ -406,6 +553,7 @@ fn rows_from_bag(bag: &Path, truth: Option<&Truth>) -> anyhow::Result<Vec<Row>> 
             orientation_error_deg: None,
             ssim: None,
             message,
+            start_error: None,
         };
         if let Some(t) = truth {
             t.score(&mut row, view, image.as_deref())?;

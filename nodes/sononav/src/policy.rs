@@ -293,6 +293,26 @@ pub struct ProtocolArgs {
     pub seed: u64,
     #[arg(long, default_value = "full")]
     pub size: String,
+    /// Draw each start at least MM and DEG from the view (default: anywhere, the paper's).
+    #[arg(long, value_name = "MM,DEG")]
+    pub start_away: Option<String>,
+}
+
+impl ProtocolArgs {
+    pub fn starts(&self) -> anyhow::Result<rl_policy::evaluate::Starts> {
+        let min_away = match &self.start_away {
+            None => None,
+            Some(s) => {
+                let (a, b) = s.split_once(',').with_context(|| format!("--start-away {s:?}: MM,DEG"))?;
+                let (mm, deg): (f64, f64) = (a.trim().parse()?, b.trim().parse()?);
+                if !(mm >= 0.0 && mm.is_finite() && (0.0..180.0).contains(&deg)) {
+                    bail!("--start-away {s:?}: MM ≥ 0 and 0 ≤ DEG < 180");
+                }
+                Some((mm / 1000.0, deg.to_radians()))
+            }
+        };
+        Ok(rl_policy::evaluate::Starts { per_volume: self.starts, min_away })
+    }
 }
 
 #[derive(clap::Args)]
@@ -311,6 +331,9 @@ pub struct EvalArgs {
     /// generalisation is measured; use --starts 4).
     #[arg(long, default_value = "inter")]
     pub setting: String,
+    /// Instead of a split: the one patient of this subject (session 0), e.g. the demo's (17).
+    #[arg(long, value_name = "SUBJECT")]
+    pub patient: Option<u32>,
     /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
     #[arg(long)]
     pub policies: Option<PathBuf>,
@@ -340,7 +363,21 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
             methods.push(m.into());
         }
     }
-    let phs = a.source.phantoms(split, a.protocol.seed, size(&a.protocol.size)?, skip, usize::MAX)?;
+    let phs = match a.patient {
+        Some(subject) => {
+            let spec = sim_probe::PhantomSpec {
+                seed: a.protocol.seed,
+                subject,
+                size: size(&a.protocol.size)?,
+                model: a.source.model()?,
+                ..Default::default()
+            };
+            vec![Phantom::generate_cached(&spec, &a.source.cache).map_err(anyhow::Error::msg)?]
+        }
+        None => a.source.phantoms(split, a.protocol.seed, size(&a.protocol.size)?, skip, usize::MAX)?,
+    };
+    let setting = a.patient.map_or(a.setting.clone(), |s| format!("patient {s}"));
+    let starts = a.protocol.starts()?;
     let mut rows = vec![];
     let mut all_cases = vec![];
     let mut recognizer: Option<anyhow::Result<view_recognizer::node::Recognizer>> = None;
@@ -353,7 +390,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                     &phs,
                     view,
                     EnvConfig { asr: false, ..Default::default() },
-                    a.protocol.starts,
+                    starts,
                     a.protocol.seed,
                     &mut Mover::Random,
                 ),
@@ -361,7 +398,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                     &phs,
                     view,
                     EnvConfig { asr: false, ..Default::default() },
-                    a.protocol.starts,
+                    starts,
                     a.protocol.seed,
                     &mut Mover::Supervised,
                 ),
@@ -384,9 +421,9 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                         let cc =
                             coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
                         let mut agents = crate::scan::Agents { policy: &mut f, recognizer: &mut r };
-                        crate::scan::evaluate_view(&phs, view, env, cc, a.protocol.starts, a.protocol.seed, &mut agents)
+                        crate::scan::evaluate_view(&phs, view, env, cc, starts, a.protocol.seed, &mut agents)
                     } else {
-                        evaluate_view(&phs, view, env, a.protocol.starts, a.protocol.seed, &mut Mover::Policy(&mut f))
+                        evaluate_view(&phs, view, env, starts, a.protocol.seed, &mut Mover::Policy(&mut f))
                     }
                 }
                 other => bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, random or supervised"),
@@ -405,10 +442,14 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         table += "\n";
     }
     println!(
-        "## Table III protocol, {} setting ({} volumes × {} starts per view)\n",
-        a.setting,
+        "## Table III protocol, {setting} setting ({} volumes × {} starts per view{})\n",
         phs.len(),
-        a.protocol.starts
+        a.protocol.starts,
+        starts.min_away.map_or(String::new(), |(m, r)| format!(
+            ", each at least {:.0} mm and {:.0}° from the view",
+            m * 1000.0,
+            r.to_degrees()
+        ))
     );
     println!("{table}");
     if let Some(dir) = &a.out {

@@ -88,7 +88,7 @@ pub fn evaluate_view(
     view: StdView,
     env_cfg: EnvConfig,
     cfg: Config,
-    starts: usize,
+    starts: impl Into<rl_policy::evaluate::Starts>,
     seed: u64,
     agents: &mut Agents,
 ) -> Result<Vec<Case>, String> {
