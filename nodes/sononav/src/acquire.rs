@@ -49,7 +49,8 @@ pub struct AcquireArgs {
     #[arg(long, requires = "from_bag")]
     expect: Option<PathBuf>,
     /// Before each goal, move the probe (through /probe/target_pose, as an operator would) to
-    /// a random start at least MM and DEG from the view's true pose (needs --phantom).
+    /// a random start at least MM and DEG from the view's true pose (needs --phantom); at the
+    /// end, back to where it was.
     #[arg(long, value_name = "MM,DEG", requires = "phantom")]
     start_away: Option<String>,
     /// Acquire the views this many times over (each from a new start with --start-away) and
@@ -232,8 +233,10 @@ fn print_summary(rows: &[Row], views: &[StdView]) {
     }
 }
 
-/// Moves the probe to `start` through /probe/target_pose in moves of at most 50 mm / 30°
-/// (within impedance_command's guard), each held until /probe/pose is within 2 mm / 2°.
+/// Moves the probe to `start` through /probe/target_pose in moves of at most 25 mm / 10°
+/// (well within impedance_command's guard), each held until /probe/pose is within 2 mm / 2°.
+/// Where the arm cannot turn the short way round (a wrist joint at its limit: no IK
+/// solution, the probe stays put), it turns the long way round.
 async fn place(
     kin: &sim_probe::ProbeKinematics,
     target: &sononav_runtime::Publisher<sononav_msgs::geometry_msgs::PoseStamped>,
@@ -248,47 +251,60 @@ async fn place(
         while let Some(newer) = poses.try_recv() {
             m = newer;
         }
-        from_msg(&m.pose).map_err(anyhow::Error::from)
+        anyhow::Ok((from_msg(&m.pose)?, m.header.frame_id))
     };
-    let from = current().await?;
     let yaw = |p: &Pose| {
         let a = p.rotation.col(1);
         (-a[0]).atan2(a[1])
     };
-    let dyaw =
-        (yaw(start) - yaw(&from) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    let (d, t) = from.distance(start);
-    let n = ((d / 0.05).max(t / 30f64.to_radians())).ceil().max(1.0) as usize;
-    let (p0, p1) = (from.translation, start.translation);
-    for k in 1..=n {
-        let s = k as f64 / n as f64;
-        let way = if k == n {
-            *start
-        } else {
-            kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), yaw(&from) + s * dyaw)
-        };
-        let msg = sononav_msgs::geometry_msgs::PoseStamped {
-            header: sononav_msgs::std_msgs::Header::new(node.now(), "world"),
-            pose: sim_probe::node::to_msg(&way),
-        };
-        let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
-        loop {
-            target.publish(msg.clone()).map_err(|e| anyhow::anyhow!("/probe/target_pose: {e:?}"))?;
-            tokio::time::sleep(Duration::from_millis(200)).await;
-            let (d, t) = current().await?.distance(&way);
-            if d <= 0.002 && t <= 2f64.to_radians() {
+    let mut last_err = String::new();
+    for long_way in [false, true] {
+        // Targets in the frame the robot reports its pose in.
+        let (from, frame) = current().await?;
+        let mut dyaw =
+            (yaw(start) - yaw(&from) + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        if long_way {
+            dyaw -= dyaw.signum() * std::f64::consts::TAU;
+        }
+        let (p0, p1) = (from.translation, start.translation);
+        let d = ((p1[0] - p0[0]).powi(2) + (p1[1] - p0[1]).powi(2)).sqrt();
+        let n = ((d / 0.025).max(dyaw.abs() / 10f64.to_radians())).ceil().max(1.0) as usize;
+        let mut stuck = false;
+        for k in 1..=n {
+            let s = k as f64 / n as f64;
+            let way = if k == n {
+                *start
+            } else {
+                kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), yaw(&from) + s * dyaw)
+            };
+            let msg = sononav_msgs::geometry_msgs::PoseStamped {
+                header: sononav_msgs::std_msgs::Header::new(node.now(), frame.clone()),
+                pose: sim_probe::node::to_msg(&way),
+            };
+            let deadline = tokio::time::Instant::now() + Duration::from_secs(6);
+            loop {
+                target.publish(msg.clone()).map_err(|e| anyhow::anyhow!("/probe/target_pose: {e:?}"))?;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+                let (d, t) = current().await?.0.distance(&way);
+                if d <= 0.002 && t <= 2f64.to_radians() {
+                    break;
+                }
+                if tokio::time::Instant::now() > deadline {
+                    last_err = format!("{:.1} mm, {:.1}° from a waypoint after 6 s", d * 1000.0, t.to_degrees());
+                    stuck = true;
+                    break;
+                }
+            }
+            if stuck {
                 break;
             }
-            if tokio::time::Instant::now() > deadline {
-                bail!(
-                    "the probe did not reach its start within 20 s ({:.1} mm, {:.1}° away)",
-                    d * 1000.0,
-                    t.to_degrees()
-                );
-            }
         }
+        if !stuck {
+            return Ok(());
+        }
+        eprintln!("[acquire] the probe is stuck ({last_err}); turning the other way round");
     }
-    Ok(())
+    bail!("the probe did not reach its start either way round ({last_err}; see impedance_command's log)")
 }
 
 /// What one goal went through, for the figure.
@@ -374,6 +390,11 @@ async fn acquire_all(
     }
     let target = node.publisher::<sononav_msgs::geometry_msgs::PoseStamped>("/probe/target_pose", qos::reliable())?;
     let away = a.start_away.as_deref().map(parse_away).transpose()?;
+    // Where the probe was before the first placement: it goes back there at the end.
+    let home = match away {
+        Some(_) => Some(from_msg(&poses.recv().await.pose)?),
+        None => None,
+    };
     let mut rng = sim_probe::noise::Rng::new(a.seed ^ 0x57a7);
     // Give discovery of the feedback topic a moment too.
     tokio::time::sleep(Duration::from_millis(1000)).await;
@@ -508,6 +529,10 @@ async fn acquire_all(
         if canceled {
             break;
         }
+    }
+    if let (Some(home), Some(t)) = (home, truth) {
+        eprintln!("[acquire] moving the probe back to where it was");
+        place(&t.kin, &target, &poses, &node, &home).await.context("moving the probe back")?;
     }
     Ok((rows, tracks))
 }
