@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Trains (or goes on training) the v2 navigation policies of the `cpu` preset, one process per
 # view, in the background at the lowest priority, each on one thread. Every run checkpoints
-# every 2000 updates into runs/v2_cpu/<view>_<asr|noasr>/checkpoint/ and resumes from there
+# every 1000 updates (and on SIGINT / SIGTERM) into runs/v2_cpu/<view>_<asr|noasr>/checkpoint/ and resumes from there
 # exactly: run this script again after a stop (or a reboot) and it goes on where it was.
 #
 #   launch_scripts/train_policies.sh [views...] [--no-asr]     (default: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
-# Stop a run with `kill <pid>` (pids in runs/v2_cpu/*/pid); at most the updates since its last
+# Stop a run with `kill <pid>` (pids in runs/v2_cpu/*/pid): SIGTERM makes it finish the update in
+# progress and write a checkpoint. After a harder stop (SIGKILL, power) at most the updates since its last
 # checkpoint are lost, and they are redone the same way.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,7 +38,7 @@ for v in "${views[@]}"; do
   resume=()
   [ -d "$out/checkpoint" ] || [ -d "$out/checkpoint.old" ] && resume=(--resume)
   nohup nice -n 19 "$bin" train-policy --view "$v" --preset cpu --model v2 "${extra[@]}" \
-    --snapshot-every 2500 --checkpoint-every 2000 --out "$out" "${resume[@]}" >>"$out/train.log" 2>&1 &
+    --snapshot-every 2500 --checkpoint-every 1000 --out "$out" "${resume[@]}" >>"$out/train.log" 2>&1 &
   echo $! >"$out/pid"
   echo "$v: pid $!, ${resume[*]:-new run}, log $out/train.log"
 done

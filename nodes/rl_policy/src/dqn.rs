@@ -355,11 +355,21 @@ pub struct TrainOptions {
     pub checkpoint_every: usize,
     /// Stop once this many updates are done (checkpointed), to go on later with `resume`.
     pub stop_at: Option<usize>,
+    /// Set from outside (e.g. on SIGINT / SIGTERM): the run stops after the update in
+    /// progress, checkpointed.
+    pub stop: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        TrainOptions { resume: false, progress: false, snapshot_every: None, checkpoint_every: 2000, stop_at: None }
+        TrainOptions {
+            resume: false,
+            progress: false,
+            snapshot_every: None,
+            checkpoint_every: 2000,
+            stop_at: None,
+            stop: None,
+        }
     }
 }
 
@@ -647,8 +657,11 @@ impl<'a> Run<'a> {
                     if self.st.update.is_multiple_of(opts.checkpoint_every) && self.st.update < stop {
                         self.save_checkpoint()?;
                     }
+                    if stopped(opts) {
+                        break;
+                    }
                 }
-                if self.st.update >= stop {
+                if self.st.update >= stop || stopped(opts) {
                     break;
                 }
                 self.act()?;
@@ -919,6 +932,10 @@ impl<'a> Run<'a> {
         self.st = st;
         Ok(())
     }
+}
+
+fn stopped(opts: &TrainOptions) -> bool {
+    opts.stop.as_ref().is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
 }
 
 /// The checkpoint to resume from: `checkpoint/`, or `checkpoint.old/` where a kill came
@@ -1271,6 +1288,16 @@ mod tests {
             );
             assert_eq!(outputs(&d), outputs(&once), "stopped at {stops:?}");
         }
+        // A stop from outside (a signal) is a stop like any other.
+        let d = dir.join("flag");
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let rows = train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { stop: Some(flag), ..opts.clone() }).unwrap();
+        assert_eq!(rows.len(), 0, "a flag set before the start stops it at once");
+        let text = std::fs::read_to_string(d.join("checkpoint/state.yaml")).unwrap();
+        assert!(text.contains("update: 0\n"), "{text}");
+        assert!(!d.join("policy.safetensors").exists(), "an unfinished run writes no policy");
+        train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { resume: true, ..opts.clone() }).unwrap();
+        assert_eq!(outputs(&d), outputs(&once), "stopped by the flag");
         // A checkpoint without its optimiser moments is refused, not resumed from cold.
         let d = dir.join("weights_only");
         train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { stop_at: Some(5), ..opts.clone() }).unwrap();

@@ -250,6 +250,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
             snapshot_every: a.snapshot_every,
             checkpoint_every: a.checkpoint_every,
             stop_at: a.stop_at,
+            stop: Some(stop_on_signal()?),
         },
     )
     .map_err(anyhow::Error::msg)?;
@@ -268,6 +269,28 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A flag that SIGINT or SIGTERM sets (a watcher thread with its own runtime): the training
+/// stops after the update in progress and writes a checkpoint, so `--resume` goes on exactly.
+fn stop_on_signal() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let (mut int, mut term) =
+        rt.block_on(async { anyhow::Ok((signal(SignalKind::interrupt())?, signal(SignalKind::terminate())?)) })?;
+    let f = flag.clone();
+    std::thread::spawn(move || {
+        rt.block_on(async {
+            tokio::select! {
+                _ = int.recv() => {}
+                _ = term.recv() => {}
+            }
+        });
+        eprintln!("stopping after this update; writing a checkpoint (--resume goes on from it)");
+        f.store(true, std::sync::atomic::Ordering::Relaxed);
+    });
+    Ok(flag)
 }
 
 /// Where shipped policies live: `models/rl_policy/<view>_<asr|noasr>`.
