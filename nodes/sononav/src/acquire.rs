@@ -62,11 +62,11 @@ pub struct AcquireArgs {
     seed: u64,
 }
 
-/// `30,30` → (0.030 m, 30° in radians).
-fn parse_away(s: &str) -> anyhow::Result<(f64, f64)> {
+/// `30,30` → (0.030 m, 30° in radians): `--start-away` of `acquire` and `evaluate`.
+pub fn parse_away(s: &str) -> anyhow::Result<(f64, f64)> {
     let (a, b) = s.split_once(',').with_context(|| format!("--start-away {s:?}: MM,DEG"))?;
     let (mm, deg): (f64, f64) = (a.trim().parse()?, b.trim().parse()?);
-    if !(mm >= 0.0 && deg >= 0.0 && mm.is_finite() && deg < 180.0) {
+    if !(mm >= 0.0 && mm.is_finite() && (0.0..180.0).contains(&deg)) {
         bail!("--start-away {s:?}: MM ≥ 0 and 0 ≤ DEG < 180");
     }
     Ok((mm / 1000.0, deg.to_radians()))
@@ -698,4 +698,17 @@ fn figure(path: &Path, t: &Truth, v: StdView, row: &Row, track: &Track) -> anyho
     enc.set_depth(png::BitDepth::Eight);
     enc.write_header()?.write_image_data(&c.rgb)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn start_away_parses_and_refuses_nonsense() {
+        let (m, r) = super::parse_away("30, 30").unwrap();
+        assert!((m - 0.03).abs() < 1e-12 && (r - 30f64.to_radians()).abs() < 1e-12);
+        assert_eq!(super::parse_away("0,0").unwrap(), (0.0, 0.0));
+        for bad in ["30", "30,", "a,b", "-1,30", "30,180", "30,-1", "nan,30", "inf,30"] {
+            assert!(super::parse_away(bad).is_err(), "{bad}");
+        }
+    }
 }

@@ -323,17 +323,7 @@ pub struct ProtocolArgs {
 
 impl ProtocolArgs {
     pub fn starts(&self) -> anyhow::Result<rl_policy::evaluate::Starts> {
-        let min_away = match &self.start_away {
-            None => None,
-            Some(s) => {
-                let (a, b) = s.split_once(',').with_context(|| format!("--start-away {s:?}: MM,DEG"))?;
-                let (mm, deg): (f64, f64) = (a.trim().parse()?, b.trim().parse()?);
-                if !(mm >= 0.0 && mm.is_finite() && (0.0..180.0).contains(&deg)) {
-                    bail!("--start-away {s:?}: MM ≥ 0 and 0 ≤ DEG < 180");
-                }
-                Some((mm / 1000.0, deg.to_radians()))
-            }
-        };
+        let min_away = self.start_away.as_deref().map(crate::acquire::parse_away).transpose()?;
         Ok(rl_policy::evaluate::Starts { per_volume: self.starts, min_away })
     }
 }
