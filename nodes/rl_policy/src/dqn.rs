@@ -319,7 +319,8 @@ impl Actor {
         w.bytes(&self.obs);
     }
 
-    fn read(r: &mut Reader, envs: usize) -> Result<Actor, CkptError> {
+    /// `frames_len`: the bytes of an observation's frames (its previous-action bytes follow).
+    fn read(r: &mut Reader, envs: usize, frames_len: usize) -> Result<Actor, CkptError> {
         let e = r.usize("actor volume")?;
         if e >= envs {
             return Err(CkptError::Invalid("actor volume"));
@@ -338,6 +339,13 @@ impl Actor {
         }
         let ep_return = r.f64("actor return")?;
         let obs = r.bytes("actor observation")?.to_vec();
+        if !(frames_len..=frames_len + MAX_PREV_ACTIONS).contains(&obs.len()) {
+            return Err(CkptError::Mismatch {
+                what: "actor observation",
+                got: obs.len() as u64,
+                want: frames_len as u64,
+            });
+        }
         Ok(Actor { e, ids, obs, prevs, ep_return })
     }
 }
@@ -916,7 +924,9 @@ impl<'a> Run<'a> {
                 *b = r.bool("busy volumes")?;
             }
             r.expect(self.cfg.envs as u64, "episodes side by side")?;
-            self.actors = (0..self.cfg.envs).map(|_| Actor::read(&mut r, self.envs.len())).collect::<Result<_, _>>()?;
+            let n = self.envs.len();
+            self.actors =
+                (0..self.cfg.envs).map(|_| Actor::read(&mut r, n, FRAMES * frame_len)).collect::<Result<_, _>>()?;
             for e in &mut self.envs {
                 e.read_state(&mut r)?;
             }
@@ -1341,6 +1351,19 @@ mod tests {
         train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap();
         assert!(dir.join("policy.safetensors").exists());
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn an_actor_of_the_wrong_size_or_volume_is_refused() {
+        let a = Actor { e: 1, ids: [1, 2, 3, 4], obs: vec![7; 10], prevs: [Some(3), None, None], ep_return: 0.5 };
+        let mut w = Writer::new();
+        a.write(&mut w);
+        let read = |envs, len| Actor::read(&mut Reader::new(&w.buf).unwrap(), envs, len);
+        let back = read(2, 10).unwrap();
+        assert_eq!((back.e, back.ids, back.prevs, back.obs.len()), (1, [1, 2, 3, 4], [Some(3), None, None], 10));
+        // 10 bytes where 4 frames of 3 × 3 (36) are needed, or volume 1 of a one-volume run.
+        assert!(matches!(read(2, 36), Err(CkptError::Mismatch { .. })));
+        assert!(matches!(read(1, 10), Err(CkptError::Invalid(_))));
     }
 
     #[test]
