@@ -119,12 +119,12 @@ impl EndClass {
     }
 }
 
-/// The offset of `p` from `goal` in the anatomy's frame of `ph`: world x, y turned by the
-/// session's yaw (v1 and v2 place the patient so: lateral = x, cranial = y before it).
+/// The offset of `p` from `goal` in the anatomy's frame of `ph` ([`Phantom::to_anatomy`]).
 pub fn anatomy_offset(ph: &Phantom, goal: &sim_probe::Pose, p: &sim_probe::Pose) -> Offset {
-    let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
-    let (dx, dy) =
-        ((p.translation[0] - goal.translation[0]) * 1000.0, (p.translation[1] - goal.translation[1]) * 1000.0);
+    let (lateral_mm, along_mm) = ph.to_anatomy(
+        (p.translation[0] - goal.translation[0]) * 1000.0,
+        (p.translation[1] - goal.translation[1]) * 1000.0,
+    );
     // The probe's x axis (its image's lateral direction) projected on the table.
     let heading = |q: &sim_probe::Pose| q.rotation.0[1][0].atan2(q.rotation.0[0][0]);
     let mut yaw = (heading(p) - heading(goal)).to_degrees();
@@ -132,7 +132,7 @@ pub fn anatomy_offset(ph: &Phantom, goal: &sim_probe::Pose, p: &sim_probe::Pose)
     if yaw == -180.0 {
         yaw = 180.0;
     }
-    Offset { lateral_mm: cs * dx + sn * dy, along_mm: -sn * dx + cs * dy, yaw_deg: yaw }
+    Offset { lateral_mm, along_mm, yaw_deg: yaw }
 }
 
 /// Classifies a final pose: `off` from the goal, errors `d_mm` / `theta_deg`, the goal's

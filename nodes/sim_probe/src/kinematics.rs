@@ -216,4 +216,19 @@ mod tests {
         // Farther than the patient allows: none, not a loop for ever.
         assert!(kin.random_upright_away(ph.skin.bounds(), &ph.view(StdView::Psl), 10.0, 0.0, &mut rng).is_none());
     }
+
+    #[test]
+    fn the_anatomy_frame_turns_with_the_session_and_back() {
+        let ph =
+            Phantom::generate(&PhantomSpec { size: PhantomSize::Small, session: 1, ..Default::default() }).unwrap();
+        let yaw = ph.session.yaw_deg.to_radians();
+        assert!(yaw.abs() > 1e-3);
+        // The spine's direction on the table is world +y turned by the session's yaw.
+        let (dx, dy) = (-yaw.sin() * 10.0, yaw.cos() * 10.0);
+        let (lat, along) = ph.to_anatomy(dx, dy);
+        assert!(lat.abs() < 1e-12 && (along - 10.0).abs() < 1e-12, "{lat} {along}");
+        let (bx, by) = ph.from_anatomy(3.0, -7.0);
+        let (l, a) = ph.to_anatomy(bx, by);
+        assert!((l - 3.0).abs() < 1e-12 && (a + 7.0).abs() < 1e-12);
+    }
 }

@@ -403,6 +403,20 @@ impl Phantom {
         self.views.iter().find(|(k, _)| *k == v).expect("all three views").1
     }
 
+    /// A displacement on the table (world x, y; any unit) in the anatomy's frame: (lateral,
+    /// along the spine, cranial positive), the session's yaw taken out. v1 and v2 place the
+    /// patient so: lateral = x and cranial = y before the session's yaw.
+    pub fn to_anatomy(&self, dx: f64, dy: f64) -> (f64, f64) {
+        let (sn, cs) = self.session.yaw_deg.to_radians().sin_cos();
+        (cs * dx + sn * dy, -sn * dx + cs * dy)
+    }
+
+    /// The inverse of [`Phantom::to_anatomy`]: (lateral, along) → world (dx, dy).
+    pub fn from_anatomy(&self, lateral: f64, along: f64) -> (f64, f64) {
+        let (sn, cs) = self.session.yaw_deg.to_radians().sin_cos();
+        (cs * lateral - sn * along, sn * lateral + cs * along)
+    }
+
     /// The reference images of the three views.
     pub fn reference_images(&self, slicer: &Slicer, params: &ImagingParams) -> [(StdView, Vec<u8>); 3] {
         self.views.map(|(v, p)| (v, slicer.slice(&p, params)))

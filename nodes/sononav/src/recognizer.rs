@@ -329,14 +329,13 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
         }
         let kin = sim_probe::ProbeKinematics::new(ph.skin.clone());
         let r = ph.reference_images(&slicer, &imaging).map(|(_, img)| img);
-        let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
         for (k, (_, pose)) in ph.views.iter().enumerate() {
             for (j, f) in [0.5, 1.0].into_iter().enumerate() {
                 for sign in [-1.0, 1.0] {
-                    let d = sign * f * ph.anatomy.pitch / 1000.0;
+                    let (dx, dy) = ph.from_anatomy(0.0, sign * f * ph.anatomy.pitch);
                     let mut q = *pose;
-                    q.translation[0] -= d * sn;
-                    q.translation[1] += d * cs;
+                    q.translation[0] += dx / 1000.0;
+                    q.translation[1] += dy / 1000.0;
                     let img = slicer.slice(&kin.on_skin(&q), &imaging);
                     let s = sim_probe::ssim::ssim(&r[k], &img, imaging.width, imaging.height);
                     let e = &mut shifted[k][j];

@@ -288,13 +288,12 @@ pub enum LookAlike {
 /// by up to ±2 mm and ±4° of yaw (seeded).
 pub fn look_alike_poses(ph: &Phantom, n: usize, seed: u64) -> Vec<(StdView, LookAlike, Pose)> {
     let kin = ProbeKinematics::new(ph.skin.clone());
-    let (sn, cs) = ph.session.yaw_deg.to_radians().sin_cos();
     let tsp = ph.view(StdView::Tsp).translation;
     let mut rng = sim_probe::noise::Rng::new(seed ^ 0x100c_a11e);
     let mut out = vec![];
     for &(v, goal) in &ph.views {
         // Lateral offset of the view from the midline (mm).
-        let g = cs * (goal.translation[0] - tsp[0]) * 1000.0 + sn * (goal.translation[1] - tsp[1]) * 1000.0;
+        let g = ph.to_anatomy((goal.translation[0] - tsp[0]) * 1000.0, (goal.translation[1] - tsp[1]) * 1000.0).0;
         let mut kinds =
             vec![(LookAlike::Level(1), 0.0, ph.anatomy.pitch), (LookAlike::Level(-1), 0.0, -ph.anatomy.pitch)];
         if v != StdView::Tsp {
@@ -307,10 +306,10 @@ pub fn look_alike_poses(ph: &Phantom, n: usize, seed: u64) -> Vec<(StdView, Look
                 } else {
                     (rng.range(-2.0, 2.0), rng.range(-2.0, 2.0), rng.range(-4.0, 4.0))
                 };
-                let (l, a) = (lat + jl, along + ja);
+                let (dx, dy) = ph.from_anatomy(lat + jl, along + ja);
                 let mut q = goal;
-                q.translation[0] += (cs * l - sn * a) / 1000.0;
-                q.translation[1] += (sn * l + cs * a) / 1000.0;
+                q.translation[0] += dx / 1000.0;
+                q.translation[1] += dy / 1000.0;
                 q.rotation = sim_probe::Mat3::from_axis_angle([0.0, 0.0, 1.0], jy.to_radians()).mul(&q.rotation);
                 out.push((v, kind, kin.on_skin(&q)));
             }
