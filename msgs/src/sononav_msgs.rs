@@ -5,42 +5,6 @@ use crate::geometry_msgs::{Pose, PoseStamped};
 use crate::std_msgs::Header;
 use serde::{Deserialize, Serialize};
 
-/// The three standard views and the background class, in wire order.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum View {
-    Psl = 0,
-    Psap = 1,
-    Tsp = 2,
-}
-
-impl View {
-    pub const ALL: [View; 3] = [View::Psl, View::Psap, View::Tsp];
-
-    pub fn from_u8(v: u8) -> Option<View> {
-        View::ALL.get(v as usize).copied()
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            View::Psl => "psl",
-            View::Psap => "psap",
-            View::Tsp => "tsp",
-        }
-    }
-}
-
-impl std::str::FromStr for View {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.to_ascii_lowercase().as_str() {
-            "psl" => Ok(View::Psl),
-            "psap" => Ok(View::Psap),
-            "tsp" => Ok(View::Tsp),
-            _ => Err(format!("unknown view {s:?} (expected psl, psap or tsp)")),
-        }
-    }
-}
-
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct NavigationQ {
     pub header: Header,

@@ -4,7 +4,7 @@
 //! `sononav evaluate --method rl+dl|rl+asr+dl` and the tests.
 
 use crate::{Event, Finish, Machine, Nanos, Output, Patient, State};
-use sim_probe::{Pose, StdView};
+use scan_model::{Pose, StdView};
 
 /// What the runner needs of a simulated probe.
 pub trait SimProbe {
@@ -91,7 +91,7 @@ pub fn run<P: Patient, S: SimProbe>(
         return Err(format!("goal refused: {}", f.message));
     }
     // Each frame: pose, image, the agents' answers, a tick. Bounded: every step takes a few frames.
-    let limit = 40 * (max_steps.max(m.config().max_steps) as usize + 10);
+    let limit = 40 * (max_steps.max(m.config().step.max_steps as u32) as usize + 10);
     for _ in 0..limit {
         now += FRAME;
         let mut events = vec![(now, Event::Pose { stamp: now, pose: sim.pose() }), (now, Event::Image { stamp: now })];

@@ -36,11 +36,10 @@
 //! `max_resumes` times per goal); otherwise it is aborted with the reason.
 
 pub mod inproc;
+pub mod patient;
 
+use scan_model::{Action, HierarchicalStep, Outcome, Pose, Rng, StdView, StepChange, StepConfig};
 use serde::{Deserialize, Serialize};
-use sim_probe::kinematics::Convergence;
-use sim_probe::noise::Rng;
-use sim_probe::{Action, Outcome, Pose, StdView};
 
 /// Time in ns (ROS time).
 pub type Nanos = i64;
@@ -58,14 +57,10 @@ pub trait Patient {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
-    /// RL steps per goal when the goal gives none (the paper's 120).
-    pub max_steps: u32,
-    pub start_step_mm: f64,
-    pub start_step_deg: f64,
-    /// Convergence rule: `close_pairs` pairs among the last `history` poses closer than `close`.
-    pub history: usize,
-    pub close_pairs: usize,
-    pub close: f64,
+    /// The hierarchical step, the RL environment's own ([`StepConfig`]; `max_steps` = the RL
+    /// steps per goal when the goal gives none). Flat: `scan.max_steps`, `scan.start_step_mm`, …
+    #[serde(flatten)]
+    pub step: StepConfig,
     /// Arrival tolerance of a commanded pose.
     pub arrive_mm: f64,
     pub arrive_deg: f64,
@@ -98,12 +93,7 @@ pub struct Config {
 impl Default for Config {
     fn default() -> Self {
         Config {
-            max_steps: 120,
-            start_step_mm: 5.0,
-            start_step_deg: 5.0,
-            history: 30,
-            close_pairs: 3,
-            close: 0.01,
+            step: StepConfig::default(),
             arrive_mm: 0.5,
             arrive_deg: 0.5,
             arrive_timeout_s: 3.0,
@@ -126,6 +116,8 @@ impl Default for Config {
 pub enum ConfigError {
     #[error("coordinator config: {0}")]
     Invalid(String),
+    #[error("coordinator config: {0}")]
+    Step(#[from] scan_model::step::StepConfigError),
 }
 
 impl Config {
@@ -136,14 +128,9 @@ impl Config {
 
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: &str| Err(ConfigError::Invalid(m.into()));
-        if self.max_steps == 0 {
-            return bad("max_steps ≥ 1");
-        }
-        if !(self.start_step_mm > 0.0 && self.start_step_deg > 0.0) {
-            return bad("start steps must be > 0");
-        }
-        if self.history < 2 || self.close_pairs == 0 || self.close.is_nan() || self.close <= 0.0 {
-            return bad("history ≥ 2, close_pairs ≥ 1, close > 0");
+        self.step.validate()?;
+        if u32::try_from(self.step.max_steps).is_err() {
+            return bad("max_steps must fit in 32 bits");
         }
         let pos = [
             self.arrive_mm,
@@ -307,9 +294,7 @@ pub struct Machine<P: Patient> {
     view: StdView,
     max_steps: u32,
     steps: u32,
-    d_step_mm: f64,
-    th_step_deg: f64,
-    conv: Convergence,
+    step: HierarchicalStep,
     candidates: Vec<Pose>,
     /// The decision poses of this goal in order (the start first), and the last candidate's index.
     path: Vec<Pose>,
@@ -360,11 +345,9 @@ impl<P: Patient> Machine<P> {
             rng: Rng::new(cfg.seed ^ 0xc00d),
             state: State::Idle,
             view: StdView::Psl,
-            max_steps: cfg.max_steps,
+            max_steps: cfg.step.max_steps as u32,
             steps: 0,
-            d_step_mm: cfg.start_step_mm,
-            th_step_deg: cfg.start_step_deg,
-            conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
+            step: HierarchicalStep::new(&cfg.step),
             candidates: vec![],
             path: vec![],
             last_candidate: None,
@@ -374,7 +357,7 @@ impl<P: Patient> Machine<P> {
             last_image: None,
             last_image_at: 0,
             target: Pose::new(
-                sim_probe::Mat3::from_columns([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]),
+                scan_model::Mat3::from_columns([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]),
                 [0.0; 3],
             ),
             target_sent: 0,
@@ -387,7 +370,7 @@ impl<P: Patient> Machine<P> {
             hold_reason: String::new(),
             stalled_from: State::Idle,
             stall_since: 0,
-            stall_pose: Pose::new(sim_probe::Mat3::IDENTITY, [0.0; 3]),
+            stall_pose: Pose::new(scan_model::Mat3::IDENTITY, [0.0; 3]),
             resumes: 0,
         })
     }
@@ -406,7 +389,7 @@ impl<P: Patient> Machine<P> {
     }
     /// Current step sizes (mm, degrees).
     pub fn step_sizes(&self) -> (f64, f64) {
-        (self.d_step_mm, self.th_step_deg)
+        self.step.sizes()
     }
     pub fn candidates(&self) -> &[Pose] {
         &self.candidates
@@ -523,7 +506,7 @@ impl<P: Patient> Machine<P> {
             return reject(self, format!("cannot start: {e}"), out);
         }
         self.view = view;
-        self.max_steps = if max_steps == 0 { self.cfg.max_steps } else { max_steps };
+        self.max_steps = if max_steps == 0 { self.cfg.step.max_steps as u32 } else { max_steps };
         self.steps = 0;
         self.candidates.clear();
         self.path.clear();
@@ -536,7 +519,7 @@ impl<P: Patient> Machine<P> {
         let pose = self.pose().expect("fresh inputs");
         self.target = pose;
         self.path.push(pose);
-        self.conv.push(&pose);
+        self.step.note(&pose);
         // The first decision is on the first image taken after the goal came.
         self.arrived = Some(now + self.settle());
         self.state = State::AwaitImage;
@@ -554,9 +537,7 @@ impl<P: Patient> Machine<P> {
     }
 
     fn fresh_search(&mut self) {
-        self.d_step_mm = self.cfg.start_step_mm;
-        self.th_step_deg = self.cfg.start_step_deg;
-        self.conv.clear();
+        self.step.restart();
     }
 
     fn on_pose(&mut self, now: Nanos, stamp: Nanos, pose: Pose, out: &mut Vec<Output>) {
@@ -586,7 +567,7 @@ impl<P: Patient> Machine<P> {
                 match self.state {
                     State::Repositioning => {
                         self.fresh_search();
-                        self.conv.push(&pose);
+                        self.step.note(&pose);
                         self.state = State::AwaitImage;
                     }
                     State::Moving => self.state = State::AwaitImage,
@@ -766,21 +747,10 @@ impl<P: Patient> Machine<P> {
             self.last_candidate = Some(self.path.len() - 1);
         }
         out.push(Output::Feedback { step: self.steps, pose, candidates: self.candidates.clone() });
-        let (next, _) = self.patient.apply(
-            &pose,
-            Action::from_index(action).expect("checked"),
-            self.d_step_mm / 1000.0,
-            self.th_step_deg.to_radians(),
-        );
+        let (ds, ts) = self.step.si();
+        let (next, _) = self.patient.apply(&pose, Action::from_index(action).expect("checked"), ds, ts);
         // The hierarchical step, as the environment counts it: the pose reached enters the history.
-        let mut step_zero = false;
-        if self.conv.push(&next) {
-            self.d_step_mm = (self.d_step_mm - 1.0).max(0.0);
-            self.th_step_deg = (self.th_step_deg - 1.0).max(0.0);
-            self.conv.clear();
-            self.conv.push(&next);
-            step_zero = self.d_step_mm <= 0.0 || self.th_step_deg <= 0.0;
-        }
+        let step_zero = self.step.reached(&next) == StepChange::Zero;
         if !step_zero && self.steps < self.max_steps {
             return self.send(now, next, State::Moving, out);
         }

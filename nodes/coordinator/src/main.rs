@@ -6,18 +6,17 @@
 //! `/scan/status` (on every change, on every step with the decision image's stamp — the policy
 //! node advances its frame stack on it — and at `status_hz`), `/viz/markers`, the action's
 //! feedback and result.
-//! Parameters: the patient (`volume`, or the phantom's `phantom_seed`/`phantom_subject`, as
-//! sim_probe loads it), `tick_hz`, `status_hz`, `min_nonzero`, topics, and `scan.*` (the core's
+//! Parameters: the patient (`volume`, the file sim_probe images; required: the coordinator
+//! follows its skin), `tick_hz`, `status_hz`, `min_nonzero`, topics, and `scan.*` (the core's
 //! [`coordinator::Config`]: step limit, tolerances, timeouts, candidate threshold).
 
 use anyhow::Context;
-use coordinator::{Event, Finish, Machine, Outcome2, Output, Patient, State};
+use coordinator::patient::SkinPatient;
+use coordinator::{Event, Finish, Machine, Outcome2, Output, State};
 use ros2_client::action::{ExecutingGoalHandle, GoalEndStatus};
+use scan_model::msg::{from_msg, to_msg};
+use scan_model::{Pose, ProbeKinematics, StdView};
 use serde::{Deserialize, Serialize};
-use sim_probe::node::{from_msg, to_msg};
-use sim_probe::noise::Rng;
-use sim_probe::phantom::PhantomSpec;
-use sim_probe::{Action, Pose, ProbeKinematics, StdView};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::geometry_msgs::{Point, Vector3};
@@ -33,12 +32,9 @@ use std::rc::Rc;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
-    /// Patient volume (as sim_probe's `volume`); empty = the phantom below.
+    /// The patient's volume (any format sim_probe reads; `sononav phantom --out DIR` writes
+    /// one): the coordinator follows its skin. Required.
     volume: String,
-    phantom_seed: i64,
-    phantom_subject: i64,
-    /// Which virtual patient when no volume is given: "v1" (the shipped models') or "v2".
-    phantom_model: String,
     skin_threshold: f64,
     /// Timeouts are checked at this rate.
     tick_hz: f64,
@@ -65,10 +61,7 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             volume: String::new(),
-            phantom_seed: 0,
-            phantom_subject: 0,
-            phantom_model: "v1".into(),
-            skin_threshold: sim_probe::phantom::SKIN_THRESHOLD,
+            skin_threshold: sononav_volume::skin::DEFAULT_THRESHOLD,
             tick_hz: 50.0,
             status_hz: 2.0,
             min_nonzero: 0.3,
@@ -90,50 +83,8 @@ impl Default for Config {
 /// Status details of this node start with this; other publishers' holds are guard refusals.
 const ME: &str = "coordinator: ";
 
-struct NodePatient {
-    kin: ProbeKinematics,
-    bounds: ([f64; 2], [f64; 2]),
-    /// The largest repositioning move (m, rad): `scan.max_move()`.
-    max_move: (f64, f64),
-}
-
-impl Patient for NodePatient {
-    fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, sim_probe::Outcome) {
-        self.kin.apply(pose, action, trans_m, rot_rad)
-    }
-    /// A random upright pose on the patient, pulled towards `from` until it is within the
-    /// coordinator's move bound (`scan.max_move_*`, below impedance_command's guard, whose
-    /// refusal would abort the goal). The in-process evaluation (`sononav evaluate`) has no
-    /// guard and keeps the unbounded draw.
-    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Pose {
-        let target = self.kin.random_upright(self.bounds, rng);
-        // Yaw of an upright pose: its lateral axis is (−sin ψ, cos ψ, 0).
-        let yaw = |p: &Pose| {
-            let a = p.rotation.col(1);
-            (-a[0]).atan2(a[1])
-        };
-        let (y0, y1) = (yaw(from), yaw(&target));
-        let dyaw = (y1 - y0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-        let (p0, p1) = (from.translation, target.translation);
-        let mut s = 1.0;
-        loop {
-            let p = self.kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), y0 + s * dyaw);
-            let (d, th) = from.distance(&p);
-            // Small enough s gives `from` itself, uprighted: within its ≤ 30° tilt.
-            if (d <= self.max_move.0 && th <= self.max_move.1) || s < 1e-3 {
-                return p;
-            }
-            s *= 0.5;
-        }
-    }
-}
-
 type Server = ActionServer<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>;
 type Goal = ExecutingGoalHandle<Msg<AcquireViewGoal>>;
-
-fn view_of(v: u8) -> Option<StdView> {
-    [StdView::Psl, StdView::Psap, StdView::Tsp].get(v as usize).copied()
-}
 
 fn status_code(s: State) -> u8 {
     match s {
@@ -149,7 +100,7 @@ fn status_code(s: State) -> u8 {
 struct Coordinator {
     node: RosNode,
     cfg: Config,
-    m: Machine<NodePatient>,
+    m: Machine<SkinPatient>,
     server: Rc<Server>,
     goal: Option<Goal>,
     target: Publisher<PoseStamped>,
@@ -199,8 +150,8 @@ impl Coordinator {
         let arrow = |p: &Pose| vec![point(p.translation), at(p, [0.0, 0.0, 0.02])];
         let mut out = vec![];
         if let Some(p) = self.m.pose() {
-            let img = sim_probe::ImagingParams::default();
-            let (w, d) = ((img.width as f64 - 1.0) / 2.0 * img.pixel_m, (img.height as f64 - 1.0) * img.pixel_m);
+            use scan_model::image::{PIXEL_M, SIZE};
+            let (w, d) = ((SIZE as f64 - 1.0) / 2.0 * PIXEL_M, (SIZE as f64 - 1.0) * PIXEL_M);
             let corners = [[0.0, -w, 0.0], [0.0, w, 0.0], [0.0, w, d], [0.0, -w, d], [0.0, -w, 0.0]];
             out.push(m(
                 0,
@@ -371,7 +322,7 @@ impl Coordinator {
 
     async fn on_goal(&mut self, handle: ros2_client::action::NewGoalHandle<Msg<AcquireViewGoal>>) {
         let Some(Msg(goal)) = self.server.get_new_goal(handle.clone()) else { return };
-        let Some(view) = view_of(goal.view) else {
+        let Some(view) = StdView::from_index(goal.view as usize) else {
             tracing::warn!("goal rejected: view {} (0 PSL, 1 PSAP, 2 TSP)", goal.view);
             let _ = self.server.reject_goal(handle).await;
             return;
@@ -421,7 +372,7 @@ impl Coordinator {
             return tracing::warn!("dropped image stamped {stamp} ns: encoding {} (mono8 expected)", img.encoding);
         }
         self.handle(Event::Image { stamp });
-        let nz = sim_probe::imaging::nonzero_fraction(&img.data);
+        let nz = scan_model::nonzero_fraction(&img.data);
         if nz < self.cfg.min_nonzero {
             self.handle(Event::CouplingLost {
                 reason: format!("{:.0} % non-zero pixels (< {:.0} %)", nz * 100.0, self.cfg.min_nonzero * 100.0),
@@ -454,22 +405,21 @@ impl Coordinator {
 }
 
 async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
-    let model = cfg.phantom_model.parse::<sim_probe::PhantomModel>().map_err(anyhow::Error::msg)?;
-    let spec =
-        PhantomSpec { seed: cfg.phantom_seed as u64, subject: cfg.phantom_subject as u32, model, ..Default::default() };
-    let loaded = sim_probe::patient::load(&cfg.volume, &spec, cfg.skin_threshold)
-        .map_err(anyhow::Error::msg)
-        .context("loading the patient (parameter `volume`)")?;
-    let bounds = loaded.skin.bounds();
+    anyhow::ensure!(!cfg.volume.is_empty(), "parameter `volume` is required: the patient's volume file");
+    let volume = sononav_volume::io::read_volume(std::path::Path::new(&cfg.volume))
+        .with_context(|| format!("reading the patient {} (parameter `volume`)", cfg.volume))?;
+    let skin_map = sononav_volume::skin::extract(&volume, cfg.skin_threshold, 0.002)
+        .with_context(|| format!("the skin of {}", cfg.volume))?;
+    let bounds = skin_map.bounds();
     let skin: Vec<Point> = {
         let (bx, by) = bounds;
         let n = |b: [f64; 2]| ((b[1] - b[0]) / 0.005) as usize + 1;
         (0..n(bx))
             .flat_map(|i| (0..n(by)).map(move |j| (bx[0] + i as f64 * 0.005, by[0] + j as f64 * 0.005)))
-            .map(|(x, y)| point([x, y, loaded.skin.height(x, y)]))
+            .map(|(x, y)| point([x, y, skin_map.height(x, y)]))
             .collect()
     };
-    let patient = NodePatient { kin: ProbeKinematics::new(loaded.skin), bounds, max_move: cfg.scan.max_move() };
+    let patient = SkinPatient::new(ProbeKinematics::new(skin_map), Some(cfg.scan.max_move()));
     let m = Machine::new(cfg.scan, patient).context("parameters scan.*")?;
     anyhow::ensure!(cfg.tick_hz > 0.0 && cfg.tick_hz <= 1000.0, "tick_hz {} must be in (0, 1000]", cfg.tick_hz);
     anyhow::ensure!(cfg.status_hz > 0.0 && cfg.status_hz <= 100.0, "status_hz {} must be in (0, 100]", cfg.status_hz);
@@ -487,7 +437,7 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
     } else {
         let text = std::fs::read_to_string(&cfg.views)
             .with_context(|| format!("reading {} (parameter `views`)", cfg.views))?;
-        let vf: sim_probe::phantom::ViewsFile =
+        let vf: scan_model::view::GroundTruth =
             serde_yaml::from_str(&text).with_context(|| format!("parsing {}", cfg.views))?;
         vf.views.values().map(|e| e.to_pose()).collect::<Result<Vec<_>, _>>().context("a view pose")?
     };
@@ -549,37 +499,4 @@ async fn run(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
 async fn main() -> anyhow::Result<()> {
     let (node, cfg) = RosNode::start("coordinator", RosArgs::from_env()?, &Config::default())?;
     tokio::task::LocalSet::new().run_until(run(node, cfg)).await
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use sim_probe::phantom::{Phantom, PhantomSize};
-
-    /// Repositioning targets stay within the coordinator's move bound (the default 50 mm /
-    /// 30°, below the guard's 80 mm / 45°), upright on the skin.
-    #[test]
-    fn repositioning_targets_are_one_command_away() {
-        let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
-        let bounds = ph.skin.bounds();
-        let max_move = coordinator::Config::default().max_move();
-        let patient = NodePatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds, max_move };
-        let mut rng = Rng::new(3);
-        let mut moved = 0;
-        for _ in 0..300 {
-            let mut from = patient.kin.random_upright(bounds, &mut rng);
-            for _ in 0..5 {
-                let a = Action::ALL[(rng.next_u64() % 10) as usize];
-                from = patient.kin.apply(&from, a, 0.002, 5f64.to_radians()).0;
-            }
-            let p = patient.random_pose(&from, &mut rng);
-            let (d, th) = from.distance(&p);
-            assert!(d <= max_move.0 + 1e-9 && th <= max_move.1 + 1e-9, "{d} m / {}°", th.to_degrees());
-            let [x, y, z] = p.translation;
-            assert!((z - patient.kin.upright(x, y, 0.0).translation[2]).abs() < 1e-9, "on the skin");
-            assert!((p.rotation.col(2)[2] + 1.0).abs() < 1e-9, "upright");
-            moved += usize::from(d > 0.005 || th.to_degrees() > 5.0);
-        }
-        assert!(moved > 200, "repositioning still moves the probe ({moved} of 300)");
-    }
 }

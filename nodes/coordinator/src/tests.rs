@@ -1,5 +1,5 @@
 use super::*;
-use sim_probe::Mat3;
+use scan_model::{Mat3, StepConfig};
 
 const MS: Nanos = 1_000_000;
 
@@ -90,7 +90,7 @@ impl Rig {
 
 fn quick() -> Config {
     // 1 mm / 1° start: the first convergence ends the search.
-    Config { start_step_mm: 1.0, start_step_deg: 1.0, ..Default::default() }
+    Config { step: StepConfig { start_step_mm: 1.0, start_step_deg: 1.0, ..Default::default() }, ..Default::default() }
 }
 
 /// Drives a rig into `s`.
@@ -336,7 +336,7 @@ fn retrace_cuts_loops_and_steps_back_pose_by_pose_when_nothing_is_in_reach() {
 
 #[test]
 fn without_candidates_it_repositions_and_searches_again_then_gives_up_at_the_limit() {
-    let mut r = Rig::new(Config { max_steps: 6, ..quick() });
+    let mut r = Rig::new(Config { step: StepConfig { max_steps: 6, ..quick().step }, ..quick() });
     r.goal();
     for a in [0, 1, 0] {
         r.step(a, 0.0);
@@ -559,11 +559,11 @@ fn goals_need_inputs_and_configs_are_checked() {
     let out = m.handle(0, Event::Goal { view: StdView::Psl, max_steps: 0 });
     assert!(matches!(&out[..], [Output::Finished(f)] if f.outcome == Outcome2::Rejected && f.message.contains("pose")));
     for bad in [
-        Config { max_steps: 0, ..Default::default() },
-        Config { start_step_mm: 0.0, ..Default::default() },
+        Config { step: StepConfig { max_steps: 0, ..Default::default() }, ..Default::default() },
+        Config { step: StepConfig { start_step_mm: 0.0, ..Default::default() }, ..Default::default() },
         Config { stale_s: f64::NAN, ..Default::default() },
         Config { p_candidate: 1.0, ..Default::default() },
-        Config { close_pairs: 0, ..Default::default() },
+        Config { step: StepConfig { close_pairs: 0, ..Default::default() }, ..Default::default() },
         Config { max_move_deg: 0.0, ..Default::default() },
         Config { max_move_mm: f64::NAN, ..Default::default() },
     ] {

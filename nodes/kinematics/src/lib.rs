@@ -1,7 +1,6 @@
-//! sononav-kinematics: the geometry every core shares.
+//! sononav-kinematics: serial-chain kinematics of the robot arm.
 //!
-//! - [`geom`]: rigid transforms in metres — rotation matrices, unit quaternions, poses named
-//!   by their frames (`world_from_probe`), tilt and the paper's pose distance (eq. 3).
+//! - [`geom`]: rigid transforms in metres, from `scan_model` (re-exported for the chain's users).
 //! - [`chain`]: a 7-joint serial chain read from a URDF (the LBR iiwa 7 R800 + probe of
 //!   `urdf/iiwa7_probe.urdf` by default): forward kinematics of the flange and the probe, the
 //!   geometric Jacobian, damped least-squares IK with joint limits and a null-space pull
@@ -11,7 +10,8 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod chain;
-pub mod geom;
+/// Rigid transforms: the scan model's (the chain's poses are the same type).
+pub use scan_model::geom;
 
 pub use chain::{Chain, DOF, IkError, IkParams, Joints};
 pub use geom::{Mat3, Pose, Quat};

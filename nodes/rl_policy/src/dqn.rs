@@ -1034,7 +1034,13 @@ mod tests {
     fn tiny() -> DqnConfig {
         DqnConfig {
             net: NetConfig { input: 30, width: 2, coord: false, prev_action: false, prev_actions: 1 },
-            env: EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, max_steps: 20, ..Default::default() },
+            env: EnvConfig {
+                asr: true,
+                obs_size: 30,
+                confidence_downsample: 2,
+                step: scan_model::StepConfig { max_steps: 20, ..Default::default() },
+                ..Default::default()
+            },
             replay: 64,
             batch: 4,
             update_every: 2,
@@ -1173,7 +1179,7 @@ mod tests {
         // Exact maps, so the three episodes' maps are solved in one batch.
         let mut cfg = tiny();
         cfg.env.confidence_downsample = 1;
-        cfg.env.max_steps = 4; // episodes end and restart on a free volume
+        cfg.env.step.max_steps = 4; // episodes end and restart on a free volume
         cfg.volumes = 3;
         cfg.envs = 3;
         let phs = vec![ph.clone(), ph.clone(), ph];
@@ -1266,7 +1272,7 @@ mod tests {
         // Two episodes side by side, short ones (restarts on the way), the aggregated expert
         // states and previous actions with dropout: every piece of state a checkpoint holds.
         let mut cfg = tiny();
-        cfg.env.max_steps = 5;
+        cfg.env.step.max_steps = 5;
         cfg.volumes = 2;
         cfg.envs = 2;
         cfg.supervised_updates = 3;

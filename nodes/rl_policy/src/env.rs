@@ -9,11 +9,10 @@
 
 use confidence_map::fast::FastConfidence;
 use confidence_map::{ConfidenceSolver, Params as ConfParams, roi};
+use scan_model::{Action, HierarchicalStep, Outcome, Pose, ProbeKinematics, Rng, StdView, StepChange, StepConfig};
 use serde::{Deserialize, Serialize};
-use sim_probe::geom::Pose;
-use sim_probe::noise::Rng;
-use sim_probe::phantom::{Phantom, StdView};
-use sim_probe::{Action, ImagingParams, Outcome, ProbeKinematics, Slicer};
+use sim_probe::phantom::Phantom;
+use sim_probe::{ImagingParams, Slicer};
 use std::collections::VecDeque;
 
 /// Frames in an observation.
@@ -45,15 +44,9 @@ pub struct EnvConfig {
     pub asr: bool,
     /// ROI of the shadow term; None = the view's (0 for PSL, 1 for PSAP and TSP).
     pub roi: Option<usize>,
-    pub max_steps: usize,
-    pub start_step_mm: f64,
-    pub start_step_deg: f64,
-    /// Poses kept for the convergence rule.
-    pub history: usize,
-    /// Converged when at least this many pairs of kept poses are closer than `close`.
-    pub close_pairs: usize,
-    /// Pose-vector distance (position in mm, unit quaternion) below which two poses coincide.
-    pub close: f64,
+    /// The hierarchical step (the coordinator's too): written flat, as before.
+    #[serde(flatten)]
+    pub step: StepConfig,
     pub goal_mm: f64,
     pub goal_deg: f64,
     /// Out of the patient below this fraction of non-zero pixels.
@@ -83,12 +76,7 @@ impl Default for EnvConfig {
         EnvConfig {
             asr: true,
             roi: None,
-            max_steps: 120,
-            start_step_mm: 5.0,
-            start_step_deg: 5.0,
-            history: 30,
-            close_pairs: 3,
-            close: 0.01,
+            step: StepConfig::default(),
             goal_mm: 1.0,
             goal_deg: 1.0,
             min_nonzero: 0.3,
@@ -109,11 +97,9 @@ impl EnvConfig {
         if self.roi.is_some_and(|r| r >= roi::ROI_COUNT) {
             return Err(format!("roi must be 0…{}", roi::ROI_COUNT - 1));
         }
-        if !(self.start_step_mm >= 1.0 && self.start_step_deg >= 1.0) {
-            return Err("start steps must be ≥ 1 mm / 1°".into());
-        }
-        if self.max_steps == 0 || self.history < 2 || self.confidence_downsample == 0 {
-            return Err("max_steps ≥ 1, history ≥ 2 and confidence_downsample ≥ 1".into());
+        self.step.validate().map_err(|e| e.to_string())?;
+        if self.confidence_downsample == 0 {
+            return Err("confidence_downsample ≥ 1".into());
         }
         if !(1..=MAX_PREV_ACTIONS).contains(&self.prev_actions) {
             return Err(format!("prev_actions must be 1…{MAX_PREV_ACTIONS}"));
@@ -206,9 +192,7 @@ pub struct NavEnv {
     /// Confidence-map buffer, reused every step.
     map: Vec<f64>,
     steps: usize,
-    d_step_mm: f64,
-    th_step_deg: f64,
-    conv: Convergence,
+    step: HierarchicalStep,
     c_prev: f64,
     /// The last actions taken, most recent first (for `EnvConfig::prev_action`).
     prevs: [Option<Action>; MAX_PREV_ACTIONS],
@@ -255,9 +239,7 @@ impl NavEnv {
             image: vec![0; 150 * 150],
             map: vec![0.0; 150 * 150],
             steps: 0,
-            d_step_mm: cfg.start_step_mm,
-            th_step_deg: cfg.start_step_deg,
-            conv: Convergence::new(cfg.history, cfg.close_pairs, cfg.close),
+            step: HierarchicalStep::new(&cfg.step),
             c_prev: f64::NAN,
             prevs: [None; MAX_PREV_ACTIONS],
             bounds,
@@ -275,7 +257,7 @@ impl NavEnv {
         &self.image
     }
     pub fn step_sizes(&self) -> (f64, f64) {
-        (self.d_step_mm, self.th_step_deg)
+        self.step.sizes()
     }
 
     /// A random start (DESIGN.md §5): x ~ U(0.3, 0.7)·W, y ~ U(0.2, 0.8)·L, on the skin, probe
@@ -288,10 +270,8 @@ impl NavEnv {
     pub fn reset_at(&mut self, start: Pose) -> Vec<u8> {
         self.pose = self.kin.on_skin(&start);
         self.steps = 0;
-        self.d_step_mm = self.cfg.start_step_mm;
-        self.th_step_deg = self.cfg.start_step_deg;
-        self.conv.clear();
-        self.conv.push(&self.pose);
+        self.step.restart();
+        self.step.note(&self.pose);
         self.prevs = [None; MAX_PREV_ACTIONS];
         self.render();
         self.c_prev = self.confidence();
@@ -380,14 +360,15 @@ impl NavEnv {
 
     /// The pose an action would lead to, and whether the tilt limit stops it.
     pub fn preview(&self, a: Action) -> (Pose, Outcome) {
-        self.kin.apply(&self.pose, a, self.d_step_mm / 1000.0, self.th_step_deg.to_radians())
+        let (ds, ts) = self.step.si();
+        self.kin.apply(&self.pose, a, ds, ts)
     }
 
     /// The supervised policy: the action whose move most reduces the distance to the goal
     /// (largest r_nav; tilt-limited actions count as no move).
     pub fn supervised_action(&self) -> Action {
         let (d0, t0) = self.pose.distance(&self.goal);
-        let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
+        let (ds, ts) = self.step.si();
         let mut best = (f64::NEG_INFINITY, Action::ALL[0]);
         for a in Action::ALL {
             let (p, o) = self.preview(a);
@@ -422,9 +403,10 @@ impl NavEnv {
         }
         self.pose.translation.iter().for_each(|&v| w.f64(v));
         w.usize(self.steps);
-        w.f64(self.d_step_mm);
-        w.f64(self.th_step_deg);
-        let h = self.conv.history();
+        let (mm, deg) = self.step.sizes();
+        w.f64(mm);
+        w.f64(deg);
+        let h = self.step.history();
         w.usize(h.len());
         h.iter().flatten().for_each(|&v| w.f64(v));
         w.f64(self.c_prev);
@@ -480,8 +462,7 @@ impl NavEnv {
         }
         self.pose = pose;
         self.steps = steps;
-        (self.d_step_mm, self.th_step_deg) = (d_step_mm, th_step_deg);
-        self.conv.restore(&h);
+        self.step.restore(d_step_mm, th_step_deg, &h);
         self.c_prev = c_prev;
         self.prevs = prevs;
         self.frames = frames;
@@ -501,7 +482,7 @@ impl NavEnv {
     /// confidence the caller then computes (as [`VecNavEnv`] does for several at once).
     fn begin_step(&mut self, a: Action) -> PendingStep {
         let (d0, t0) = self.pose.distance(&self.goal);
-        let (ds, ts) = (self.d_step_mm / 1000.0, self.th_step_deg.to_radians());
+        let (ds, ts) = self.step.si();
         let (next, outcome) = self.preview(a);
         self.steps += 1;
         self.push_prev(a);
@@ -537,17 +518,10 @@ impl NavEnv {
             let r = nav_reward(d0, d, t0, t, ds, ts);
             if self.cfg.asr { r + view_roi(self.view).1 * (confidence - c_prev) } else { r }
         };
-        if self.conv.push(&self.pose) {
-            // Converged: shrink the step and start a new history at this size.
-            self.d_step_mm = (self.d_step_mm - 1.0).max(0.0);
-            self.th_step_deg = (self.th_step_deg - 1.0).max(0.0);
-            self.conv.clear();
-            self.conv.push(&self.pose);
-            if end.is_none() && (self.d_step_mm <= 0.0 || self.th_step_deg <= 0.0) {
-                end = Some(End::StepZero);
-            }
+        if self.step.reached(&self.pose) == StepChange::Zero && end.is_none() {
+            end = Some(End::StepZero);
         }
-        if end.is_none() && self.steps >= self.cfg.max_steps {
+        if end.is_none() && self.steps >= self.cfg.step.max_steps {
             end = Some(End::StepLimit);
         }
         self.frames.pop_front();
@@ -558,8 +532,8 @@ impl NavEnv {
             tilt_limited,
             d,
             theta: t,
-            d_step: self.d_step_mm / 1000.0,
-            theta_step: self.th_step_deg.to_radians(),
+            d_step: self.step.si().0,
+            theta_step: self.step.si().1,
             confidence,
         };
         (self.observation(), info)
@@ -691,6 +665,20 @@ impl VecNavEnv {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_step_config_reads_and_writes_flat_and_unknown_keys_are_refused() {
+        use super::*;
+        let text = "asr: false\nmax_steps: 7\nstart_step_mm: 4.0\nclose_pairs: 2\nobs_size: 75\n";
+        let c: EnvConfig = serde_yaml::from_str(text).unwrap();
+        assert_eq!((c.asr, c.step.max_steps, c.step.start_step_mm, c.step.close_pairs), (false, 7, 4.0, 2));
+        assert_eq!(c.step.history, 30, "unset keys keep the paper's values");
+        let back = serde_yaml::to_string(&c).unwrap();
+        assert!(back.contains("\nmax_steps: 7\n") && !back.contains("step:"), "{back}");
+        assert_eq!(serde_yaml::from_str::<EnvConfig>(&back).unwrap(), c);
+        let e = serde_yaml::from_str::<EnvConfig>("max_step: 7\n").unwrap_err().to_string();
+        assert!(e.contains("max_step"), "{e}");
+    }
+
     use super::*;
     use sim_probe::geom::Mat3;
     use sim_probe::{PhantomSize, PhantomSpec};
@@ -844,7 +832,11 @@ mod tests {
         let mut e = NavEnv::new(
             phantom(),
             StdView::Psl,
-            EnvConfig { asr: false, max_steps: 3, history: 2, ..Default::default() },
+            EnvConfig {
+                asr: false,
+                step: StepConfig { max_steps: 3, history: 2, ..Default::default() },
+                ..Default::default()
+            },
         )
         .unwrap();
         e.reset_at(goal.compose(&a.transform(-0.04, 0.0)));

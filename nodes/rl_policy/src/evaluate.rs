@@ -386,8 +386,8 @@ mod tests {
             assert_eq!(c.trace.len(), c.steps);
             assert!((c.trace[0].d_mm - c.start_d_mm).abs() < 1e-6, "{:?} vs {c:?}", c.trace[0]);
             assert!((c.trace[0].theta_deg - c.start_theta_deg).abs() < 1e-6);
-            assert_eq!(c.trace[0].step_mm, cfg.start_step_mm);
-            assert!(c.trace.iter().all(|t| t.step_mm >= 1.0 && t.step_mm <= cfg.start_step_mm));
+            assert_eq!(c.trace[0].step_mm, cfg.step.start_step_mm);
+            assert!(c.trace.iter().all(|t| t.step_mm >= 1.0 && t.step_mm <= cfg.step.start_step_mm));
         }
         assert!(sup.iter().flat_map(|c| &c.trace).all(|t| t.action == t.supervised));
         let rnd_agree = rnd.iter().flat_map(|c| &c.trace).filter(|t| t.action == t.supervised).count();

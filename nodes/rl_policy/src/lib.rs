@@ -12,12 +12,15 @@
 //! - [`dqn`]: DQN training (`paper` and `cpu` presets), exact checkpoints ([`ckpt`]: replay,
 //!   optimiser, episodes, random stream), DAgger-style aggregated expert states, policy files.
 //! - [`evaluate`]: the Table III protocol (3 random starts per test volume and view).
+//! - [`dual`]: the dual-agent method in process — the coordinator's state machine over the
+//!   environment, the policy and the recognizer as its agents (Table III's +DL rows).
 //! - [`node`]: the node logic without DDS (`/us/image` → `/nav/q_values`).
 //! - [`plot`]: training curves as PNG.
 //! - [`roi_study`]: the ROI-selection study (correlation of Δc per ROI with progress).
 
 pub mod ckpt;
 pub mod dqn;
+pub mod dual;
 pub mod env;
 pub mod evaluate;
 pub mod node;

@@ -47,21 +47,12 @@ impl Default for Config {
     }
 }
 
-fn parse_view(v: &str) -> anyhow::Result<StdView> {
-    match v.to_ascii_lowercase().as_str() {
-        "psl" => Ok(StdView::Psl),
-        "psap" => Ok(StdView::Psap),
-        "tsp" => Ok(StdView::Tsp),
-        v => anyhow::bail!("view {v:?}: psl, psap or tsp"),
-    }
-}
-
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("rl_policy", RosArgs::from_env()?, &Config::default())?;
     tch::set_num_threads(i32::try_from(cfg.threads).ok().filter(|t| *t >= 1).context("threads must be ≥ 1")?);
-    let mut active = parse_view(&cfg.view)?;
-    let mut views: Vec<StdView> = cfg.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    let mut active: StdView = cfg.view.parse()?;
+    let mut views: Vec<StdView> = cfg.views.iter().map(|v| v.parse()).collect::<Result<_, _>>()?;
     if !views.contains(&active) {
         views.push(active);
     }
@@ -106,7 +97,7 @@ async fn main() -> anyhow::Result<()> {
                 }
             }
             s = statuses.recv() => {
-                if let Ok(v) = parse_view(&s.view)
+                if let Ok(v) = s.view.parse::<StdView>()
                     && v != active
                 {
                     if policies.contains_key(&v) {

@@ -57,7 +57,13 @@ fn agreement(env: &mut NavEnv, starts: u64, mut pick: impl FnMut(&[u8]) -> usize
 #[test]
 fn a_short_run_beats_random_actions() {
     let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
-    let env_cfg = EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, max_steps: 40, ..Default::default() };
+    let env_cfg = EnvConfig {
+        asr: true,
+        obs_size: 30,
+        confidence_downsample: 2,
+        step: scan_model::StepConfig { max_steps: 40, ..Default::default() },
+        ..Default::default()
+    };
     let cfg = DqnConfig {
         net: NetConfig { input: 30, width: 4, coord: false, prev_action: false, prev_actions: 1 },
         env: env_cfg,

@@ -27,7 +27,12 @@ pub struct ImagingParams {
 
 impl Default for ImagingParams {
     fn default() -> Self {
-        ImagingParams { width: 150, height: 150, pixel_m: 0.0005, fan: None }
+        ImagingParams {
+            width: scan_model::image::SIZE,
+            height: scan_model::image::SIZE,
+            pixel_m: scan_model::image::PIXEL_M,
+            fan: None,
+        }
     }
 }
 
@@ -963,9 +968,7 @@ pub fn slice_reference(volume: &Volume, world_from_probe: &Pose, params: &Imagin
 }
 
 /// Fraction of non-zero pixels (the RL environment's "still on the patient" test).
-pub fn nonzero_fraction(img: &[u8]) -> f64 {
-    img.iter().filter(|&&v| v != 0).count() as f64 / img.len().max(1) as f64
-}
+pub use scan_model::nonzero_fraction;
 
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {

@@ -1,7 +1,6 @@
 //! sim_probe: virtual patients and the simulated ultrasound probe (DESIGN.md §3–§4).
 //!
-//! - [`io`]: volumes in and out — MetaImage (incl. PLUS `.igs.mha` sequences), NRRD, NIfTI-1.
-//!   Geometry in millimetres as the files store it.
+//! - [`io`], [`volume`], [`skin`]: volume files and the skin surface (crate `sononav-volume`).
 //! - [`phantom`]: the seeded procedural lumbar-spine phantom (subjects, sessions, L1–L5,
 //!   ground-truth PSL/PSAP/TSP poses); `PhantomSpec::model` picks v1 or v2.
 //! - [`v2`]: virtual patients v2 — morphometric T12–sacrum anatomy, a convex-probe B-mode
@@ -12,7 +11,7 @@
 //! - [`imaging`]: a 150×150 image at 0.5 mm/px on the probe's y–z plane, trilinear, zero
 //!   outside, optional fan mask; a fast [`imaging::Slicer`] (AVX-512, AVX2 with the same bytes,
 //!   or scalar, chosen at run time) and a per-pixel reference.
-//! - [`kinematics`]: the 10 probe-centric action primitives, skin following, the 30° tilt limit.
+//! - [`kinematics`]: actions, skin following and the step rule (crate `scan_model`), tested on phantoms.
 //! - [`ssim`]: SSIM as DESIGN.md §3 defines it.
 //! - [`benchmark`]: the seeded benchmark split (25 training, 8 intra-, 8 inter-subject volumes).
 //! - [`node`]: the sim_probe node's logic without DDS (`/probe/target_pose` in, `/us/image_raw`
@@ -24,11 +23,11 @@
 // Index loops over the three axes read closer to the maths than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
-/// Rigid transforms (shared with impedance_command).
-pub use sononav_kinematics::geom;
+/// The scan model's geometry and the volume crate's files, under their old paths here.
+pub use scan_model::geom;
+pub use sononav_volume::{io, skin, volume};
 pub mod benchmark;
 pub mod imaging;
-pub mod io;
 pub mod kinematics;
 pub mod node;
 pub mod noise;
@@ -38,14 +37,13 @@ pub mod preview;
 pub mod realism;
 pub mod reconstruct;
 pub mod robot;
-pub mod skin;
 pub mod ssim;
 pub mod v2;
-pub mod volume;
 
 pub use geom::{Mat3, Pose, Quat};
 pub use imaging::{ImagingParams, Slicer};
-pub use kinematics::{Action, Outcome, ProbeKinematics};
-pub use phantom::{Phantom, PhantomModel, PhantomSize, PhantomSpec, StdView};
+pub use phantom::{Phantom, PhantomModel, PhantomSize, PhantomSpec};
+pub use scan_model::StdView;
+pub use scan_model::{Action, Outcome, ProbeKinematics};
 pub use skin::SkinMap;
 pub use volume::{Volume, Voxels};

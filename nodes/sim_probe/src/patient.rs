@@ -21,6 +21,6 @@ pub fn load(volume: &str, spec: &PhantomSpec, skin_threshold: f64) -> Result<Loa
         return Ok(LoadedPatient { volume: ph.volume, skin: ph.skin, views: Some(views) });
     }
     let v = crate::io::read_volume(Path::new(volume)).map_err(|e| format!("{volume}: {e}"))?;
-    let skin = SkinMap::extract(&v, skin_threshold, 0.002).map_err(|e| format!("skin of {volume}: {e}"))?;
+    let skin = crate::skin::extract(&v, skin_threshold, 0.002).map_err(|e| format!("skin of {volume}: {e}"))?;
     Ok(LoadedPatient { volume: v, skin, views: None })
 }

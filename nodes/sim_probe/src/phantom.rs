@@ -15,27 +15,7 @@ use crate::skin::SkinMap;
 use crate::volume::{Volume, Voxels};
 use serde::{Deserialize, Serialize};
 
-/// The three standard views.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
-pub enum StdView {
-    #[serde(rename = "PSL")]
-    Psl,
-    #[serde(rename = "PSAP")]
-    Psap,
-    #[serde(rename = "TSP")]
-    Tsp,
-}
-
-impl StdView {
-    pub const ALL: [StdView; 3] = [StdView::Psl, StdView::Psap, StdView::Tsp];
-    pub fn name(self) -> &'static str {
-        match self {
-            StdView::Psl => "PSL",
-            StdView::Psap => "PSAP",
-            StdView::Tsp => "TSP",
-        }
-    }
-}
+pub use scan_model::{PoseEntry, StdView};
 
 /// Volume resolution: `Full` = 350×400×275 voxels at 0.5 mm (the paper's size); `Small` =
 /// the same 175×200×137.5 mm at 1 mm, for tests.
@@ -344,7 +324,7 @@ impl Phantom {
             }
         });
         let volume = Volume::new(dims, [sp; 3], ORIGIN_MM, Voxels::U8(data)).map_err(|e| e.to_string())?;
-        let skin = SkinMap::extract(&volume, SKIN_THRESHOLD, 0.002).map_err(|e| e.to_string())?;
+        let skin = crate::skin::extract(&volume, SKIN_THRESHOLD, 0.002).map_err(|e| e.to_string())?;
         let kin = ProbeKinematics::new(skin.clone());
         let s = anatomy.scale;
         let vt = layout.interspace();
@@ -377,7 +357,7 @@ impl Phantom {
     }
 
     fn v2_from(spec: &PhantomSpec, p: crate::v2::Patient) -> Result<Phantom, String> {
-        let skin = SkinMap::extract(&p.volume, SKIN_THRESHOLD, 0.002).map_err(|e| e.to_string())?;
+        let skin = crate::skin::extract(&p.volume, SKIN_THRESHOLD, 0.002).map_err(|e| e.to_string())?;
         let kin = ProbeKinematics::new(skin.clone());
         let views = StdView::ALL.map(|v| (v, crate::v2::view_pose(&p.body, &kin, v, spec.target_level, 1.0)));
         let b = &p.body;
@@ -433,7 +413,7 @@ const FIBRE_MM: f32 = 5.0;
 const ECHO_MM: f32 = 1.8;
 
 /// The skin threshold used for phantoms (0–255).
-pub const SKIN_THRESHOLD: f64 = 40.0;
+pub const SKIN_THRESHOLD: f64 = sononav_volume::skin::DEFAULT_THRESHOLD;
 
 fn columns(l: &Layout, nx: usize, ny: usize, sp: f64) -> Vec<Column> {
     let mut cols = vec![Column::default(); nx * ny];
@@ -538,24 +518,6 @@ pub struct ViewsFile {
     pub imaging: ImagingParams,
     pub anatomy: Anatomy,
     pub session_change: SessionChange,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PoseEntry {
-    pub position: [f64; 3],
-    /// x, y, z, w as in geometry_msgs/Quaternion.
-    pub orientation: [f64; 4],
-}
-
-impl PoseEntry {
-    pub fn from_pose(p: &Pose) -> PoseEntry {
-        let q = p.quat();
-        PoseEntry { position: p.translation, orientation: [q.x, q.y, q.z, q.w] }
-    }
-    pub fn to_pose(&self) -> Result<Pose, crate::geom::PoseError> {
-        let [x, y, z, w] = self.orientation;
-        Pose::from_position_quat(self.position, crate::geom::Quat { w, x, y, z })
-    }
 }
 
 impl Phantom {

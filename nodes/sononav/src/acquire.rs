@@ -13,9 +13,7 @@ use sim_probe::node::from_msg;
 use sim_probe::phantom::ViewsFile;
 use sim_probe::{ImagingParams, Pose, Slicer, StdView};
 use sononav_msgs::sensor_msgs::Image;
-use sononav_msgs::sononav_msgs::{
-    AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus, View as MsgView,
-};
+use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus};
 use sononav_runtime::action::Msg;
 use sononav_runtime::{RosArgs, RosNode, qos};
 use std::collections::VecDeque;
@@ -122,7 +120,7 @@ impl Truth {
         let text = std::fs::read_to_string(&vf).with_context(|| format!("reading {}", vf.display()))?;
         let views: ViewsFile = serde_yaml::from_str(&text).with_context(|| format!("parsing {}", vf.display()))?;
         let vol = sim_probe::io::read_volume(&dir.join(&views.volume))?;
-        let skin = sim_probe::SkinMap::extract(&vol, sim_probe::phantom::SKIN_THRESHOLD, 0.002)
+        let skin = sim_probe::skin::extract(&vol, sim_probe::phantom::SKIN_THRESHOLD, 0.002)
             .with_context(|| format!("the skin of {}", views.volume))?;
         Ok(Truth { views, slicer: Slicer::new(&vol), kin: sim_probe::ProbeKinematics::new(skin) })
     }
@@ -150,11 +148,6 @@ impl Truth {
         }
         Ok(())
     }
-}
-
-fn parse_view(s: &str) -> anyhow::Result<StdView> {
-    let v: MsgView = s.parse().map_err(anyhow::Error::msg)?;
-    Ok([StdView::Psl, StdView::Psap, StdView::Tsp][v as usize])
 }
 
 /// Same views, outcomes, steps, image stamps; poses, errors and SSIM within 1e-9.
@@ -317,7 +310,7 @@ struct Track {
 
 pub fn run(a: AcquireArgs) -> anyhow::Result<()> {
     let truth = a.phantom.as_deref().map(Truth::load).transpose().context("--phantom")?;
-    let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    let views: Vec<StdView> = a.views.iter().map(|v| v.parse()).collect::<Result<_, _>>()?;
     if let Some(bag) = &a.from_bag {
         let rows = rows_from_bag(bag, truth.as_ref())?;
         print_table(&rows);
@@ -551,7 +544,7 @@ fn rows_from_bag(bag: &Path, truth: Option<&Truth>) -> anyhow::Result<Vec<Row>> 
         if !end || !s.detail.starts_with("coordinator: ") {
             continue;
         }
-        let view = parse_view(&s.view)?;
+        let view: StdView = s.view.parse()?;
         let pose = from_msg(&s.probe_pose)?;
         let (final_position, final_orientation) = pose_entry(&pose);
         let stamp = s.header.stamp.to_nanos();

@@ -249,9 +249,15 @@ fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
     let mut rec = view_recognizer::node::Recognizer::new(net, 150);
     let slicer = Slicer::new(&ph.volume);
     let params = ImagingParams::default();
-    let patient = crate::scan::EnvPatient::of_phantom(ph);
-    let mut m =
-        Machine::new(CoreConfig { max_steps: 10_000, ..CoreConfig::default() }, patient).map_err(anyhow::Error::msg)?;
+    let patient = coordinator::patient::SkinPatient::new(sim_probe::ProbeKinematics::new(ph.skin.clone()), None);
+    let mut m = Machine::new(
+        CoreConfig {
+            step: scan_model::StepConfig { max_steps: 10_000, ..Default::default() },
+            ..CoreConfig::default()
+        },
+        patient,
+    )
+    .map_err(anyhow::Error::msg)?;
     let mut pose = ph.view(StdView::Psl);
     let mut now: i64 = 1_000_000_000;
     m.handle(now, Event::Pose { stamp: now, pose });

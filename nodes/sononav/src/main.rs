@@ -10,7 +10,6 @@ mod launch;
 mod phantom;
 mod policy;
 mod recognizer;
-mod scan;
 mod sweep;
 mod topic;
 mod v2report;
@@ -471,8 +470,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 if steps == 0 {
                     bail!("steps must be ≥ 1");
                 }
-                let v: sononav_msgs::sononav_msgs::View = view.parse().map_err(anyhow::Error::msg)?;
-                latency::run(steps, domain, v as u8)?
+                let v: scan_model::StdView = view.parse()?;
+                latency::run(steps, domain, v.index() as u8)?
             }
             BenchCommand::Slice { slices, small, model } => {
                 if slices == 0 {

@@ -9,15 +9,6 @@ use sim_probe::{Phantom, PhantomModel, PhantomSize, StdView};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub fn parse_view(s: &str) -> anyhow::Result<StdView> {
-    match s.to_ascii_lowercase().as_str() {
-        "psl" => Ok(StdView::Psl),
-        "psap" => Ok(StdView::Psap),
-        "tsp" => Ok(StdView::Tsp),
-        _ => bail!("view {s:?}: psl, psap or tsp"),
-    }
-}
-
 fn size(s: &str) -> anyhow::Result<PhantomSize> {
     match s {
         "full" => Ok(PhantomSize::Full),
@@ -171,7 +162,7 @@ pub struct TrainArgs {
 }
 
 pub fn train(a: TrainArgs) -> anyhow::Result<()> {
-    let view = parse_view(&a.view)?;
+    let view: StdView = a.view.parse()?;
     let mut cfg = match a.preset.as_str() {
         "cpu" => DqnConfig::cpu(!a.no_asr),
         "cpu-v1" => DqnConfig::cpu_v1(!a.no_asr),
@@ -369,7 +360,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         "intra" | "inter" | "val" | "select" | "population" => (a.setting.parse().map_err(anyhow::Error::msg)?, 0),
         s => bail!("--setting {s:?}: intra, inter, val, train-rest, select or population"),
     };
-    let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    let views: Vec<StdView> = a.views.iter().map(|v| v.parse()).collect::<Result<_, _>>()?;
     let mut methods: Vec<String> = a.method.clone();
     for m in ["supervised", "random"] {
         if !methods.iter().any(|x| x == m) {
@@ -433,8 +424,8 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
                         let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
                         let cc =
                             coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
-                        let mut agents = crate::scan::Agents { policy: &mut f, recognizer: &mut r };
-                        crate::scan::evaluate_view(&phs, view, env, cc, starts, a.protocol.seed, &mut agents)
+                        let mut agents = rl_policy::dual::Agents { policy: &mut f, recognizer: &mut r };
+                        rl_policy::dual::evaluate_view(&phs, view, env, cc, starts, a.protocol.seed, &mut agents)
                     } else {
                         evaluate_view(&phs, view, env, starts, a.protocol.seed, &mut Mover::Policy(&mut f))
                     }
@@ -544,7 +535,7 @@ pub struct SelectArgs {
 /// Ranks training snapshots by the Table III protocol on the held-out subjects (`select`) or
 /// the validation sessions (`val`), never a test split: mean final position error, with the random policy on the same starts as reference.
 pub fn select(a: SelectArgs) -> anyhow::Result<()> {
-    let view = parse_view(&a.view)?;
+    let view: StdView = a.view.parse()?;
     let asr = !a.no_asr;
     let name = policy_name(view, asr);
     let mut candidates = vec![];
@@ -647,7 +638,7 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&a.explore) {
         bail!("--explore {} must be in [0, 1]", a.explore);
     }
-    let views: Vec<StdView> = a.views.iter().map(|v| parse_view(v)).collect::<anyhow::Result<_>>()?;
+    let views: Vec<StdView> = a.views.iter().map(|v| v.parse()).collect::<Result<_, _>>()?;
     let phs = phantoms(Split::Train, a.seed, size(&a.size)?, a.volumes)?;
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(indicatif::ProgressStyle::with_template("{spinner} {msg}: {pos} steps ({per_sec})")?);

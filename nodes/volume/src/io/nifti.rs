@@ -2,8 +2,8 @@
 //! set, else the qform, else pixdim; it is written as both (f32, as the format stores it).
 
 use super::{Fault, IoError, checked_bytes, deflate};
-use crate::geom::{Mat3, Quat};
 use crate::volume::{ElementType, IDENTITY_AXES, Volume, Voxels};
+use scan_model::geom::{Mat3, Quat};
 use std::path::Path;
 
 const HDR: usize = 348;
@@ -155,10 +155,10 @@ fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
         let rows = [0, 1, 2].map(|i| [0, 1, 2, 3].map(|j| r.f32(280 + 16 * i + 4 * j)));
         for a in 0..3 {
             let col = [rows[0][a], rows[1][a], rows[2][a]];
-            let n = crate::geom::norm(col);
+            let n = scan_model::geom::norm(col);
             if n > 0.0 {
                 spacing[a] = n;
-                axes[a] = crate::geom::scale(col, 1.0 / n);
+                axes[a] = scan_model::geom::scale(col, 1.0 / n);
             }
         }
         origin = [rows[0][3], rows[1][3], rows[2][3]];
@@ -170,7 +170,7 @@ fn parse(file: &[u8], gzip: bool) -> Result<Volume, Fault> {
         for (ax, axis) in axes.iter_mut().enumerate() {
             *axis = m.col(ax);
         }
-        axes[2] = crate::geom::scale(axes[2], qfac);
+        axes[2] = scan_model::geom::scale(axes[2], qfac);
         origin = [r.f32(268), r.f32(272), r.f32(276)];
     }
     let expected = checked_bytes(dims, elem.size())?;
@@ -210,7 +210,7 @@ pub fn write(path: &Path, v: &Volume) -> Result<(), IoError> {
     put_i16(&mut h, 72, (t.size() * 8) as i16);
     // Proper rotation → qfac 1; a reflection is carried by qfac = −1 on the third axis.
     let m = Mat3::from_columns(v.axes[0], v.axes[1], v.axes[2]);
-    let det = crate::geom::dot(v.axes[0], crate::geom::cross(v.axes[1], v.axes[2]));
+    let det = scan_model::geom::dot(v.axes[0], scan_model::geom::cross(v.axes[1], v.axes[2]));
     let qfac = if det < 0.0 { -1.0 } else { 1.0 };
     put_f32(&mut h, 76, qfac);
     for a in 0..3 {
@@ -221,7 +221,7 @@ pub fn write(path: &Path, v: &Volume) -> Result<(), IoError> {
     h[123] = 10; // xyzt_units: mm, s
     put_i16(&mut h, 252, 1);
     put_i16(&mut h, 254, 1);
-    let q = Mat3::from_columns(v.axes[0], v.axes[1], crate::geom::scale(v.axes[2], qfac)).to_quat();
+    let q = Mat3::from_columns(v.axes[0], v.axes[1], scan_model::geom::scale(v.axes[2], qfac)).to_quat();
     put_f32(&mut h, 256, q.x);
     put_f32(&mut h, 260, q.y);
     put_f32(&mut h, 264, q.z);

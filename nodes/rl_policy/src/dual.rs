@@ -1,37 +1,20 @@
 //! The dual-agent method in process: the coordinator core (the same state machine as the
 //! `coordinator` node) over the navigation environment, the policy deciding and the view
 //! recognizer marking candidates on each decision image. Serves `sononav evaluate
-//! --method rl+dl|rl+asr+dl`.
+//! --method rl+dl|rl+asr+dl` and the in-process repeat runs of the demo patient.
 
+use crate::env::{EnvConfig, NavEnv};
+use crate::evaluate::{Case, protocol};
 use coordinator::inproc::{Episode, SimProbe, run};
-use coordinator::{Config, Machine, Patient};
-use rl_policy::env::{EnvConfig, NavEnv};
-use rl_policy::evaluate::{Case, protocol};
-use sim_probe::noise::Rng;
-use sim_probe::{Action, Outcome, Phantom, Pose, ProbeKinematics, StdView};
+use coordinator::patient::SkinPatient;
+use coordinator::{Config, Machine};
+use scan_model::{Pose, StdView};
+use sim_probe::Phantom;
 
-/// The patient as the coordinator sees it: the probe kinematics and the volume's extent.
-pub struct EnvPatient {
-    kin: ProbeKinematics,
-    bounds: ([f64; 2], [f64; 2]),
-}
-
-impl EnvPatient {
-    pub fn of(env: &NavEnv) -> EnvPatient {
-        EnvPatient { kin: env.kin.clone(), bounds: env.bounds() }
-    }
-    pub fn of_phantom(ph: &Phantom) -> EnvPatient {
-        EnvPatient { kin: ProbeKinematics::new(ph.skin.clone()), bounds: ph.skin.bounds() }
-    }
-}
-
-impl Patient for EnvPatient {
-    fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome) {
-        self.kin.apply(pose, action, trans_m, rot_rad)
-    }
-    fn random_pose(&self, _from: &Pose, rng: &mut Rng) -> Pose {
-        self.kin.random_upright(self.bounds, rng)
-    }
+/// The environment's patient as the coordinator sees it: its kinematics, unbounded moves (no
+/// robot guard in process).
+pub fn env_patient(env: &NavEnv) -> SkinPatient {
+    SkinPatient { kin: env.kin.clone(), bounds: env.bounds(), max_move: None }
 }
 
 /// The environment as a simulated probe; `obs` is the policy's frame stack.
@@ -48,7 +31,7 @@ impl SimProbe for EnvProbe<'_> {
         self.env.pose()
     }
     fn coupled(&self) -> bool {
-        sim_probe::imaging::nonzero_fraction(self.env.image()) >= self.env.cfg.min_nonzero
+        scan_model::nonzero_fraction(self.env.image()) >= self.env.cfg.min_nonzero
     }
 }
 
@@ -61,7 +44,7 @@ pub fn episode(
     policy: &mut dyn FnMut(&[u8]) -> usize,
     recognizer: &mut dyn FnMut(&[u8]) -> [f64; 4],
 ) -> Result<Episode, String> {
-    let patient = EnvPatient::of(env);
+    let patient = env_patient(env);
     let mut m = Machine::new(cfg, patient).map_err(|e| e.to_string())?;
     let obs = env.reset_at(start);
     let mut probe = EnvProbe { env, obs };
@@ -69,10 +52,10 @@ pub fn episode(
     // that reads it): the robot then moves by pose, which carries no action.
     let decide = |p: &mut EnvProbe| {
         let a = policy(&p.obs);
-        p.env.set_prev_action(sim_probe::Action::from_index(a));
+        p.env.set_prev_action(scan_model::Action::from_index(a));
         a
     };
-    run(&mut m, &mut probe, view, cfg.max_steps, decide, |p| recognizer(p.env.image()))
+    run(&mut m, &mut probe, view, cfg.step.max_steps as u32, decide, |p| recognizer(p.env.image()))
 }
 
 /// The two agents: observation → action, and image → P(PSL, PSAP, TSP, background).
@@ -82,17 +65,17 @@ pub struct Agents<'a> {
 }
 
 /// The Table III protocol through the coordinator: the same starts and scoring as
-/// [`rl_policy::evaluate::evaluate_view`].
+/// [`crate::evaluate::evaluate_view`].
 pub fn evaluate_view(
     phantoms: &[Phantom],
     view: StdView,
     env_cfg: EnvConfig,
     cfg: Config,
-    starts: impl Into<rl_policy::evaluate::Starts>,
+    starts: impl Into<crate::evaluate::Starts>,
     seed: u64,
     agents: &mut Agents,
 ) -> Result<Vec<Case>, String> {
-    let cfg = Config { max_steps: env_cfg.max_steps as u32, ..cfg };
+    let cfg = Config { step: env_cfg.step, ..cfg };
     protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
         let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
         env.teleport(&ep.finish.final_pose);
@@ -103,6 +86,7 @@ pub fn evaluate_view(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use scan_model::{Action, Rng};
     use sim_probe::{PhantomSize, PhantomSpec};
 
     /// Without the recognizer the coordinator must reproduce the environment's own episode
@@ -111,7 +95,7 @@ mod tests {
     fn rl_only_through_the_coordinator_equals_the_environment_episode() {
         let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
         let env_cfg = EnvConfig { asr: false, stop_at_goal: false, obs_size: 30, ..Default::default() };
-        let cfg = Config { use_recognizer: false, max_steps: env_cfg.max_steps as u32, ..Default::default() };
+        let cfg = Config { use_recognizer: false, step: env_cfg.step, ..Default::default() };
         let mut env = NavEnv::new(&ph, StdView::Psap, env_cfg).unwrap();
         let mut starts = Rng::new(4);
         let mut ends = std::collections::BTreeMap::<String, usize>::new();

@@ -106,7 +106,7 @@ fn parse(bytes: &[u8], path: &Path) -> Result<Volume, Fault> {
                 return Err(Fault::Unsupported("a non-spatial axis (space directions: none)".into()));
             }
             let v = parse_vector(s)?;
-            let n = crate::geom::norm(v);
+            let n = scan_model::geom::norm(v);
             if n <= 0.0 {
                 return Err(Fault::Header(format!("space direction {s} is zero")));
             }
@@ -180,7 +180,7 @@ pub fn write(path: &Path, v: &Volume, compress: bool) -> Result<(), IoError> {
     let mut h = String::from("NRRD0005\n# written by sononav\n");
     h += &format!("type: {}\ndimension: 3\nspace dimension: 3\n", element_name(v.voxels.element_type()));
     h += &format!("sizes: {} {} {}\n", v.dims[0], v.dims[1], v.dims[2]);
-    let dirs: Vec<String> = (0..3).map(|a| vector(crate::geom::scale(v.axes[a], v.spacing[a]))).collect();
+    let dirs: Vec<String> = (0..3).map(|a| vector(scan_model::geom::scale(v.axes[a], v.spacing[a]))).collect();
     h += &format!("space directions: {}\n", dirs.join(" "));
     h += &format!("space origin: {}\n", vector(v.origin));
     h += &format!("endian: little\nencoding: {}\n", if compress { "gzip" } else { "raw" });
