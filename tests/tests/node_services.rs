@@ -2,12 +2,12 @@
 //! rcl_interfaces services (what `ros2 param list/get` call), its tracing logs on `/rosout`,
 //! and sim time from `/clock`.
 
-use serde::{Deserialize, Serialize};
-use sononav_msgs::builtin_interfaces::{Clock, Time};
-use sononav_runtime::ros2_client::rcl_interfaces::{
+use ros2_client::rcl_interfaces::{
     GetParametersRequest, GetParametersResponse, ListParametersRequest, ListParametersResponse,
 };
-use sononav_runtime::ros2_client::{self, Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
+use ros2_client::{Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
+use serde::{Deserialize, Serialize};
+use sononav_msgs::builtin_interfaces::{Clock, Time};
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
 use std::time::Duration;
 
@@ -153,5 +153,4 @@ async fn parameters_rosout_and_sim_time_over_dds() {
     })
     .await
     .expect("node.now() follows /clock");
-    let _ = node.raw();
 }

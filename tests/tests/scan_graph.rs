@@ -22,8 +22,7 @@ use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireVi
 
 use sononav_msgs::std_msgs::Header;
 use sononav_msgs::visualization_msgs::MarkerArray;
-use sononav_runtime::action::Msg;
-use sononav_runtime::ros2_client::action::GoalStatusEnum;
+use sononav_runtime::action::{GoalClient, GoalId, GoalStatus};
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -94,24 +93,17 @@ impl Drop for Proc {
     }
 }
 
-type Client = sononav_runtime::action::ActionClient<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>;
+type Client = GoalClient<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>;
 
-async fn send(client: &Client, view: u8, max_steps: u32) -> sononav_runtime::ros2_client::action::GoalId {
-    let (id, resp) = client.async_send_goal(Msg(AcquireViewGoal { view, max_steps })).await.expect("goal sent");
-    assert!(resp.accepted, "goal for view {view} accepted");
+async fn send(client: &Client, view: u8, max_steps: u32) -> GoalId {
+    let (id, accepted) = client.send_goal(AcquireViewGoal { view, max_steps }).await.expect("goal sent");
+    assert!(accepted, "goal for view {view} accepted");
     id
 }
 
-async fn first_feedback(client: &Client, id: sononav_runtime::ros2_client::action::GoalId, coord: &Proc) {
-    let mut fb = Box::pin(client.feedback_stream(id));
-    let got = tokio::time::timeout(Duration::from_secs(30), async {
-        loop {
-            if let Some(Ok(Msg(f))) = fb.next().await {
-                return f;
-            }
-        }
-    })
-    .await;
+async fn first_feedback(client: &Client, id: GoalId, coord: &Proc) {
+    let mut fb = Box::pin(client.feedback(id));
+    let got = tokio::time::timeout(Duration::from_secs(30), fb.next()).await;
     assert!(got.is_ok(), "no feedback within 30 s; coordinator:\n{}", coord.text());
 }
 
@@ -158,11 +150,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     let bad_pose = me.publisher::<PoseStamped>("/probe/pose", qos::reliable()).unwrap();
     let bad_image = me.publisher::<Image>("/us/image", qos::sensor_data()).unwrap();
     let markers = me.subscription::<MarkerArray>("/viz/markers", qos::reliable()).unwrap();
-    let found = tokio::time::timeout(Duration::from_secs(60), async {
-        client.goal_client().wait_for_service(me.raw()).await;
-        client.result_client().wait_for_service(me.raw()).await;
-    })
-    .await;
+    let found = tokio::time::timeout(Duration::from_secs(60), client.wait_for_server(&mut me)).await;
     assert!(found.is_ok(), "no action server within 60 s; coordinator:\n{}", coord.text());
 
     // 1. A whole acquisition through the operator's command.
@@ -205,12 +193,12 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     // 2. Cancel through the action.
     let id = send(&client, 1, 120).await;
     first_feedback(&client, id, &coord).await;
-    client.async_cancel_goal(id, sononav_runtime::ros2_client::builtin_interfaces::Time::ZERO).await.expect("cancel");
-    let (st, Msg(res)) = tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id))
+    assert!(client.cancel(id).await.expect("cancel"), "the goal is canceling");
+    let (st, res) = tokio::time::timeout(Duration::from_secs(10), client.result(id))
         .await
         .expect("result within 10 s")
         .expect("result");
-    assert_eq!(st, GoalStatusEnum::Canceled);
+    assert_eq!(st, GoalStatus::Canceled);
     assert_eq!(res.outcome, AcquireViewResult::OUTCOME_CANCELED, "{res:?}");
 
     // 3. Malformed and out-of-order inputs: dropped, logged.
@@ -255,7 +243,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     let (held_after, detail) =
         held.unwrap_or_else(|_| panic!("no hold while sim_probe was stopped:\n{}", coord.text()));
     assert!(held_after <= Duration::from_millis(500), "held after {held_after:?}: {detail}");
-    let (st, Msg(res)) = tokio::time::timeout(Duration::from_secs(120), client.async_request_result(id))
+    let (st, res) = tokio::time::timeout(Duration::from_secs(120), client.result(id))
         .await
         .expect("result within 120 s")
         .expect("result");
@@ -288,11 +276,11 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     .unwrap_or_else(|_| panic!("the coordinator did not hold after sim_probe died:\n{}", coord.text()));
     assert!(hold.0 <= Duration::from_millis(500), "held after {:?}: {}", hold.0, hold.1);
     assert!(hold.1.contains("stale") || hold.1.contains("old"), "the report names the stale input: {}", hold.1);
-    let (st, Msg(res)) = tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id))
+    let (st, res) = tokio::time::timeout(Duration::from_secs(10), client.result(id))
         .await
         .expect("result within 10 s")
         .expect("result");
-    assert_eq!((st, res.outcome), (GoalStatusEnum::Aborted, AcquireViewResult::OUTCOME_ABORTED), "{res:?}");
+    assert_eq!((st, res.outcome), (GoalStatus::Aborted, AcquireViewResult::OUTCOME_ABORTED), "{res:?}");
 
     let (ok, log) = coord.stop();
     assert!(ok, "the coordinator exits cleanly on SIGINT:\n{log}");

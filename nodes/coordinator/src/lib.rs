@@ -36,6 +36,7 @@
 //! `max_resumes` times per goal); otherwise it is aborted with the reason.
 
 pub mod inproc;
+pub mod node;
 pub mod patient;
 
 use scan_model::{Action, HierarchicalStep, Outcome, Pose, Rng, StdView, StepChange, StepConfig};
@@ -377,6 +378,9 @@ impl<P: Patient> Machine<P> {
 
     pub fn state(&self) -> State {
         self.state
+    }
+    pub fn patient(&self) -> &P {
+        &self.patient
     }
     pub fn config(&self) -> &Config {
         &self.cfg

@@ -1,7 +1,7 @@
 //! The ROS 2 command-line conventions: `--ros-args -p name:=value -r from:=to
 //! --params-file FILE --log-level LEVEL`, with `__node:=` and `__ns:=` remaps.
 
-use crate::params::ParamValue;
+use crate::value::ParamValue;
 use crate::{Result, RuntimeError};
 
 /// Parsed ROS arguments plus whatever else was on the command line.

@@ -13,19 +13,20 @@
 pub mod action;
 pub mod args;
 pub mod discovery;
+pub mod io;
 pub mod logging;
 pub mod node;
 pub mod params;
 pub mod qos;
 pub mod raw;
+pub mod value;
 
 pub use args::RosArgs;
 pub use discovery::DiscoveryConfig;
+pub use io::Inputs;
 pub use node::{ConfigUpdates, Publisher, RosNode, Shutdown, Subscription, shutdown_signal};
 pub use params::{Live, ParamValue};
 pub use raw::{RawMessage, RawPublisher, RawSample, RawSubscription};
-/// The ROS 2 client library, for peers in tests and for services and actions.
-pub use ros2_client;
 
 /// Everything that can go wrong while starting or running a node.
 #[derive(Debug, thiserror::Error)]

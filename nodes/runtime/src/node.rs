@@ -345,7 +345,7 @@ impl RosNode {
         name: &str,
         package: &str,
         action_type: &str,
-    ) -> Result<crate::action::ActionServer<G, R, F>> {
+    ) -> Result<crate::action::GoalServer<G, R, F>> {
         let resolved = self.resolve_topic(name);
         let n = ros_name(&resolved)?;
         let server = self
@@ -357,7 +357,7 @@ impl RosNode {
                 crate::action::server_qos(),
             )
             .map_err(|e| RuntimeError::Dds(format!("cannot create action server {resolved}: {e:?}")))?;
-        Ok(ros2_client::action::AsyncActionServer::new(server))
+        Ok(crate::action::GoalServer::new(ros2_client::action::AsyncActionServer::new(server)))
     }
 
     /// A client of the action `name` (after remaps) of type `pkg/action/Type`.
@@ -366,7 +366,7 @@ impl RosNode {
         name: &str,
         package: &str,
         action_type: &str,
-    ) -> Result<crate::action::ActionClient<G, R, F>> {
+    ) -> Result<crate::action::GoalClient<G, R, F>> {
         let resolved = self.resolve_topic(name);
         let n = ros_name(&resolved)?;
         self.node
@@ -376,11 +376,12 @@ impl RosNode {
                 &ros2_client::ActionTypeName::new(package, action_type),
                 crate::action::client_qos(),
             )
+            .map(crate::action::GoalClient::new)
             .map_err(|e| RuntimeError::Dds(format!("cannot create action client {resolved}: {e:?}")))
     }
 
-    /// The underlying ros2-client node, for services and actions.
-    pub fn raw(&mut self) -> &mut ros2_client::Node {
+    /// The underlying ros2-client node (for this crate's services and actions only).
+    pub(crate) fn raw(&mut self) -> &mut ros2_client::Node {
         &mut self.node
     }
 }

@@ -31,3 +31,13 @@ pub fn latched() -> QosProfile {
         .durability(Durability::TransientLocal)
         .history(History::KeepLast { depth: 1 })
 }
+
+/// The profile of a topic class of DESIGN.md §2's table.
+pub fn of_class(q: sononav_msgs::topics::QosClass) -> QosProfile {
+    use sononav_msgs::topics::QosClass;
+    match q {
+        QosClass::SensorData => sensor_data(),
+        QosClass::Reliable => reliable(),
+        QosClass::Latched => latched(),
+    }
+}

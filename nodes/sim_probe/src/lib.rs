@@ -37,6 +37,7 @@ pub mod preview;
 pub mod realism;
 pub mod reconstruct;
 pub mod robot;
+pub mod spec;
 pub mod ssim;
 pub mod v2;
 

@@ -17,67 +17,8 @@ use serde::{Deserialize, Serialize};
 
 pub use scan_model::{PoseEntry, StdView};
 
-/// Volume resolution: `Full` = 350×400×275 voxels at 0.5 mm (the paper's size); `Small` =
-/// the same 175×200×137.5 mm at 1 mm, for tests.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum PhantomSize {
-    #[default]
-    Full,
-    Small,
-}
-
-/// Which virtual patient model: `v1` = the geometric phantom the shipped models were trained
-/// on; `v2` = the morphometric spine scanned by a simulated robotic sweep ([`crate::v2`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum PhantomModel {
-    #[default]
-    V1,
-    V2,
-}
-
-impl std::str::FromStr for PhantomModel {
-    type Err = String;
-    fn from_str(s: &str) -> Result<PhantomModel, String> {
-        match s {
-            "v1" => Ok(PhantomModel::V1),
-            "v2" => Ok(PhantomModel::V2),
-            _ => Err(format!("unknown phantom model {s:?} (v1 or v2)")),
-        }
-    }
-}
-
-/// Which phantom to make.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PhantomSpec {
-    pub seed: u64,
-    pub subject: u32,
-    pub session: u32,
-    pub size: PhantomSize,
-    /// Target interspace: 1 = L1–L2 … 4 = L4–L5 (default 3, L3–L4).
-    pub target_level: u8,
-    /// Written only for v2, so v1 files read and write as before.
-    #[serde(default, skip_serializing_if = "is_v1")]
-    pub model: PhantomModel,
-}
-
-fn is_v1(m: &PhantomModel) -> bool {
-    *m == PhantomModel::V1
-}
-
-impl Default for PhantomSpec {
-    fn default() -> Self {
-        PhantomSpec {
-            seed: 0,
-            subject: 0,
-            session: 0,
-            size: PhantomSize::Full,
-            target_level: 3,
-            model: PhantomModel::V1,
-        }
-    }
-}
+use crate::spec::is_v1;
+pub use crate::spec::{PhantomModel, PhantomSize, PhantomSpec, SessionChange};
 
 /// A subject's anatomy (mm unless named otherwise).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -92,16 +33,6 @@ pub struct Anatomy {
     pub skin_curvature: f64,
     pub spine_x: f64,
     pub texture_seed: u64,
-}
-
-/// A session's changes to its subject.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct SessionChange {
-    pub offset: [f64; 2],
-    pub yaw_deg: f64,
-    pub deform_mm: f64,
-    pub deform_phase: [f64; 2],
-    pub gain: f64,
 }
 
 /// A generated virtual patient.
@@ -607,4 +538,30 @@ pub fn difficulty(ph: &Phantom, slicer: &Slicer, params: &ImagingParams, samples
         out.push(Difficulty { view, near, far });
     }
     out
+}
+
+/// The look-alikes of each view at the patient's target level (v2 patients only).
+pub fn look_alikes(
+    ph: &Phantom,
+    slicer: &crate::Slicer,
+    params: &crate::ImagingParams,
+) -> Result<Vec<crate::v2::LookAlikes>, String> {
+    let body = ph.body.as_deref().ok_or("look-alikes need a v2 patient (its anatomy)")?;
+    let kin = crate::ProbeKinematics::new(ph.skin.clone());
+    let k = ph.spec.target_level;
+    let (w, h) = (params.width, params.height);
+    let img = |v, level, side| slicer.slice(&crate::v2::view_pose(body, &kin, v, level, side), params);
+    Ok(StdView::ALL
+        .iter()
+        .map(|&v| {
+            let r = img(v, k, 1.0);
+            let s = |o: &[u8]| crate::ssim::ssim(&r, o, w, h);
+            crate::v2::LookAlikes {
+                view: v,
+                up: s(&img(v, k - 1, 1.0)),
+                down: s(&img(v, k + 1, 1.0)),
+                mirror: (v != StdView::Tsp).then(|| s(&img(v, k, -1.0))),
+            }
+        })
+        .collect())
 }

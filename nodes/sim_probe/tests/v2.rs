@@ -308,7 +308,7 @@ fn v2_patients_are_deterministic_whatever_the_threads_and_have_their_views() {
 fn look_alikes_need_a_v2_patient() {
     let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
     let slicer = sim_probe::Slicer::new(&ph.volume);
-    assert!(v2::look_alikes(&ph, &slicer, &sim_probe::ImagingParams::default()).is_err());
+    assert!(sim_probe::phantom::look_alikes(&ph, &slicer, &sim_probe::ImagingParams::default()).is_err());
 }
 
 #[test]

@@ -14,7 +14,6 @@ use sim_probe::phantom::ViewsFile;
 use sim_probe::{ImagingParams, Pose, Slicer, StdView};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus};
-use sononav_runtime::action::Msg;
 use sononav_runtime::{RosArgs, RosNode, qos};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -360,12 +359,7 @@ async fn acquire_all(
     let images = node.subscription::<Image>("/us/image", qos::sensor_data())?;
     let statuses = node.subscription::<ScanStatus>("/scan/status", qos::reliable())?;
     let server_wait = a.wait.min(15.0);
-    let found = tokio::time::timeout(Duration::from_secs_f64(server_wait), async {
-        let raw = node.raw();
-        client.goal_client().wait_for_service(raw).await;
-        client.result_client().wait_for_service(raw).await;
-    })
-    .await;
+    let found = tokio::time::timeout(Duration::from_secs_f64(server_wait), client.wait_for_server(&mut node)).await;
     if found.is_err() {
         // A match that discovery reported before the wait began can be missed; the goal
         // requests below are retried, so carry on and let them find the server.
@@ -424,12 +418,12 @@ async fn acquire_all(
         let mut tries = 0;
         let id = loop {
             // A request sent before the server is matched is lost: time out and send again.
-            let sent = tokio::time::timeout(Duration::from_secs(5), client.async_send_goal(Msg(goal.clone()))).await;
+            let sent = tokio::time::timeout(Duration::from_secs(5), client.send_goal(goal.clone())).await;
             tries += 1;
             match sent {
-                Ok(Ok((id, resp))) if resp.accepted => break id,
+                Ok(Ok((id, true))) => break id,
                 Ok(Ok(_)) => eprintln!("[acquire] {name}: goal rejected, retrying in 2 s"),
-                Ok(Err(e)) => eprintln!("[acquire] {name}: sending the goal: {e:?}, retrying"),
+                Ok(Err(e)) => eprintln!("[acquire] {name}: {e}, retrying"),
                 Err(_) => eprintln!("[acquire] {name}: no answer to the goal within 5 s, retrying"),
             }
             if tries as f64 * 7.0 > a.wait.max(35.0) {
@@ -439,17 +433,17 @@ async fn acquire_all(
         };
         eprintln!("[acquire] {name}: goal accepted");
         let mut track = Track { start: last_pose, trajectory: vec![], rl_stop: None, final_image: None };
-        let mut feedback = Box::pin(client.feedback_stream(id));
-        let result = client.async_request_result(id);
+        let mut feedback = Box::pin(client.feedback(id));
+        let result = client.result(id);
         tokio::pin!(result);
         let deadline = tokio::time::sleep(Duration::from_secs_f64(a.timeout));
         tokio::pin!(deadline);
         let mut canceled = false;
-        let (status, Msg(res)) = loop {
+        let (status, res) = loop {
             tokio::select! {
-                r = &mut result => break r.map_err(|e| anyhow::anyhow!("result of the {name} goal: {e:?}"))?,
+                r = &mut result => break r.with_context(|| format!("the result of the {name} goal"))?,
                 Some(fb) = feedback.next() => {
-                    if let Ok(Msg(fb)) = fb && let Ok(p) = from_msg(&fb.pose.pose) {
+                    if let Ok(p) = from_msg(&fb.pose.pose) {
                         if track.start.is_none() {
                             track.start = Some(p);
                         }
@@ -471,12 +465,12 @@ async fn acquire_all(
                 }
                 _ = &mut deadline, if !canceled => {
                     eprintln!("[acquire] {name}: no result within {} s, canceling", a.timeout);
-                    let _ = client.async_cancel_goal(id, sononav_runtime::ros2_client::builtin_interfaces::Time::ZERO).await;
+                    let _ = client.cancel(id).await;
                     canceled = true;
                 }
                 _ = shutdown.recv(), if !canceled => {
                     eprintln!("[acquire] interrupted, canceling the {name} goal");
-                    let _ = client.async_cancel_goal(id, sononav_runtime::ros2_client::builtin_interfaces::Time::ZERO).await;
+                    let _ = client.cancel(id).await;
                     canceled = true;
                 }
             }

@@ -1,10 +1,11 @@
 //! `sononav bag record` and `sononav bag play`: rosbag2 MCAP files to and from live DDS,
 //! untyped (payloads pass through as recorded), typed by sononav's topic table.
 
-use crate::dds::{profile, until};
+use crate::dds::until;
 use anyhow::{Context, bail};
 use futures::StreamExt;
 use sononav_bag::{BagWriter, qos_yaml};
+use sononav_runtime::qos::of_class as profile;
 
 /// A bag written to a file.
 type FileBag = BagWriter<std::io::BufWriter<std::fs::File>>;

@@ -13,7 +13,6 @@ use sim_probe::phantom::{Phantom, PhantomSpec};
 use sim_probe::{ImagingParams, Slicer, StdView};
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus};
-use sononav_runtime::action::Msg;
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -178,24 +177,17 @@ async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>,
     )?;
     let statuses = me.subscription::<ScanStatus>("/scan/status", qos::reliable_depth(100))?;
     let targets = me.subscription::<PoseStamped>("/probe/target_pose", qos::reliable_depth(100))?;
-    let found = tokio::time::timeout(Duration::from_secs(60), async {
-        client.goal_client().wait_for_service(me.raw()).await;
-        client.result_client().wait_for_service(me.raw()).await;
-    })
-    .await;
+    let found = tokio::time::timeout(Duration::from_secs(60), client.wait_for_server(&mut me)).await;
     if found.is_err() {
         bail!("the coordinator's action server did not appear within 60 s");
     }
     tokio::time::sleep(Duration::from_secs(2)).await;
     eprintln!("[latency] acquiring view {view} for up to {steps} steps");
-    let (id, resp) = client
-        .async_send_goal(Msg(AcquireViewGoal { view, max_steps: steps }))
-        .await
-        .map_err(|e| anyhow::anyhow!("goal: {e:?}"))?;
-    if !resp.accepted {
+    let (id, accepted) = client.send_goal(AcquireViewGoal { view, max_steps: steps }).await?;
+    if !accepted {
         bail!("goal rejected (see the coordinator's log)");
     }
-    let result = client.async_request_result(id);
+    let result = client.result(id);
     tokio::pin!(result);
     let deadline = tokio::time::sleep(Duration::from_secs(30 + 5 * steps as u64));
     tokio::pin!(deadline);
@@ -203,7 +195,7 @@ async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>,
     let mut sent: Vec<(i64, i64)> = vec![];
     loop {
         tokio::select! {
-            r = &mut result => { r.map_err(|e| anyhow::anyhow!("result: {e:?}"))?; break }
+            r = &mut result => { r?; break }
             s = statuses.recv() => {
                 if s.state == ScanStatus::STATE_NAVIGATING && s.step > 0 && s.detail.starts_with("coordinator: step") {
                     decision.push(s.header.stamp.to_nanos());

@@ -1,10 +1,11 @@
 //! `sononav topic list | echo | hz | pub` over DDS, for machines without a ROS 2 install:
 //! payloads are decoded with sononav's own message types.
 
-use crate::dds::{profile, until};
+use crate::dds::until;
 use anyhow::{Context, bail};
 use futures::StreamExt;
 use sononav_msgs::topics::{QosClass, lookup};
+use sononav_runtime::qos::of_class as profile;
 use sononav_runtime::{RawMessage, RosArgs, RosNode, Shutdown};
 use std::time::{Duration, Instant};
 

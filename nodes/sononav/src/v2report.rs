@@ -213,7 +213,7 @@ pub fn look_alikes(seed: u64, cache: &Path, out: &Path) -> anyhow::Result<()> {
     for spec in &specs {
         let ph = Phantom::generate_cached(spec, cache).map_err(anyhow::Error::msg)?;
         let slicer = Slicer::new(&ph.volume);
-        let la = v2::look_alikes(&ph, &slicer, &params).map_err(anyhow::Error::msg)?;
+        let la = sim_probe::phantom::look_alikes(&ph, &slicer, &params).map_err(anyhow::Error::msg)?;
         let d = sim_probe::phantom::difficulty(
             &ph,
             &slicer,

@@ -198,7 +198,7 @@ impl Subject {
 }
 
 /// A session's changes to its subject: v1's (offset and yaw, smooth deformation, gain).
-pub use crate::phantom::SessionChange as Session;
+pub use crate::spec::SessionChange as Session;
 
 /// Tissue labels of the grid and of the ray march.
 pub mod tissue {

@@ -12,11 +12,12 @@ pub mod anatomy;
 pub mod bmode;
 
 use crate::geom::{Mat3, Pose};
-use crate::phantom::{PhantomSize, PhantomSpec, StdView};
 use crate::reconstruct::{Compounding, FanClip, ReconConfig, TrackedFrame, reconstruct_into};
+use crate::spec::{PhantomSize, PhantomSpec};
 use crate::volume::Volume;
 use anatomy::{Body, Labels, Session, Subject};
 use bmode::{Chain, ConvexProbe};
+use scan_model::StdView;
 
 /// v2 volume placement (mm): 175 × 250 × 137.5 mm, T12 to the sacrum along y.
 pub const ORIGIN_MM: [f64; 3] = [350.0, -115.0, 0.0];
@@ -261,32 +262,6 @@ pub struct LookAlikes {
     pub down: f64,
     /// PSL / PSAP: the mirror pose across the midline.
     pub mirror: Option<f64>,
-}
-
-/// The look-alikes of each view at the patient's target level (v2 patients only).
-pub fn look_alikes(
-    ph: &crate::Phantom,
-    slicer: &crate::Slicer,
-    params: &crate::ImagingParams,
-) -> Result<Vec<LookAlikes>, String> {
-    let body = ph.body.as_deref().ok_or("look-alikes need a v2 patient (its anatomy)")?;
-    let kin = crate::ProbeKinematics::new(ph.skin.clone());
-    let k = ph.spec.target_level;
-    let (w, h) = (params.width, params.height);
-    let img = |v, level, side| slicer.slice(&view_pose(body, &kin, v, level, side), params);
-    Ok(StdView::ALL
-        .iter()
-        .map(|&v| {
-            let r = img(v, k, 1.0);
-            let s = |o: &[u8]| crate::ssim::ssim(&r, o, w, h);
-            LookAlikes {
-                view: v,
-                up: s(&img(v, k - 1, 1.0)),
-                down: s(&img(v, k + 1, 1.0)),
-                mirror: (v != StdView::Tsp).then(|| s(&img(v, k, -1.0))),
-            }
-        })
-        .collect())
 }
 
 /// Bumped whenever the anatomy, the imaging or the reconstruction changes what a spec makes,

@@ -1,0 +1,218 @@
+//! The coordinator node's loop over channels (no DDS): messages in, messages and action
+//! answers out, as the node sends them to the runtime.
+
+use coordinator::node::{CoordinatorNode, GoalEnd, Input, Io, NodeConfig, run};
+use coordinator::patient::SkinPatient;
+use coordinator::{Config, Machine};
+use scan_model::msg::{from_msg, to_msg};
+use scan_model::{Mat3, Pose, ProbeKinematics, SkinMap};
+use sononav_msgs::builtin_interfaces::Time;
+use sononav_msgs::geometry_msgs::PoseStamped;
+use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::sononav_msgs::{
+    AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, NavigationQ, ScanStatus, ViewRecognition,
+};
+use sononav_msgs::std_msgs::Header;
+use sononav_msgs::visualization_msgs::MarkerArray;
+use std::collections::VecDeque;
+
+const MS: i64 = 1_000_000;
+
+#[derive(Debug)]
+enum Out {
+    Target(PoseStamped),
+    Status(ScanStatus),
+    Markers(#[allow(dead_code)] MarkerArray),
+    Accepted,
+    Rejected,
+    Feedback(AcquireViewFeedback),
+    Result(GoalEnd, AcquireViewResult),
+}
+
+/// Inputs from a queue, each at its own time; outputs kept in order.
+struct ChanIo {
+    inputs: VecDeque<(i64, Input)>,
+    now: i64,
+    out: Vec<Out>,
+    accept: bool,
+}
+
+impl Io for ChanIo {
+    async fn recv(&mut self) -> Option<Input> {
+        let (t, i) = self.inputs.pop_front()?;
+        self.now = t;
+        Some(i)
+    }
+    fn now(&self) -> i64 {
+        self.now
+    }
+    fn target(&mut self, pose: PoseStamped) {
+        self.out.push(Out::Target(pose));
+    }
+    fn status(&mut self, status: ScanStatus) {
+        self.out.push(Out::Status(status));
+    }
+    fn markers(&mut self, markers: MarkerArray) {
+        self.out.push(Out::Markers(markers));
+    }
+    async fn accept_goal(&mut self) -> bool {
+        self.out.push(Out::Accepted);
+        self.accept
+    }
+    async fn reject_goal(&mut self) {
+        self.out.push(Out::Rejected);
+    }
+    fn feedback(&mut self, feedback: AcquireViewFeedback) {
+        self.out.push(Out::Feedback(feedback));
+    }
+    fn result(&mut self, end: GoalEnd, result: AcquireViewResult) {
+        self.out.push(Out::Result(end, result));
+    }
+}
+
+/// A flat table 20 × 20 cm at z = 0.1 m.
+fn node() -> CoordinatorNode {
+    let skin = SkinMap { x0: 0.0, y0: 0.0, dx: 0.01, dy: 0.01, nx: 21, ny: 21, heights: vec![0.1; 441] };
+    let kin = ProbeKinematics::new(skin);
+    let m = Machine::new(Config::default(), SkinPatient::new(kin, Some(Config::default().max_move()))).unwrap();
+    CoordinatorNode::new(NodeConfig { world_frame: "lbr_link_0".into(), min_nonzero: 0.3 }, m, vec![])
+}
+
+fn start_pose() -> Pose {
+    let down = Mat3::from_columns([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]);
+    Pose::new(down, [0.1, 0.1, 0.1])
+}
+
+fn header(t: i64) -> Header {
+    Header::new(Time::from_nanos(t), "lbr_link_0")
+}
+
+fn pose_in(t: i64, p: &Pose) -> (i64, Input) {
+    (t, Input::Pose(PoseStamped { header: header(t), pose: to_msg(p) }))
+}
+
+fn image_in(t: i64, fill: u8) -> (i64, Input) {
+    let img = Image {
+        header: header(t),
+        height: 150,
+        width: 150,
+        encoding: "mono8".into(),
+        is_bigendian: 0,
+        step: 150,
+        data: vec![fill; 150 * 150],
+    };
+    (t, Input::Image(img))
+}
+
+fn answers(t: i64, stamp: i64, action: u8) -> [(i64, Input); 2] {
+    let q = NavigationQ { header: header(stamp), q_values: [0.0; 10], action };
+    let r = ViewRecognition { header: header(stamp), probabilities: [0.9, 0.05, 0.03, 0.02], ..Default::default() };
+    [(t, Input::Decision(q)), (t, Input::Recognition(r))]
+}
+
+fn goal(t: i64, view: u8) -> (i64, Input) {
+    (t, Input::Goal(AcquireViewGoal { view, max_steps: 0 }))
+}
+
+/// What came out, briefly (for failure messages).
+fn kinds(out: &[Out]) -> Vec<String> {
+    out.iter()
+        .map(|o| match o {
+            Out::Status(s) => format!("Status({}, {:?})", s.state, s.detail),
+            Out::Markers(_) => "Markers".into(),
+            Out::Target(_) => "Target".into(),
+            Out::Feedback(f) => format!("Feedback({})", f.step),
+            Out::Result(e, r) => format!("Result({e:?}, {})", r.outcome),
+            o => format!("{o:?}"),
+        })
+        .collect()
+}
+
+async fn drive(inputs: Vec<(i64, Input)>, accept: bool) -> Vec<Out> {
+    let mut io = ChanIo { inputs: inputs.into(), now: 0, out: vec![], accept };
+    run(&mut io, &mut node()).await;
+    io.out
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_goal_steps_the_probe_feeds_back_and_a_cancel_ends_it() {
+    let t0 = 1_000 * MS;
+    let p0 = start_pose();
+    let mut inputs = vec![pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 0), image_in(t0 + 40 * MS, 80)];
+    inputs.extend(answers(t0 + 50 * MS, t0 + 40 * MS, 0));
+    inputs.push((t0 + 60 * MS, Input::Cancel));
+    let out = drive(inputs, true).await;
+    assert!(matches!(out.iter().find(|o| matches!(o, Out::Accepted)), Some(_)), "{:?}", kinds(&out));
+    // Action 0 (+x of the probe, 5 mm): the first target.
+    let target = out.iter().find_map(|o| if let Out::Target(t) = o { Some(t) } else { None }).expect("a target");
+    let p = from_msg(&target.pose).unwrap();
+    let (d, th) = p.distance(&p0);
+    assert!((d - 0.005).abs() < 1e-9 && th < 1e-9, "{d} m, {th} rad");
+    assert_eq!(target.header.frame_id, "lbr_link_0");
+    let fb = out.iter().find_map(|o| if let Out::Feedback(f) = o { Some(f) } else { None }).expect("feedback");
+    assert_eq!((fb.step, fb.candidates.len()), (1, 1), "P(PSL) 0.9 makes the pose a candidate");
+    let step_status = out.iter().find_map(|o| match o {
+        Out::Status(s) if s.detail == "coordinator: step 1" => Some(s),
+        _ => None,
+    });
+    assert_eq!(step_status.expect("step status").header.stamp.to_nanos(), t0 + 40 * MS, "stamped with the image");
+    match out.iter().rev().find(|o| matches!(o, Out::Result(..))) {
+        Some(Out::Result(GoalEnd::Canceled, r)) => assert_eq!(r.outcome, AcquireViewResult::OUTCOME_CANCELED),
+        other => panic!("canceled result expected, got {other:?}"),
+    }
+    assert!(out.iter().any(|o| matches!(o, Out::Markers(_))), "markers on each step");
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn bad_goals_are_rejected_and_shutdown_ends_a_goal_in_progress() {
+    let t0 = 1_000 * MS;
+    let p0 = start_pose();
+    // No pose or image yet: rejected with the reason on /scan/status; a view byte of 7: rejected.
+    let out = drive(vec![goal(t0, 0), pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 7)], true).await;
+    assert_eq!(out.iter().filter(|o| matches!(o, Out::Rejected)).count(), 2, "{:?}", kinds(&out));
+    assert!(!out.iter().any(|o| matches!(o, Out::Accepted | Out::Result(..))));
+    assert!(out.iter().any(|o| matches!(o, Out::Status(s) if s.detail.contains("goal rejected"))));
+    // Accepted, then the input ends (shutdown): the goal is canceled and answered.
+    let out = drive(vec![pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 1)], true).await;
+    assert!(out.iter().any(|o| matches!(o, Out::Result(GoalEnd::Canceled, _))), "{:?}", kinds(&out));
+    // A goal the transport could not accept is not executed.
+    let out = drive(vec![pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 1)], false).await;
+    assert!(!out.iter().any(|o| matches!(o, Out::Result(..) | Out::Feedback(_))), "{:?}", kinds(&out));
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn lost_coupling_holds_and_malformed_inputs_are_dropped() {
+    let t0 = 1_000 * MS;
+    let p0 = start_pose();
+    let mut bad = image_in(t0 + 10 * MS, 80);
+    if let Input::Image(i) = &mut bad.1 {
+        i.data.truncate(100);
+    }
+    let mut nan = pose_in(t0 + 10 * MS, &p0);
+    if let Input::Pose(p) = &mut nan.1 {
+        p.pose.position.x = f64::NAN;
+    }
+    let mut other_frame = pose_in(t0 + 10 * MS, &p0);
+    if let Input::Pose(p) = &mut other_frame.1 {
+        p.header.frame_id = "camera".into();
+    }
+    let inputs = vec![
+        pose_in(t0, &p0),
+        image_in(t0, 80),
+        goal(t0 + MS, 2),
+        bad,
+        nan,
+        other_frame,
+        // Gel only: coupling lost → hold at the probe's pose, goal aborted with the reason.
+        image_in(t0 + 40 * MS, 0),
+    ];
+    let out = drive(inputs, true).await;
+    let holds: Vec<_> =
+        out.iter().filter(|o| matches!(o, Out::Status(s) if s.state == ScanStatus::STATE_HOLDING)).collect();
+    assert!(!holds.is_empty(), "{:?}", kinds(&out));
+    let Some(Out::Status(h)) = holds.first() else { unreachable!() };
+    assert!(h.detail.contains("non-zero pixels"), "{}", h.detail);
+    let held = out.iter().find_map(|o| if let Out::Target(t) = o { Some(t) } else { None }).expect("held target");
+    assert!(from_msg(&held.pose).unwrap().distance(&p0).0 < 1e-9, "held where the probe is");
+    assert!(matches!(out.iter().find(|o| matches!(o, Out::Result(..))), Some(Out::Result(GoalEnd::Aborted, _))));
+}
