@@ -40,7 +40,7 @@ async fn parameters_rosout_and_sim_time_over_dds() {
     let args = RosArgs::parse(["--ros-args", "-r", "__node:=param_probe", "-p", "gain:=3", "-p", "use_sim_time:=true"])
         .unwrap();
     let defaults = Config { gain: 1.0, mode: "pose".into(), limits: Limits { tilt_deg: 30.0 } };
-    let (mut node, cfg) = RosNode::start_in(
+    let (node, cfg) = RosNode::start_in(
         &DiscoveryConfig { domain_id: DOMAIN, localhost_only: true },
         "unused_default_name",
         args,

@@ -7,7 +7,7 @@ use confidence_map::node::{ConfidenceNode, DropReason, Io, Output, run};
 use serde::{Deserialize, Serialize};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::RoiConfidence;
-use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
+use sononav_runtime::{Inputs, Publisher, RosArgs, RosNode, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
@@ -34,27 +34,19 @@ impl Default for Config {
 }
 
 struct DdsIo {
-    images: Subscription<Image>,
+    images: Inputs<Image>,
     confidence: Publisher<Image>,
     roi: Publisher<RoiConfidence>,
-    shutdown: Shutdown,
 }
 
 impl Io for DdsIo {
     async fn recv(&mut self) -> Option<Image> {
-        tokio::select! {
-            img = self.images.recv() => Some(img),
-            _ = self.shutdown.recv() => None,
-        }
+        self.images.recv().await
     }
 
     fn publish(&mut self, out: Output) {
-        if let Err(e) = self.confidence.publish(out.confidence) {
-            tracing::warn!("{e}");
-        }
-        if let Err(e) = self.roi.publish(out.roi) {
-            tracing::warn!("{e}");
-        }
+        self.confidence.send(out.confidence);
+        self.roi.send(out.roi);
     }
 
     fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
@@ -69,12 +61,11 @@ async fn main() -> anyhow::Result<()> {
     let downsample = usize::try_from(cfg.downsample).context("downsample must be ≥ 1")?;
     let mut core = ConfidenceNode::with_downsample(params, downsample).context("invalid confidence parameters")?;
     let mut io = DdsIo {
-        images: node.subscription(&cfg.image_topic, qos::sensor_data())?,
+        images: Inputs::new()?.topic(node.subscription(&cfg.image_topic, qos::sensor_data())?, |i| i),
         confidence: node.publisher(&cfg.confidence_topic, qos::sensor_data())?,
         roi: node.publisher(&cfg.roi_topic, qos::sensor_data())?,
-        shutdown: Shutdown::new()?,
     };
-    tracing::info!("{} → {} and {}", io.images.topic(), io.confidence.topic(), io.roi.topic());
+    tracing::info!("{} → {} and {}", cfg.image_topic, io.confidence.topic(), io.roi.topic());
     run(&mut io, &mut core).await;
     Ok(())
 }

@@ -13,10 +13,13 @@
 //!   interpolation from where the robot is + a ramped contact force; anything that forbids
 //!   commanding → a hold with its reason.
 //!
+//! - [`node`]: the node's loop without DDS (inputs in, messages out) behind an `Io` trait.
+//!
 //! Kinematics (URDF, FK, IK) live in `sononav-kinematics`; the simulated robot in `sim_probe`.
 
 pub mod commander;
 pub mod guard;
+pub mod node;
 
 pub use commander::{CommandConfig, Commander, Tick};
 pub use guard::{GuardConfig, Reject};

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use sim_probe::StdView;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{NavigationQ, ScanStatus};
-use sononav_runtime::{RosArgs, RosNode, Shutdown, qos};
+use sononav_runtime::{Inputs, RosArgs, RosNode, qos};
 use std::collections::HashMap;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -78,25 +78,21 @@ async fn main() -> anyhow::Result<()> {
     );
     let mut core = PolicyNode::new(size, cfg.stack_every_image)
         .with_prev_actions(policies.values().map(|p| p.meta.net.prev_inputs()).max().unwrap_or(0));
-    let images = node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?;
-    let statuses = node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
+    let mut inputs = Inputs::new()?
+        .topic(node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?, In::Image)
+        .topic(node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?, In::Status);
     let out = node.publisher::<NavigationQ>(&cfg.q_topic, qos::reliable())?;
-    let mut shutdown = Shutdown::new()?;
-    tracing::info!("{} → {}, active view {}", images.topic(), out.topic(), active.name());
-    loop {
-        tokio::select! {
-            img = images.recv() => {
+    tracing::info!("{} → {}, active view {}", cfg.image_topic, out.topic(), active.name());
+    while let Some(input) = inputs.recv().await {
+        match input {
+            In::Image(img) => {
                 let policy = &policies[&active];
                 match core.process(&img, &mut |obs: &[u8]| policy.act(obs).1) {
-                    Ok(q) => {
-                        if let Err(e) = out.publish(q) {
-                            tracing::warn!("{e}");
-                        }
-                    }
+                    Ok(q) => out.send(q),
                     Err(e) => tracing::warn!("dropped image stamped {} ns: {e}", img.header.stamp.to_nanos()),
                 }
             }
-            s = statuses.recv() => {
+            In::Status(s) => {
                 if let Ok(v) = s.view.parse::<StdView>()
                     && v != active
                 {
@@ -105,7 +101,10 @@ async fn main() -> anyhow::Result<()> {
                         active = v;
                         core.clear();
                     } else {
-                        tracing::warn!("the coordinator acquires {}, but no policy for it is loaded (parameter `views`)", v.name());
+                        tracing::warn!(
+                            "the coordinator acquires {}, but no policy for it is loaded (parameter `views`)",
+                            v.name()
+                        );
                     }
                 }
                 if s.state == ScanStatus::STATE_NAVIGATING {
@@ -117,8 +116,13 @@ async fn main() -> anyhow::Result<()> {
                     }
                 }
             }
-            _ = shutdown.recv() => break,
         }
     }
     Ok(())
+}
+
+/// The node's inputs.
+enum In {
+    Image(Image),
+    Status(ScanStatus),
 }

@@ -12,7 +12,7 @@ use sim_probe::{ImagingParams, Pose, ProbeKinematics, Quat, SkinMap, Slicer};
 use sononav_msgs::geometry_msgs::{PoseStamped, Transform, TransformStamped, Vector3};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::tf2_msgs::TFMessage;
-use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
+use sononav_runtime::{Inputs, Publisher, RosArgs, RosNode, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
@@ -134,44 +134,53 @@ async fn run_robot(mut node: RosNode, cfg: &Config) -> anyhow::Result<()> {
     }
     let slicer = Slicer::new(&volume);
     let params = ImagingParams::default();
-    let commands = node.subscription::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?;
     let state = node.publisher::<LBRState>("/lbr/state", qos::sensor_data())?;
     let image = node.publisher::<Image>(&cfg.image_topic, qos::sensor_data())?;
-    let mut shutdown = Shutdown::new()?;
     let dt = 1.0 / cfg.state_rate_hz;
-    let mut state_tick = tokio::time::interval(std::time::Duration::from_secs_f64(dt));
-    state_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut image_tick = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz));
-    image_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut inputs = Inputs::new()?
+        .topic(node.subscription::<LBRWrenchCommand>("/lbr/command/wrench", qos::sensor_data())?, RobotIn::Command)
+        .every(std::time::Duration::from_secs_f64(dt), || RobotIn::State)
+        .every(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz), || RobotIn::Image);
     let mut buf = vec![0u8; params.width * params.height];
     let mut failing = [false; 2];
     tracing::info!(
-        "robot mode: {} → /lbr/state at {} Hz, images at {} Hz",
-        commands.topic(),
+        "robot mode: /lbr/command/wrench → /lbr/state at {} Hz, images at {} Hz",
         cfg.state_rate_hz,
         cfg.rate_hz
     );
-    loop {
-        tokio::select! {
-            c = commands.recv() => {
+    while let Some(input) = inputs.recv().await {
+        match input {
+            RobotIn::Command(c) => {
                 if let Err(e) = robot.command(&c) {
                     tracing::warn!("{e}");
                 }
             }
-            _ = state_tick.tick() => {
+            RobotIn::State => {
                 robot.step(dt);
                 warn_once(&mut failing[0], "/lbr/state", state.publish(robot.state(node.now().to_nanos())));
             }
-            _ = image_tick.tick() => {
+            RobotIn::Image => {
                 slicer.slice_into(&robot.probe_pose(), &params, &mut buf);
                 let header = sononav_msgs::std_msgs::Header::new(node.now(), cfg.probe_frame.clone());
                 let img = Image::mono8(header, params.width as u32, params.height as u32, buf.clone());
                 warn_once(&mut failing[1], "/us/image_raw", image.publish(img));
             }
-            _ = shutdown.recv() => break,
         }
     }
     Ok(())
+}
+
+/// The robot mode's inputs: a command, the state period, the image period.
+enum RobotIn {
+    Command(sononav_msgs::lbr_fri_idl::LBRWrenchCommand),
+    State,
+    Image,
+}
+
+/// The pose mode's inputs.
+enum PoseIn {
+    Tick,
+    Target(PoseStamped),
 }
 
 /// Logs a failed publish once per streak of failures, and when it works again.
@@ -191,29 +200,22 @@ fn warn_once<E: std::fmt::Display>(failing: &mut bool, topic: &str, r: Result<()
 
 struct DdsIo {
     node: RosNode,
-    targets: Subscription<PoseStamped>,
+    inputs: Inputs<PoseIn>,
     image: Publisher<Image>,
     pose: Publisher<PoseStamped>,
-    tick: tokio::time::Interval,
-    shutdown: Shutdown,
 }
 
 impl Io for DdsIo {
     async fn next(&mut self) -> Option<Event> {
-        tokio::select! {
-            _ = self.tick.tick() => Some(Event::Tick(self.node.now())),
-            t = self.targets.recv() => Some(Event::Target(t)),
-            _ = self.shutdown.recv() => None,
-        }
+        Some(match self.inputs.recv().await? {
+            PoseIn::Tick => Event::Tick(self.node.now()),
+            PoseIn::Target(t) => Event::Target(t),
+        })
     }
 
     fn publish(&mut self, out: Output) {
-        if let Err(e) = self.image.publish(out.image) {
-            tracing::warn!("{e}");
-        }
-        if let Err(e) = self.pose.publish(out.pose) {
-            tracing::warn!("{e}");
-        }
+        self.image.send(out.image);
+        self.pose.send(out.pose);
     }
 
     fn rejected(&mut self, err: &TargetError) {
@@ -234,13 +236,13 @@ async fn main() -> anyhow::Result<()> {
     let (mut sim, patient_tf) = build(&cfg)?;
     let tf_static = node.publisher::<TFMessage>("/tf_static", qos::latched())?;
     tf_static.publish(patient_tf)?;
-    let mut tick = tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz));
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let targets = node.subscription(&cfg.target_topic, qos::reliable())?;
+    let inputs = Inputs::new()?
+        .every(std::time::Duration::from_secs_f64(1.0 / cfg.rate_hz), || PoseIn::Tick)
+        .topic(node.subscription(&cfg.target_topic, qos::reliable())?, PoseIn::Target);
     let image = node.publisher(&cfg.image_topic, qos::sensor_data())?;
     let pose = node.publisher(&cfg.pose_topic, qos::reliable())?;
-    tracing::info!("{} and {} at {} Hz; targets on {}", image.topic(), pose.topic(), cfg.rate_hz, targets.topic());
-    let mut io = DdsIo { node, targets, image, pose, tick, shutdown: Shutdown::new()? };
+    tracing::info!("{} and {} at {} Hz; targets on {}", image.topic(), pose.topic(), cfg.rate_hz, cfg.target_topic);
+    let mut io = DdsIo { node, inputs, image, pose };
     run(&mut io, &mut sim).await;
     Ok(())
 }

@@ -6,7 +6,7 @@
 use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 use sononav_msgs::sensor_msgs::Image;
-use sononav_runtime::{RosArgs, RosNode, Shutdown, qos};
+use sononav_runtime::{Inputs, RosArgs, RosNode, qos};
 use us_image::client::Client;
 use us_image::node::{UsImage, params};
 
@@ -55,20 +55,17 @@ async fn main() -> anyhow::Result<()> {
     let p = params(&cfg.crop_px, &cfg.crop_mm, cfg.out_size, cfg.out_spacing_mm).map_err(anyhow::Error::msg)?;
     let core = UsImage { params: p, frame_id: cfg.frame_id.clone() };
     let out = node.publisher::<Image>(&cfg.image_topic, qos::sensor_data())?;
-    let mut shutdown = Shutdown::new()?;
     match cfg.source.as_str() {
         "relay" => {
             let [sx, sy] =
                 <[f64; 2]>::try_from(cfg.relay_spacing_mm.as_slice()).ok().context("relay_spacing_mm: [x, y] in mm")?;
-            let input = node.subscription::<Image>(&cfg.relay_topic, qos::sensor_data())?;
-            tracing::info!("relaying {} → {}", input.topic(), out.topic());
-            loop {
-                tokio::select! {
-                    img = input.recv() => match core.relay(&img, [sx, sy]) {
-                        Ok(m) => { if let Err(e) = out.publish(m) { tracing::warn!("{e}"); } }
-                        Err(e) => tracing::warn!("dropped a frame stamped {} ns: {e}", img.header.stamp.to_nanos()),
-                    },
-                    _ = shutdown.recv() => break,
+            let mut input =
+                Inputs::new()?.topic(node.subscription::<Image>(&cfg.relay_topic, qos::sensor_data())?, |i| i);
+            tracing::info!("relaying {} → {}", cfg.relay_topic, out.topic());
+            while let Some(img) = input.recv().await {
+                match core.relay(&img, [sx, sy]) {
+                    Ok(m) => out.send(m),
+                    Err(e) => tracing::warn!("dropped a frame stamped {} ns: {e}", img.header.stamp.to_nanos()),
                 }
             }
         }
@@ -77,7 +74,7 @@ async fn main() -> anyhow::Result<()> {
             let addr = format!("{}:{port}", cfg.igtl_host);
             let device = cfg.igtl_device.clone();
             // The client blocks on its socket: a thread of its own, frames over a channel.
-            let (tx, mut rx) = tokio::sync::mpsc::channel(4);
+            let (tx, rx) = tokio::sync::mpsc::channel(4);
             std::thread::spawn(move || {
                 let mut client = Client::new(&addr);
                 let mut was_up = false;
@@ -108,16 +105,20 @@ async fn main() -> anyhow::Result<()> {
                 }
             });
             tracing::info!("OpenIGTLink client → {}", out.topic());
-            loop {
-                tokio::select! {
-                    m = rx.recv() => {
-                        let Some((h, img)) = m else { bail!("the OpenIGTLink client stopped") };
-                        match core.from_igtl(&h, &img, node.now()) {
-                            Ok(msg) => { if let Err(e) = out.publish(msg) { tracing::warn!("{e}"); } }
-                            Err(e) => tracing::warn!("dropped an IMAGE from {}: {e}", h.device),
-                        }
-                    }
-                    _ = shutdown.recv() => break,
+            // Each frame, then one `None` when the client thread has stopped.
+            let frames = futures::stream::unfold(Some(rx), |rx| async move {
+                let mut rx = rx?;
+                match rx.recv().await {
+                    Some(m) => Some((Some(m), Some(rx))),
+                    None => Some((None, None)),
+                }
+            });
+            let mut input = Inputs::new()?.stream(frames);
+            while let Some(m) = input.recv().await {
+                let Some((h, img)) = m else { bail!("the OpenIGTLink client stopped") };
+                match core.from_igtl(&h, &img, node.now()) {
+                    Ok(msg) => out.send(msg),
+                    Err(e) => tracing::warn!("dropped an IMAGE from {}: {e}", h.device),
                 }
             }
         }

@@ -6,7 +6,7 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::ViewRecognition;
-use sononav_runtime::{Publisher, RosArgs, RosNode, Shutdown, Subscription, qos};
+use sononav_runtime::{Inputs, Publisher, RosArgs, RosNode, qos};
 use view_recognizer::model::Net;
 use view_recognizer::node::{DropReason, Io, Recognizer, run};
 
@@ -35,23 +35,17 @@ impl Default for Config {
 }
 
 struct DdsIo {
-    images: Subscription<Image>,
+    images: Inputs<Image>,
     out: Publisher<ViewRecognition>,
-    shutdown: Shutdown,
 }
 
 impl Io for DdsIo {
     async fn recv(&mut self) -> Option<Image> {
-        tokio::select! {
-            img = self.images.recv() => Some(img),
-            _ = self.shutdown.recv() => None,
-        }
+        self.images.recv().await
     }
 
     fn publish(&mut self, out: ViewRecognition) {
-        if let Err(e) = self.out.publish(out) {
-            tracing::warn!("{e}");
-        }
+        self.out.send(out);
     }
 
     fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
@@ -75,11 +69,10 @@ async fn main() -> anyhow::Result<()> {
         .context("loading the recognizer weights (parameter `weights`)")?;
     let mut rec = Recognizer::new(net, size);
     let mut io = DdsIo {
-        images: node.subscription(&cfg.image_topic, qos::sensor_data())?,
+        images: Inputs::new()?.topic(node.subscription(&cfg.image_topic, qos::sensor_data())?, |i| i),
         out: node.publisher(&cfg.recognition_topic, qos::reliable())?,
-        shutdown: Shutdown::new()?,
     };
-    tracing::info!("{} → {} with {}", io.images.topic(), io.out.topic(), stem.display());
+    tracing::info!("{} → {} with {}", cfg.image_topic, io.out.topic(), stem.display());
     run(&mut io, &mut rec).await;
     Ok(())
 }
