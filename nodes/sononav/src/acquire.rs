@@ -14,7 +14,8 @@ use sim_probe::phantom::ViewsFile;
 use sim_probe::{ImagingParams, Pose, Slicer, StdView};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, ScanStatus};
-use sononav_runtime::{RosArgs, RosNode, qos};
+use sononav_runtime::action::{GoalClient, GoalId, GoalStatus};
+use sononav_runtime::{RosArgs, RosNode, Subscription, qos};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -385,7 +386,7 @@ async fn acquire_all(
     let mut rng = sim_probe::noise::Rng::new(a.seed ^ 0x57a7);
     // Give discovery of the feedback topic a moment too.
     tokio::time::sleep(Duration::from_millis(1000)).await;
-    let mut ring: VecDeque<(i64, Vec<u8>)> = VecDeque::new();
+    let mut ring: Ring = VecDeque::new();
     let mut last_pose: Option<Pose> = None;
     let mut rows = vec![];
     let mut tracks = vec![];
@@ -414,77 +415,17 @@ async fn acquire_all(
             );
         }
         let goal = AcquireViewGoal { view: view as u8, max_steps: a.max_steps };
-        // A goal refused (inputs not fresh yet, or the coordinator still holding) is retried.
-        let mut tries = 0;
-        let id = loop {
-            // A request sent before the server is matched is lost: time out and send again.
-            let sent = tokio::time::timeout(Duration::from_secs(5), client.send_goal(goal.clone())).await;
-            tries += 1;
-            match sent {
-                Ok(Ok((id, true))) => break id,
-                Ok(Ok(_)) => eprintln!("[acquire] {name}: goal rejected, retrying in 2 s"),
-                Ok(Err(e)) => eprintln!("[acquire] {name}: {e}, retrying"),
-                Err(_) => eprintln!("[acquire] {name}: no answer to the goal within 5 s, retrying"),
-            }
-            if tries as f64 * 7.0 > a.wait.max(35.0) {
-                bail!("the {name} goal was not accepted after {tries} tries (is the coordinator running? see its log)");
-            }
-            tokio::time::sleep(Duration::from_secs(2)).await;
-        };
+        let id = send_goal(&client, goal, &name, a.wait).await?;
         eprintln!("[acquire] {name}: goal accepted");
         let mut track = Track { start: last_pose, trajectory: vec![], rl_stop: None, final_image: None };
-        let mut feedback = Box::pin(client.feedback(id));
-        let result = client.result(id);
-        tokio::pin!(result);
-        let deadline = tokio::time::sleep(Duration::from_secs_f64(a.timeout));
-        tokio::pin!(deadline);
-        let mut canceled = false;
-        let (status, res) = loop {
-            tokio::select! {
-                r = &mut result => break r.with_context(|| format!("the result of the {name} goal"))?,
-                Some(fb) = feedback.next() => {
-                    if let Ok(p) = from_msg(&fb.pose.pose) {
-                        if track.start.is_none() {
-                            track.start = Some(p);
-                        }
-                        track.trajectory.push(p);
-                        eprintln!("[acquire] {name}: step {} candidates {}", fb.step, fb.candidates.len());
-                    }
-                }
-                img = images.recv() => {
-                    if ring.len() == 120 {
-                        ring.pop_front();
-                    }
-                    ring.push_back((img.header.stamp.to_nanos(), img.data));
-                }
-                s = statuses.recv() => {
-                    let first_stop = matches!(s.state, ScanStatus::STATE_REPOSITIONING | ScanStatus::STATE_GOING_TO_CANDIDATE);
-                    if s.view == name && first_stop && track.rl_stop.is_none() && let Ok(p) = from_msg(&s.probe_pose) {
-                        track.rl_stop = Some(p);
-                    }
-                }
-                _ = &mut deadline, if !canceled => {
-                    eprintln!("[acquire] {name}: no result within {} s, canceling", a.timeout);
-                    let _ = client.cancel(id).await;
-                    canceled = true;
-                }
-                _ = shutdown.recv(), if !canceled => {
-                    eprintln!("[acquire] interrupted, canceling the {name} goal");
-                    let _ = client.cancel(id).await;
-                    canceled = true;
-                }
-            }
-        };
+        let watch = Watch { images: &images, statuses: &statuses, timeout_s: a.timeout };
+        let (status, res, canceled) = follow(&client, id, &name, &watch, &mut ring, &mut track, &mut shutdown).await?;
         let stamp = res.image_stamp.to_nanos();
         // The result and the image it names travel on different topics: the image can arrive
         // just after the result, so wait briefly for it before scoring without an SSIM.
         let _ = tokio::time::timeout(Duration::from_secs(2), async {
             while stamp != 0 && !ring.iter().any(|(s, _)| *s == stamp) {
-                let img = images.recv().await;
-                if ring.len() == 120 {
-                    ring.pop_front();
-                }
-                ring.push_back((img.header.stamp.to_nanos(), img.data));
+                keep(&mut ring, images.recv().await);
             }
         })
         .await;
@@ -522,6 +463,99 @@ async fn acquire_all(
         place(&t.kin, &target, &poses, &node, &home).await.context("moving the probe back")?;
     }
     Ok((rows, tracks))
+}
+
+type Client = GoalClient<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>;
+
+/// Sends the goal until the coordinator accepts it: a goal refused (inputs not fresh yet, or
+/// the coordinator still holding) or lost (sent before the server was matched) is sent again.
+async fn send_goal(client: &Client, goal: AcquireViewGoal, name: &str, wait_s: f64) -> anyhow::Result<GoalId> {
+    let mut tries = 0;
+    loop {
+        let sent = tokio::time::timeout(Duration::from_secs(5), client.send_goal(goal.clone())).await;
+        tries += 1;
+        match sent {
+            Ok(Ok((id, true))) => return Ok(id),
+            Ok(Ok(_)) => eprintln!("[acquire] {name}: goal rejected, retrying in 2 s"),
+            Ok(Err(e)) => eprintln!("[acquire] {name}: {e}, retrying"),
+            Err(_) => eprintln!("[acquire] {name}: no answer to the goal within 5 s, retrying"),
+        }
+        if tries as f64 * 7.0 > wait_s.max(35.0) {
+            bail!("the {name} goal was not accepted after {tries} tries (is the coordinator running? see its log)");
+        }
+        tokio::time::sleep(Duration::from_secs(2)).await;
+    }
+}
+
+/// The last 120 images with their stamps (the result names its final image by stamp).
+type Ring = VecDeque<(i64, Vec<u8>)>;
+
+fn keep(ring: &mut Ring, img: Image) {
+    if ring.len() == 120 {
+        ring.pop_front();
+    }
+    ring.push_back((img.header.stamp.to_nanos(), img.data));
+}
+
+/// What a goal is followed on.
+struct Watch<'a> {
+    images: &'a Subscription<Image>,
+    statuses: &'a Subscription<ScanStatus>,
+    timeout_s: f64,
+}
+
+/// Follows a goal to its result: the trajectory from its feedback, the RL agent's own stop
+/// from `/scan/status`, the images; a goal past its timeout, or interrupted, is canceled (and
+/// its result still awaited). Returns the end status, the result and whether it was canceled.
+async fn follow(
+    client: &Client,
+    id: GoalId,
+    name: &str,
+    w: &Watch<'_>,
+    ring: &mut Ring,
+    track: &mut Track,
+    shutdown: &mut sononav_runtime::Shutdown,
+) -> anyhow::Result<(GoalStatus, AcquireViewResult, bool)> {
+    let mut feedback = Box::pin(client.feedback(id));
+    let result = client.result(id);
+    tokio::pin!(result);
+    let deadline = tokio::time::sleep(Duration::from_secs_f64(w.timeout_s));
+    tokio::pin!(deadline);
+    let mut canceled = false;
+    loop {
+        tokio::select! {
+            r = &mut result => {
+                let (status, res) = r.with_context(|| format!("the result of the {name} goal"))?;
+                return Ok((status, res, canceled));
+            }
+            Some(fb) = feedback.next() => {
+                if let Ok(p) = from_msg(&fb.pose.pose) {
+                    if track.start.is_none() {
+                        track.start = Some(p);
+                    }
+                    track.trajectory.push(p);
+                    eprintln!("[acquire] {name}: step {} candidates {}", fb.step, fb.candidates.len());
+                }
+            }
+            img = w.images.recv() => keep(ring, img),
+            s = w.statuses.recv() => {
+                let first_stop = matches!(s.state, ScanStatus::STATE_REPOSITIONING | ScanStatus::STATE_GOING_TO_CANDIDATE);
+                if s.view == name && first_stop && track.rl_stop.is_none() && let Ok(p) = from_msg(&s.probe_pose) {
+                    track.rl_stop = Some(p);
+                }
+            }
+            _ = &mut deadline, if !canceled => {
+                eprintln!("[acquire] {name}: no result within {} s, canceling", w.timeout_s);
+                let _ = client.cancel(id).await;
+                canceled = true;
+            }
+            _ = shutdown.recv(), if !canceled => {
+                eprintln!("[acquire] interrupted, canceling the {name} goal");
+                let _ = client.cancel(id).await;
+                canceled = true;
+            }
+        }
+    }
 }
 
 /// The table of a recorded scan: each coordinator end status (succeeded / failed) gives the

@@ -1,6 +1,6 @@
 //! `sononav bench …`: performance figures as ratios against a baseline run in the same command.
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use confidence_map::{ConfidenceSolver, Ordering, Params, npy};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -102,79 +102,14 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
         let fast_err = out_fast.iter().zip(&out).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         let fast_mean = out_fast.iter().zip(&out).map(|(a, b)| (a - b).abs()).sum::<f64>() / (n * n) as f64;
         fast_rows.push((t_fast.median_ms, fast_err, fast_mean));
-        // Different images, one per lane: one at a time, then as one batch (per map), with
-        // each lane kernel this CPU has.
-        let mut batch = confidence_map::batch::BatchSolver::new(n, n)?;
-        let mut kernels = confidence_map::batch::available_lanes();
-        if kernels.is_empty() {
-            kernels.push(0); // no lane kernel: the fallback, one image at a time
-        }
-        for want in kernels {
-            if !batch.use_lanes(want) {
-                batch.force_one_at_a_time();
-            }
-            let lanes = batch.lanes();
-            let imgs: Vec<Vec<f64>> = (0..lanes as u64).map(|s| synthetic_bmode(n, n, 7 + s)).collect();
-            let mut singles = vec![vec![0.0; n * n]; lanes];
-            let t_one = time_it(reps, || {
-                for (img, o) in imgs.iter().zip(singles.iter_mut()) {
-                    solver.compute_into(img, &params, o).expect("valid image");
-                }
-            });
-            let mut outs = vec![vec![0.0; n * n]; lanes];
-            let refs: Vec<&[f64]> = imgs.iter().map(|v| v.as_slice()).collect();
-            let t_batch = time_it(reps, || {
-                let mut o: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
-                for r in batch.compute_into(&refs, &params, &mut o) {
-                    r.expect("valid image");
-                }
-            });
-            let batch_diff = outs
-                .iter()
-                .zip(&singles)
-                .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
-                .fold(0.0, f64::max);
-            batch_rows.push((
-                n,
-                batch.kernel_name(),
-                t_one.median_ms / lanes as f64,
-                t_batch.median_ms / lanes as f64,
-                batch_diff,
-            ));
-        }
+        batch_rows.extend(batch_rows_of(n, &mut solver, &params, reps)?);
         let path = dir.join(format!("img{n}.npy"));
         npy::write_f64(std::fs::File::create(&path)?, n, n, &img)?;
         inputs.push(path.clone());
         rows.push((n, symbolic_ms, ours, t_amd, out, path, solver.factor_nnz(), amd.factor_nnz()));
     }
 
-    let mut monai: std::collections::HashMap<String, (f64, f64, String)> = Default::default();
-    let mut monai_note = String::new();
-    if with_monai {
-        let py = venv_python();
-        match ensure_monai(&py) {
-            Err(e) => monai_note = format!("MONAI not run: {e:#}"),
-            Ok(()) => {
-                let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/monai_confidence.py");
-                let out = Command::new(&py)
-                    .arg(&script)
-                    .args([params.alpha.to_string(), params.beta.to_string(), params.gamma.to_string()])
-                    .arg(reps.min(10).to_string())
-                    .args(&inputs)
-                    .output()
-                    .context("running MONAI")?;
-                if !out.status.success() {
-                    monai_note = format!("MONAI failed: {}", String::from_utf8_lossy(&out.stderr).trim());
-                }
-                for line in String::from_utf8_lossy(&out.stdout).lines() {
-                    if let [input, min, median, version] = line.split('\t').collect::<Vec<_>>()[..] {
-                        let ms = |s: &str| s.parse().unwrap_or(f64::NAN);
-                        monai.insert(input.to_string(), (ms(min), ms(median), version.to_string()));
-                    }
-                }
-            }
-        }
-    }
+    let (monai, monai_note) = if with_monai { run_monai(&params, reps, &inputs) } else { Default::default() };
 
     println!();
     println!(
@@ -218,6 +153,94 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+/// Per lane kernel this CPU has: different images, one per lane, one at a time and then as one
+/// batch (ms per map), and the largest difference between the two.
+fn batch_rows_of(
+    n: usize,
+    solver: &mut ConfidenceSolver,
+    params: &Params,
+    reps: usize,
+) -> anyhow::Result<Vec<(usize, &'static str, f64, f64, f64)>> {
+    let mut rows = vec![];
+    let mut batch = confidence_map::batch::BatchSolver::new(n, n)?;
+    let mut kernels = confidence_map::batch::available_lanes();
+    if kernels.is_empty() {
+        kernels.push(0); // no lane kernel: the fallback, one image at a time
+    }
+    for want in kernels {
+        if !batch.use_lanes(want) {
+            batch.force_one_at_a_time();
+        }
+        let lanes = batch.lanes();
+        let imgs: Vec<Vec<f64>> = (0..lanes as u64).map(|s| synthetic_bmode(n, n, 7 + s)).collect();
+        let mut singles = vec![vec![0.0; n * n]; lanes];
+        let t_one = time_it(reps, || {
+            for (img, o) in imgs.iter().zip(singles.iter_mut()) {
+                solver.compute_into(img, params, o).expect("valid image");
+            }
+        });
+        let mut outs = vec![vec![0.0; n * n]; lanes];
+        let refs: Vec<&[f64]> = imgs.iter().map(|v| v.as_slice()).collect();
+        let t_batch = time_it(reps, || {
+            let mut o: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
+            for r in batch.compute_into(&refs, params, &mut o) {
+                r.expect("valid image");
+            }
+        });
+        let batch_diff = outs
+            .iter()
+            .zip(&singles)
+            .flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs()))
+            .fold(0.0, f64::max);
+        rows.push((
+            n,
+            batch.kernel_name(),
+            t_one.median_ms / lanes as f64,
+            t_batch.median_ms / lanes as f64,
+            batch_diff,
+        ));
+    }
+    Ok(rows)
+}
+
+/// MONAI's maps of the same images (median ms and version per input), or why it did not run.
+fn run_monai(
+    params: &Params,
+    reps: usize,
+    inputs: &[std::path::PathBuf],
+) -> (std::collections::HashMap<String, (f64, f64, String)>, String) {
+    let mut monai: std::collections::HashMap<String, (f64, f64, String)> = Default::default();
+    let mut monai_note = String::new();
+    let py = venv_python();
+    match ensure_monai(&py) {
+        Err(e) => monai_note = format!("MONAI not run: {e:#}"),
+        Ok(()) => {
+            let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch_scripts/monai_confidence.py");
+            let out = Command::new(&py)
+                .arg(&script)
+                .args([params.alpha.to_string(), params.beta.to_string(), params.gamma.to_string()])
+                .arg(reps.min(10).to_string())
+                .args(inputs)
+                .output();
+            match out {
+                Err(e) => monai_note = format!("MONAI not run: {e}"),
+                Ok(out) => {
+                    if !out.status.success() {
+                        monai_note = format!("MONAI failed: {}", String::from_utf8_lossy(&out.stderr).trim());
+                    }
+                    for line in String::from_utf8_lossy(&out.stdout).lines() {
+                        if let [input, min, median, version] = line.split('\t').collect::<Vec<_>>()[..] {
+                            let ms = |s: &str| s.parse().unwrap_or(f64::NAN);
+                            monai.insert(input.to_string(), (ms(min), ms(median), version.to_string()));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (monai, monai_note)
 }
 
 /// Bag write and read throughput on 150×150 mono8 images, against writing and reading the

@@ -330,35 +330,8 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Msgs { command } => match command {
-            MsgsCommand::List => {
-                for t in schema::known_types() {
-                    println!("{t}");
-                }
-            }
-            MsgsCommand::Show { type_name } => match schema::definition(&type_name) {
-                Some(text) => print!("{text}"),
-                None => bail!("unknown type {type_name:?}; `sononav msgs list` shows the known ones"),
-            },
-            MsgsCommand::Schema { type_name } => {
-                let text = schema::ros2msg_schema(&type_name)
-                    .with_context(|| format!("{type_name:?}; `sononav msgs list` shows the known ones"))?;
-                print!("{text}");
-            }
-        },
-        Command::Confidence { input, out, params, png } => {
-            let img = png_gray::read(&input)?;
-            let params = params.params();
-            let map = confidence_map::confidence_map(&img.data, img.height, img.width, &params)
-                .with_context(|| format!("confidence map of {}", input.display()))?;
-            let f = std::fs::File::create(&out).with_context(|| format!("creating {}", out.display()))?;
-            npy::write_f64(std::io::BufWriter::new(f), img.height, img.width, &map)
-                .with_context(|| format!("writing {}", out.display()))?;
-            if let Some(p) = png {
-                png_gray::write_unit(&p, img.height, img.width, &map)?;
-            }
-            eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
-        }
+        Command::Msgs { command } => msgs(command)?,
+        Command::Confidence { input, out, params, png } => confidence(&input, &out, params.params(), png.as_deref())?,
         Command::Phantom(args) => phantom::run(args)?,
         Command::TrainRecognizer(a) => recognizer::train_cmd(a)?,
         Command::TrainPolicy(a) => policy::train(a)?,
@@ -368,119 +341,172 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Acquire(a) => acquire::run(a)?,
         Command::Reconstruct(a) => sweep::reconstruct_cmd(a)?,
         Command::Sweep(a) => sweep::sweep_cmd(a)?,
-        Command::Launch { file } => {
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-            let flag = stop.clone();
-            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-            // Installed before any node starts, so an early Ctrl-C is not lost.
-            let mut int =
-                rt.block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()) })?;
-            let mut term =
-                rt.block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) })?;
-            std::thread::spawn(move || {
-                rt.block_on(async {
-                    tokio::select! {
-                        _ = int.recv() => {}
-                        _ = term.recv() => {}
-                    }
-                });
-                flag.store(true, std::sync::atomic::Ordering::SeqCst);
-            });
-            launch::run(&file, stop)?
-        }
+        Command::Launch { file } => launch_until_signal(&file)?,
         Command::EvaluateRecognizer(a) => recognizer::evaluate_cmd(a)?,
         Command::Param { command } => runtime()?.block_on(param(command))?,
-        Command::Topic { command } => {
-            let rt = runtime()?;
-            match command {
-                TopicCommand::List { wait } => rt.block_on(topic::list(wait))?,
-                TopicCommand::Echo { topic, count, full } => rt.block_on(topic::echo(&topic, count, full))?,
-                TopicCommand::Hz { topic, duration } => rt.block_on(topic::hz(&topic, duration))?,
-                TopicCommand::Pub { topic, type_name, yaml, rate, count } => {
-                    if !(rate > 0.0 && rate.is_finite()) || count == 0 {
-                        bail!("--rate must be positive and --count ≥ 1");
-                    }
-                    rt.block_on(topic::publish(&topic, &type_name, &yaml, rate, count))?
-                }
+        Command::Topic { command } => topic_cmd(command)?,
+        Command::Bag { command } => bag(command)?,
+        Command::Bench { command } => bench_cmd(command)?,
+    }
+    Ok(())
+}
+
+fn msgs(command: MsgsCommand) -> anyhow::Result<()> {
+    match command {
+        MsgsCommand::List => {
+            for t in schema::known_types() {
+                println!("{t}");
             }
         }
-        Command::Bag { command } => match command {
-            BagCommand::Info { path } => bag_info(&path)?,
-            BagCommand::Record { out, topics, all, duration, max_messages } => {
-                let specs: Vec<bagcmd::TopicArg> = if all {
-                    sononav_msgs::topics::SONONAV_TOPICS
-                        .iter()
-                        .map(|t| bagcmd::TopicArg { name: t.name.into(), type_name: t.type_name.into(), qos: t.qos })
-                        .collect()
-                } else {
-                    topics.iter().map(|t| bagcmd::parse_topic(t)).collect::<anyhow::Result<_>>()?
-                };
-                runtime()?.block_on(bagcmd::record(&out, &specs, duration, max_messages))?;
+        MsgsCommand::Show { type_name } => match schema::definition(&type_name) {
+            Some(text) => print!("{text}"),
+            None => bail!("unknown type {type_name:?}; `sononav msgs list` shows the known ones"),
+        },
+        MsgsCommand::Schema { type_name } => {
+            let text = schema::ros2msg_schema(&type_name)
+                .with_context(|| format!("{type_name:?}; `sononav msgs list` shows the known ones"))?;
+            print!("{text}");
+        }
+    }
+    Ok(())
+}
+
+fn confidence(
+    input: &std::path::Path,
+    out: &std::path::Path,
+    params: Params,
+    png: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let img = png_gray::read(input)?;
+    let map = confidence_map::confidence_map(&img.data, img.height, img.width, &params)
+        .with_context(|| format!("confidence map of {}", input.display()))?;
+    let f = std::fs::File::create(out).with_context(|| format!("creating {}", out.display()))?;
+    npy::write_f64(std::io::BufWriter::new(f), img.height, img.width, &map)
+        .with_context(|| format!("writing {}", out.display()))?;
+    if let Some(p) = png {
+        png_gray::write_unit(p, img.height, img.width, &map)?;
+    }
+    eprintln!("{}x{} map written to {}", img.height, img.width, out.display());
+    Ok(())
+}
+
+/// Runs a launch file until SIGINT / SIGTERM (installed before any node starts, so an early
+/// Ctrl-C is not lost).
+fn launch_until_signal(file: &std::path::Path) -> anyhow::Result<()> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = stop.clone();
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    // Installed before any node starts, so an early Ctrl-C is not lost.
+    let mut int = rt.block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::interrupt()) })?;
+    let mut term = rt.block_on(async { tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) })?;
+    std::thread::spawn(move || {
+        rt.block_on(async {
+            tokio::select! {
+                _ = int.recv() => {}
+                _ = term.recv() => {}
             }
-            BagCommand::Play { path, rate, repeat, topics, remap, start_offset, delay } => {
-                let remaps = remap
+        });
+        flag.store(true, std::sync::atomic::Ordering::SeqCst);
+    });
+    launch::run(file, stop)
+}
+
+fn topic_cmd(command: TopicCommand) -> anyhow::Result<()> {
+    let rt = runtime()?;
+    match command {
+        TopicCommand::List { wait } => rt.block_on(topic::list(wait))?,
+        TopicCommand::Echo { topic, count, full } => rt.block_on(topic::echo(&topic, count, full))?,
+        TopicCommand::Hz { topic, duration } => rt.block_on(topic::hz(&topic, duration))?,
+        TopicCommand::Pub { topic, type_name, yaml, rate, count } => {
+            if !(rate > 0.0 && rate.is_finite()) || count == 0 {
+                bail!("--rate must be positive and --count ≥ 1");
+            }
+            rt.block_on(topic::publish(&topic, &type_name, &yaml, rate, count))?
+        }
+    }
+    Ok(())
+}
+
+fn bag(command: BagCommand) -> anyhow::Result<()> {
+    match command {
+        BagCommand::Info { path } => bag_info(&path)?,
+        BagCommand::Record { out, topics, all, duration, max_messages } => {
+            let specs: Vec<bagcmd::TopicArg> = if all {
+                sononav_msgs::topics::SONONAV_TOPICS
                     .iter()
-                    .map(|r| r.split_once(":=").map(|(a, b)| (a.to_string(), b.to_string())))
-                    .collect::<Option<Vec<_>>>()
-                    .with_context(|| format!("--remap {remap:?}: expected FROM:=TO"))?;
-                let o =
-                    bagcmd::PlayOptions { rate, repeat, topics, remaps, start_offset_s: start_offset, delay_s: delay };
-                runtime()?.block_on(bagcmd::play(&path, &o))?;
-            }
-            BagCommand::Replay { path, through, out, topic, params, weights } => match through.as_str() {
-                "confidence" => bagcmd::replay_confidence(&path, &out, topic.as_deref(), params.params())?,
-                "recognizer" => bagcmd::replay_recognizer(&path, &out, topic.as_deref(), weights.as_deref())?,
-                other => bail!("--through {other:?}: confidence or recognizer (the policy joins with the coordinator)"),
-            },
+                    .map(|t| bagcmd::TopicArg { name: t.name.into(), type_name: t.type_name.into(), qos: t.qos })
+                    .collect()
+            } else {
+                topics.iter().map(|t| bagcmd::parse_topic(t)).collect::<anyhow::Result<_>>()?
+            };
+            runtime()?.block_on(bagcmd::record(&out, &specs, duration, max_messages))?;
+        }
+        BagCommand::Play { path, rate, repeat, topics, remap, start_offset, delay } => {
+            let remaps = remap
+                .iter()
+                .map(|r| r.split_once(":=").map(|(a, b)| (a.to_string(), b.to_string())))
+                .collect::<Option<Vec<_>>>()
+                .with_context(|| format!("--remap {remap:?}: expected FROM:=TO"))?;
+            let o = bagcmd::PlayOptions { rate, repeat, topics, remaps, start_offset_s: start_offset, delay_s: delay };
+            runtime()?.block_on(bagcmd::play(&path, &o))?;
+        }
+        BagCommand::Replay { path, through, out, topic, params, weights } => match through.as_str() {
+            "confidence" => bagcmd::replay_confidence(&path, &out, topic.as_deref(), params.params())?,
+            "recognizer" => bagcmd::replay_recognizer(&path, &out, topic.as_deref(), weights.as_deref())?,
+            other => bail!("--through {other:?}: confidence or recognizer (the policy joins with the coordinator)"),
         },
-        Command::Bench { command } => match command {
-            BenchCommand::Confidence { sizes, reps, no_monai } => {
-                if sizes.iter().any(|&n| n < 2) || reps == 0 {
-                    bail!("sizes must be ≥ 2 and reps ≥ 1");
-                }
-                bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
+    }
+    Ok(())
+}
+
+fn bench_cmd(command: BenchCommand) -> anyhow::Result<()> {
+    match command {
+        BenchCommand::Confidence { sizes, reps, no_monai } => {
+            if sizes.iter().any(|&n| n < 2) || reps == 0 {
+                bail!("sizes must be ≥ 2 and reps ≥ 1");
             }
-            BenchCommand::Env { steps } => {
-                if steps == 0 {
-                    bail!("steps must be ≥ 1");
-                }
-                policy::bench_env(steps)?;
+            bench::confidence(&sizes, reps, Params::default(), !no_monai)?;
+        }
+        BenchCommand::Env { steps } => {
+            if steps == 0 {
+                bail!("steps must be ≥ 1");
             }
-            BenchCommand::Policy { reps, threads } => {
-                if reps == 0 || threads < 1 {
-                    bail!("reps and threads must be ≥ 1");
-                }
-                policy::bench_policy(reps, threads)?;
+            policy::bench_env(steps)?;
+        }
+        BenchCommand::Policy { reps, threads } => {
+            if reps == 0 || threads < 1 {
+                bail!("reps and threads must be ≥ 1");
             }
-            BenchCommand::Recognizer { weights, reps, threads } => {
-                if reps == 0 || threads < 1 {
-                    bail!("reps and threads must be ≥ 1");
-                }
-                recognizer::bench(weights, reps, threads)?;
+            policy::bench_policy(reps, threads)?;
+        }
+        BenchCommand::Recognizer { weights, reps, threads } => {
+            if reps == 0 || threads < 1 {
+                bail!("reps and threads must be ≥ 1");
             }
-            BenchCommand::Bag { frames } => {
-                if frames == 0 {
-                    bail!("frames must be ≥ 1");
-                }
-                bench::bag(frames)?;
+            recognizer::bench(weights, reps, threads)?;
+        }
+        BenchCommand::Bag { frames } => {
+            if frames == 0 {
+                bail!("frames must be ≥ 1");
             }
-            BenchCommand::Reconstruct { reps } => bench::reconstruct(reps)?,
-            BenchCommand::Phantom { small } => bench::phantom(small)?,
-            BenchCommand::Latency { steps, domain, view } => {
-                if steps == 0 {
-                    bail!("steps must be ≥ 1");
-                }
-                let v: scan_model::StdView = view.parse()?;
-                latency::run(steps, domain, v.index() as u8)?
+            bench::bag(frames)?;
+        }
+        BenchCommand::Reconstruct { reps } => bench::reconstruct(reps)?,
+        BenchCommand::Phantom { small } => bench::phantom(small)?,
+        BenchCommand::Latency { steps, domain, view } => {
+            if steps == 0 {
+                bail!("steps must be ≥ 1");
             }
-            BenchCommand::Slice { slices, small, model } => {
-                if slices == 0 {
-                    bail!("slices must be ≥ 1");
-                }
-                let model = model.parse::<sim_probe::PhantomModel>().map_err(anyhow::Error::msg)?;
-                bench::slice(slices, small, model)?;
+            let v: scan_model::StdView = view.parse()?;
+            latency::run(steps, domain, v.index() as u8)?
+        }
+        BenchCommand::Slice { slices, small, model } => {
+            if slices == 0 {
+                bail!("slices must be ≥ 1");
             }
-        },
+            let model = model.parse::<sim_probe::PhantomModel>().map_err(anyhow::Error::msg)?;
+            bench::slice(slices, small, model)?;
+        }
     }
     Ok(())
 }

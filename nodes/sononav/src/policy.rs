@@ -389,50 +389,7 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         let mut cases = vec![];
         for &view in &views {
             let t = Instant::now();
-            let mut c = match m.as_str() {
-                "random" => evaluate_view(
-                    &phs,
-                    view,
-                    EnvConfig { asr: false, ..Default::default() },
-                    starts,
-                    a.protocol.seed,
-                    &mut Mover::Random,
-                ),
-                "supervised" => evaluate_view(
-                    &phs,
-                    view,
-                    EnvConfig { asr: false, ..Default::default() },
-                    starts,
-                    a.protocol.seed,
-                    &mut Mover::Supervised,
-                ),
-                "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" => {
-                    let asr = m.contains("asr");
-                    let stem = match &a.policies {
-                        Some(d) => d.join(policy_name(view, asr)),
-                        None => shipped_policy(view, asr),
-                    };
-                    let policy = load_policy(&stem, view).with_context(|| {
-                        format!("policy for {} ({m}); train one with `sononav train-policy`", view.name())
-                    })?;
-                    let cfg = DqnConfig::cpu(asr);
-                    let env = policy.env_config(EnvConfig { asr: false, ..cfg.env });
-                    let mut f = |obs: &[u8]| policy.act(obs).0;
-                    if m.ends_with("+dl") {
-                        let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref()));
-                        let rec = rec.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
-                        let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
-                        let cc =
-                            coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
-                        let mut agents = rl_policy::dual::Agents { policy: &mut f, recognizer: &mut r };
-                        rl_policy::dual::evaluate_view(&phs, view, env, cc, starts, a.protocol.seed, &mut agents)
-                    } else {
-                        evaluate_view(&phs, view, env, starts, a.protocol.seed, &mut Mover::Policy(&mut f))
-                    }
-                }
-                other => bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, random or supervised"),
-            }
-            .map_err(anyhow::Error::msg)?;
+            let mut c = eval_method(&a, m, view, &phs, starts, &mut recognizer)?;
             eprintln!("{m} {}: {} cases in {:.0} s", view.name(), c.len(), t.elapsed().as_secs_f64());
             cases.append(&mut c);
         }
@@ -457,51 +414,114 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
     );
     println!("{table}");
     if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir)?;
-        std::fs::write(dir.join("results.md"), &table)?;
-        let json = serde_json_like(&rows);
-        std::fs::write(dir.join("results.json"), json)?;
-        // Every episode, for the distributions behind the means; `volume` is the index in
-        // the benchmark's split (10–24 for train-rest). And every step of the environment's
-        // episodes (the +dl methods run through the coordinator, which keeps no trace):
-        // where a policy leaves the supervised path.
-        let mut csv = String::from(
-            "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg,lateral_mm,along_mm,yaw_deg,class\n",
-        );
-        let mut steps = String::from(
-            "method,view,volume,start,step,position_mm,orientation_deg,step_mm,action,supervised_action\n",
-        );
-        for (m, cases) in &all_cases {
-            let mut start = std::collections::HashMap::new();
-            for c in cases {
-                let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
-                let (view, volume) = (c.view.name(), c.volume + skip);
-                csv += &format!(
-                    "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3},{:.3},{:.3},{:.3},{}\n",
-                    c.d_mm,
-                    c.theta_deg,
-                    c.ssim,
-                    c.steps,
-                    c.start_d_mm,
-                    c.start_theta_deg,
-                    c.offset.lateral_mm,
-                    c.offset.along_mm,
-                    c.offset.yaw_deg,
-                    c.outcome.name()
-                );
-                for (i, t) in c.trace.iter().enumerate() {
-                    steps += &format!(
-                        "{m},{view},{volume},{k},{i},{:.3},{:.3},{},{:?},{:?}\n",
-                        t.d_mm, t.theta_deg, t.step_mm, t.action, t.supervised
-                    );
-                }
-                *k += 1;
+        write_evaluation(dir, &table, &rows, &all_cases, skip)?;
+    }
+    Ok(())
+}
+
+/// One method's cases for one view (the +dl methods load the recognizer once, into `recognizer`).
+fn eval_method(
+    a: &EvalArgs,
+    m: &str,
+    view: StdView,
+    phs: &[Phantom],
+    starts: rl_policy::evaluate::Starts,
+    recognizer: &mut Option<anyhow::Result<view_recognizer::node::Recognizer>>,
+) -> anyhow::Result<Vec<rl_policy::evaluate::Case>> {
+    let cases = match m {
+        "random" => evaluate_view(
+            phs,
+            view,
+            EnvConfig { asr: false, ..Default::default() },
+            starts,
+            a.protocol.seed,
+            &mut Mover::Random,
+        ),
+        "supervised" => evaluate_view(
+            phs,
+            view,
+            EnvConfig { asr: false, ..Default::default() },
+            starts,
+            a.protocol.seed,
+            &mut Mover::Supervised,
+        ),
+        "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" => {
+            let asr = m.contains("asr");
+            let stem = match &a.policies {
+                Some(d) => d.join(policy_name(view, asr)),
+                None => shipped_policy(view, asr),
+            };
+            let policy = load_policy(&stem, view)
+                .with_context(|| format!("policy for {} ({m}); train one with `sononav train-policy`", view.name()))?;
+            let cfg = DqnConfig::cpu(asr);
+            let env = policy.env_config(EnvConfig { asr: false, ..cfg.env });
+            let mut f = |obs: &[u8]| policy.act(obs).0;
+            if m.ends_with("+dl") {
+                let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref()));
+                let rec = rec.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
+                let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
+                let cc = coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
+                let mut agents = rl_policy::dual::Agents { policy: &mut f, recognizer: &mut r };
+                rl_policy::dual::evaluate_view(phs, view, env, cc, starts, a.protocol.seed, &mut agents)
+            } else {
+                evaluate_view(phs, view, env, starts, a.protocol.seed, &mut Mover::Policy(&mut f))
             }
         }
-        std::fs::write(dir.join("cases.csv"), csv)?;
-        std::fs::write(dir.join("steps.csv"), steps)?;
-        eprintln!("wrote {}/results.{{md,json}}, cases.csv and steps.csv", dir.display());
+        other => bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, random or supervised"),
+    };
+    cases.map_err(anyhow::Error::msg)
+}
+
+/// results.md, results.json, cases.csv and steps.csv of an evaluation in `dir`.
+fn write_evaluation(
+    dir: &Path,
+    table: &str,
+    rows: &[rl_policy::evaluate::Summary],
+    all_cases: &[(String, Vec<rl_policy::evaluate::Case>)],
+    skip: usize,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("results.md"), table)?;
+    std::fs::write(dir.join("results.json"), results_json(rows)?)?;
+    // Every episode, for the distributions behind the means; `volume` is the index in
+    // the benchmark's split (10–24 for train-rest). And every step of the environment's
+    // episodes (the +dl methods run through the coordinator, which keeps no trace):
+    // where a policy leaves the supervised path.
+    let mut csv = String::from(
+        "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg,lateral_mm,along_mm,yaw_deg,class\n",
+    );
+    let mut steps =
+        String::from("method,view,volume,start,step,position_mm,orientation_deg,step_mm,action,supervised_action\n");
+    for (m, cases) in all_cases {
+        let mut start = std::collections::HashMap::new();
+        for c in cases {
+            let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
+            let (view, volume) = (c.view.name(), c.volume + skip);
+            csv += &format!(
+                "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3},{:.3},{:.3},{:.3},{}\n",
+                c.d_mm,
+                c.theta_deg,
+                c.ssim,
+                c.steps,
+                c.start_d_mm,
+                c.start_theta_deg,
+                c.offset.lateral_mm,
+                c.offset.along_mm,
+                c.offset.yaw_deg,
+                c.outcome.name()
+            );
+            for (i, t) in c.trace.iter().enumerate() {
+                steps += &format!(
+                    "{m},{view},{volume},{k},{i},{:.3},{:.3},{},{:?},{:?}\n",
+                    t.d_mm, t.theta_deg, t.step_mm, t.action, t.supervised
+                );
+            }
+            *k += 1;
+        }
     }
+    std::fs::write(dir.join("cases.csv"), csv)?;
+    std::fs::write(dir.join("steps.csv"), steps)?;
+    eprintln!("wrote {}/results.{{md,json}}, cases.csv and steps.csv", dir.display());
     Ok(())
 }
 
@@ -679,26 +699,31 @@ fn load_recognizer(stem: Option<&Path>) -> anyhow::Result<view_recognizer::node:
 }
 
 /// The summary rows as JSON (serde_yaml's JSON-compatible flow output is not JSON; write it by hand).
-fn serde_json_like(rows: &[rl_policy::evaluate::Summary]) -> String {
-    let items: Vec<String> = rows
+/// The Table III rows as JSON: mean and standard deviation of each measure.
+fn results_json(rows: &[rl_policy::evaluate::Summary]) -> anyhow::Result<String> {
+    #[derive(serde::Serialize)]
+    struct Row<'a> {
+        method: &'a str,
+        view: &'a str,
+        position_mm: [f64; 2],
+        orientation_deg: [f64; 2],
+        ssim: [f64; 2],
+        reached: f64,
+        cases: usize,
+    }
+    let rows: Vec<Row> = rows
         .iter()
-        .map(|r| {
-            format!(
-                "{{\"method\": \"{}\", \"view\": \"{}\", \"position_mm\": [{:.4}, {:.4}], \"orientation_deg\": [{:.4}, {:.4}], \"ssim\": [{:.5}, {:.5}], \"reached\": {:.4}, \"cases\": {}}}",
-                r.method,
-                r.view,
-                r.d_mm.0,
-                r.d_mm.1,
-                r.theta_deg.0,
-                r.theta_deg.1,
-                r.ssim.0,
-                r.ssim.1,
-                r.reached,
-                r.cases
-            )
+        .map(|r| Row {
+            method: &r.method,
+            view: &r.view,
+            position_mm: [r.d_mm.0, r.d_mm.1],
+            orientation_deg: [r.theta_deg.0, r.theta_deg.1],
+            ssim: [r.ssim.0, r.ssim.1],
+            reached: r.reached,
+            cases: r.cases,
         })
         .collect();
-    format!("[\n  {}\n]\n", items.join(",\n  "))
+    Ok(serde_json::to_string_pretty(&rows)? + "\n")
 }
 
 /// Environment steps per second including the confidence map, against the same steps

@@ -308,43 +308,7 @@ pub fn evaluate_cmd(a: EvalArgs) -> anyhow::Result<()> {
 fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyhow::Result<()> {
     use view_recognizer::Class;
     let threshold = Protocol::default().ssim_min;
-    let imaging = ImagingParams::default();
-    let patients = data.patients()?;
-    let specs = sim_probe::benchmark::volumes_of(patients.model, split, data.seed, data.size()?);
-    let mut refs = vec![];
-    // SSIM of each view with itself moved half a pitch and one pitch along the spine.
-    let mut shifted = [[(f64::INFINITY, f64::NEG_INFINITY); 2]; 3];
-    // The explicit look-alikes: each view one level up and down and on the other side.
-    let mut explicit = Dataset { size: imaging.width, ..Default::default() };
-    let mut explicit_kind = vec![];
-    let protocol = Protocol::default();
-    for (vi, spec) in specs.iter().enumerate() {
-        let ph = sim_probe::Phantom::generate_cached(spec, &patients.cache).map_err(anyhow::Error::msg)?;
-        let slicer = sim_probe::Slicer::new(&ph.volume);
-        for (v, kind, p) in view_recognizer::dataset::look_alike_poses(&ph, 5, 0x7e57 ^ vi as u64) {
-            if protocol.label(&p, &ph.views, |_| 1.0) == Some(Class::Background) {
-                explicit.push(&slicer.slice(&p, &imaging), Class::Background, vi as u16);
-                explicit_kind.push((v, kind));
-            }
-        }
-        let kin = sim_probe::ProbeKinematics::new(ph.skin.clone());
-        let r = ph.reference_images(&slicer, &imaging).map(|(_, img)| img);
-        for (k, (_, pose)) in ph.views.iter().enumerate() {
-            for (j, f) in [0.5, 1.0].into_iter().enumerate() {
-                for sign in [-1.0, 1.0] {
-                    let (dx, dy) = ph.from_anatomy(0.0, sign * f * ph.anatomy.pitch);
-                    let mut q = *pose;
-                    q.translation[0] += dx / 1000.0;
-                    q.translation[1] += dy / 1000.0;
-                    let img = slicer.slice(&kin.on_skin(&q), &imaging);
-                    let s = sim_probe::ssim::ssim(&r[k], &img, imaging.width, imaging.height);
-                    let e = &mut shifted[k][j];
-                    *e = (e.0.min(s), e.1.max(s));
-                }
-            }
-        }
-        refs.push(r);
-    }
+    let LookAlikeImages { refs, shifted, explicit, explicit_kind } = look_alike_images(split, data)?;
     let pred = train::predict(net, test, 64);
     // Predictions of the look-alike backgrounds; `rest` scores everything else.
     let (mut alike, mut rest) = ([0u64; 4], Confusion::default());
@@ -395,8 +359,75 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
         rest.macro_scores().f1
     );
     println!("{}", rest.markdown());
+    own_look_alikes(net, test, &explicit, &explicit_kind);
+    Ok(())
+}
+
+/// The references and look-alikes of the test volumes.
+struct LookAlikeImages {
+    /// Each test volume's reference image per view.
+    refs: Vec<[Vec<u8>; 3]>,
+    /// Per view, (min, max) SSIM of the reference with the view moved ½ and 1 pitch along the spine.
+    shifted: [[(f64, f64); 2]; 3],
+    /// Backgrounds at each view's look-alike sites, and which site each is.
+    explicit: Dataset,
+    explicit_kind: Vec<(sim_probe::StdView, view_recognizer::dataset::LookAlike)>,
+}
+
+fn look_alike_images(split: Split, data: &DataArgs) -> anyhow::Result<LookAlikeImages> {
+    use view_recognizer::Class;
+    let imaging = ImagingParams::default();
+    let patients = data.patients()?;
+    let specs = sim_probe::benchmark::volumes_of(patients.model, split, data.seed, data.size()?);
+    let mut refs = vec![];
+    // SSIM of each view with itself moved half a pitch and one pitch along the spine.
+    let mut shifted = [[(f64::INFINITY, f64::NEG_INFINITY); 2]; 3];
+    // The explicit look-alikes: each view one level up and down and on the other side.
+    let mut explicit = Dataset { size: imaging.width, ..Default::default() };
+    let mut explicit_kind = vec![];
+    let protocol = Protocol::default();
+    for (vi, spec) in specs.iter().enumerate() {
+        let ph = sim_probe::Phantom::generate_cached(spec, &patients.cache).map_err(anyhow::Error::msg)?;
+        let slicer = sim_probe::Slicer::new(&ph.volume);
+        for (v, kind, p) in view_recognizer::dataset::look_alike_poses(&ph, 5, 0x7e57 ^ vi as u64) {
+            if protocol.label(&p, &ph.views, |_| 1.0) == Some(Class::Background) {
+                explicit.push(&slicer.slice(&p, &imaging), Class::Background, vi as u16);
+                explicit_kind.push((v, kind));
+            }
+        }
+        let kin = sim_probe::ProbeKinematics::new(ph.skin.clone());
+        let r = ph.reference_images(&slicer, &imaging).map(|(_, img)| img);
+        for (k, (_, pose)) in ph.views.iter().enumerate() {
+            for (j, f) in [0.5, 1.0].into_iter().enumerate() {
+                for sign in [-1.0, 1.0] {
+                    let (dx, dy) = ph.from_anatomy(0.0, sign * f * ph.anatomy.pitch);
+                    let mut q = *pose;
+                    q.translation[0] += dx / 1000.0;
+                    q.translation[1] += dy / 1000.0;
+                    let img = slicer.slice(&kin.on_skin(&q), &imaging);
+                    let s = sim_probe::ssim::ssim(&r[k], &img, imaging.width, imaging.height);
+                    let e = &mut shifted[k][j];
+                    *e = (e.0.min(s), e.1.max(s));
+                }
+            }
+        }
+        refs.push(r);
+    }
+    Ok(LookAlikeImages { refs, shifted, explicit, explicit_kind })
+}
+
+/// Each view's look-alikes: how many the net calls that view (a false positive) or any view,
+/// and each view's precision with them added to the test set.
+fn own_look_alikes(
+    net: &Net,
+    test: &Dataset,
+    explicit: &Dataset,
+    explicit_kind: &[(sim_probe::StdView, view_recognizer::dataset::LookAlike)],
+) {
+    use view_recognizer::Class;
+    let pct = |v: u64, n: u64| 100.0 * v as f64 / n.max(1) as f64;
     // Each view's look-alikes: how many the net calls that view (a false positive) or any view.
-    let pred_x = train::predict(net, &explicit, 64);
+    let pred_x = train::predict(net, explicit, 64);
     println!("## The views' own look-alikes ({} images: 5 per site and test volume)\n", explicit.len());
     println!("| view | look-alike | images | predicted as the view | as any view |\n|---|---|---|---|---|");
     let kinds = [
@@ -441,7 +472,6 @@ fn look_alikes(net: &Net, test: &Dataset, split: Split, data: &DataArgs) -> anyh
         );
     }
     println!();
-    Ok(())
 }
 
 fn report(c: &Confusion, what: &str, out: Option<&Path>) -> anyhow::Result<()> {
@@ -457,14 +487,12 @@ fn report(c: &Confusion, what: &str, out: Option<&Path>) -> anyhow::Result<()> {
     println!("accuracy {:.3} over {} images", c.accuracy(), c.total());
     if let Some(dir) = out {
         std::fs::create_dir_all(dir)?;
-        let json = format!(
-            "{{\"macro\": {{\"precision\": {:.6}, \"recall\": {:.6}, \"f1\": {:.6}}}, \"accuracy\": {:.6}, \"confusion\": {:?}}}\n",
-            m.precision,
-            m.recall,
-            m.f1,
-            c.accuracy(),
-            c.m
-        );
+        let json = serde_json::json!({
+            "macro": { "precision": m.precision, "recall": m.recall, "f1": m.f1 },
+            "accuracy": c.accuracy(),
+            "confusion": c.m,
+        });
+        let json = serde_json::to_string_pretty(&json)? + "\n";
         std::fs::write(dir.join("metrics.json"), json)?;
         std::fs::write(dir.join("confusion.md"), c.markdown())?;
         c.png(&dir.join("confusion.png"), 64)?;

@@ -209,6 +209,51 @@ struct Checkpoint {
     best: Option<(usize, f64)>,
 }
 
+/// One pass over `train` in `order`: (summed loss, right predictions, images seen).
+#[allow(clippy::too_many_arguments)]
+fn one_epoch(
+    net: &mut Net,
+    opt: &mut nn::Optimizer,
+    train: &Dataset,
+    order: &[usize],
+    cfg: &TrainConfig,
+    class_w: &Tensor,
+    rng: &mut sim_probe::noise::Rng,
+    epoch: usize,
+    progress: bool,
+) -> Result<(f64, usize, usize), String> {
+    let steps = train.len().div_ceil(cfg.batch);
+    let device = class_w.device();
+    let bar = if progress { indicatif::ProgressBar::new(steps as u64) } else { indicatif::ProgressBar::hidden() };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("{}/{}", epoch + 1, cfg.epochs));
+    let (mut loss_sum, mut right, mut seen) = (0.0, 0usize, 0usize);
+    for chunk in order.chunks(cfg.batch) {
+        let j = Jitter { gain: cfg.gain_jitter, shift: cfg.shift_jitter, zoom: cfg.zoom_jitter };
+        let jitter = (j.gain > 0.0 || j.shift > 0.0 || j.zoom > 0.0).then_some((&mut *rng, j));
+        let (xs, ys) = batch(train, chunk, &cfg.model, jitter, device);
+        let logits = net.forward_t(&xs, true);
+        let loss = logits.cross_entropy_loss(&ys, Some(class_w), tch::Reduction::Mean, -100, 0.0);
+        opt.backward_step(&loss);
+        let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+        if !l.is_finite() {
+            return Err(format!("the loss diverged (NaN/inf) at epoch {}", epoch + 1));
+        }
+        loss_sum += l * chunk.len() as f64;
+        right += i64::try_from(logits.argmax(-1, false).eq_tensor(&ys).sum(Kind::Int64)).map_err(|e| e.to_string())?
+            as usize;
+        seen += chunk.len();
+        bar.inc(1);
+        bar.set_message(format!("loss {:.4} acc {:.3}", loss_sum / seen as f64, right as f64 / seen as f64));
+    }
+    bar.finish_and_clear();
+    Ok((loss_sum, right, seen))
+}
+
 /// Trains on `train`, validating on `val` after each epoch. Writes into `out`: `train.csv`,
 /// `checkpoint.{safetensors,yaml}` + `checkpoint_state.yaml` each epoch (resumed from when
 /// `resume`), every epoch's weights as `epochs/NN.{safetensors,yaml}`, with `keep_best`
@@ -268,7 +313,6 @@ pub fn train(
         counts.iter().map(|&c| if c == 0 { 0.0 } else { (train.len() as f32 / (4.0 * c as f32)).sqrt() }).collect();
     let class_w = Tensor::from_slice(&weights).to_device(device);
     let mut rng = sim_probe::noise::Rng::new(cfg.seed ^ 0x7a11);
-    let steps = train.len().div_ceil(cfg.batch);
     let mut logs = vec![];
     for epoch in first_epoch..cfg.epochs {
         // Checked before each epoch, so a resumed run that had already stopped stays stopped.
@@ -290,33 +334,8 @@ pub fn train(
         for i in (1..order.len()).rev() {
             order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
         }
-        let bar = if progress { indicatif::ProgressBar::new(steps as u64) } else { indicatif::ProgressBar::hidden() };
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("epoch {prefix} [{bar:30}] {pos}/{len} {msg} ({eta})")
-                .expect("valid template")
-                .progress_chars("=> "),
-        );
-        bar.set_prefix(format!("{}/{}", epoch + 1, cfg.epochs));
-        let (mut loss_sum, mut right, mut seen) = (0.0, 0usize, 0usize);
-        for chunk in order.chunks(cfg.batch) {
-            let j = Jitter { gain: cfg.gain_jitter, shift: cfg.shift_jitter, zoom: cfg.zoom_jitter };
-            let jitter = (j.gain > 0.0 || j.shift > 0.0 || j.zoom > 0.0).then_some((&mut rng, j));
-            let (xs, ys) = batch(train, chunk, &cfg.model, jitter, device);
-            let logits = net.forward_t(&xs, true);
-            let loss = logits.cross_entropy_loss(&ys, Some(&class_w), tch::Reduction::Mean, -100, 0.0);
-            opt.backward_step(&loss);
-            let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
-            if !l.is_finite() {
-                return Err(format!("the loss diverged (NaN/inf) at epoch {}", epoch + 1));
-            }
-            loss_sum += l * chunk.len() as f64;
-            right += i64::try_from(logits.argmax(-1, false).eq_tensor(&ys).sum(Kind::Int64))
-                .map_err(|e| e.to_string())? as usize;
-            seen += chunk.len();
-            bar.inc(1);
-            bar.set_message(format!("loss {:.4} acc {:.3}", loss_sum / seen as f64, right as f64 / seen as f64));
-        }
-        bar.finish_and_clear();
+        let (loss_sum, right, seen) =
+            one_epoch(&mut net, &mut opt, train, &order, cfg, &class_w, &mut rng, epoch, progress)?;
         let val_f1 = if val.is_empty() { f64::NAN } else { confusion(&net, val).macro_scores().f1 };
         let log = EpochLog {
             epoch: epoch + 1,

@@ -436,6 +436,47 @@ impl Body {
         (pl.to_world(base), pl.to_world(add(base, scale(dir, l.sp_length))))
     }
 
+    /// The sacrum (a continuous plate, tapering caudally, with the median crest's tubercles and
+    /// four pairs of posterior foramina) and the posterior iliac crests beside it.
+    fn sacrum_shapes(&self) -> Vec<(u8, Shape, bool)> {
+        use tissue::*;
+        let a = &self.subject;
+        let mut out: Vec<(u8, Shape, bool)> = vec![];
+        let s1 = self.vertebrae[6];
+        let l5 = &a.levels[5];
+        let sw = |p: Vec3| s1.to_world(p);
+        for k in 0..4 {
+            let kv = -(k as f64) * 22.0 * a.scale;
+            let half_w = (0.5 * l5.facet_width + 8.0 - 5.0 * k as f64) * a.scale;
+            out.push((
+                BONE,
+                Shape::Box(sw([0.0, kv, -3.0]), s1.rotation, [half_w, SACRUM_TOP * a.scale, 4.0], 2.0),
+                false,
+            ));
+            out.push((BONE, Shape::Ellipsoid(sw([0.0, kv + 2.0, 3.0]), s1.rotation, [3.5, 7.0, 4.5 * a.scale]), false));
+            for sg in [-1.0, 1.0] {
+                let f = if sg > 0.0 { a.left[5] } else { a.right[5] };
+                out.push((
+                    0,
+                    Shape::Ellipsoid(
+                        sw([sg * (19.0 - 1.5 * k as f64) * a.scale * f, kv - 11.0 * a.scale, -3.0]),
+                        s1.rotation,
+                        [3.5, 3.5, 6.0],
+                    ),
+                    true,
+                ));
+            }
+        }
+        // Posterior iliac crests lateral to L5–S1, rising from deep laterally to the posterior
+        // superior iliac spines, each side its own distance.
+        for (sg, d) in [(-1.0, a.iliac[1]), (1.0, a.iliac[0])] {
+            let c = sw([sg * d * a.scale, 8.0 * a.scale, 2.0]);
+            let r = s1.rotation.mul(&rot(1, sg * 0.5)).mul(&rot(0, -0.25));
+            out.push((BONE, Shape::Ellipsoid(c, r, [9.0 * a.scale, 34.0 * a.scale, 14.0 * a.scale]), false));
+        }
+        out
+    }
+
     fn build_shapes(&mut self) {
         use tissue::*;
         let a = self.subject.clone();
@@ -553,40 +594,7 @@ impl Body {
                 false,
             ));
         }
-        // The sacrum: a continuous plate (no interlaminar windows), tapering caudally, with the
-        // median crest's tubercles and four pairs of posterior foramina.
-        let s1 = self.vertebrae[6];
-        let l5 = &a.levels[5];
-        let sw = |p: Vec3| s1.to_world(p);
-        for k in 0..4 {
-            let kv = -(k as f64) * 22.0 * a.scale;
-            let half_w = (0.5 * l5.facet_width + 8.0 - 5.0 * k as f64) * a.scale;
-            out.push((
-                BONE,
-                Shape::Box(sw([0.0, kv, -3.0]), s1.rotation, [half_w, SACRUM_TOP * a.scale, 4.0], 2.0),
-                false,
-            ));
-            out.push((BONE, Shape::Ellipsoid(sw([0.0, kv + 2.0, 3.0]), s1.rotation, [3.5, 7.0, 4.5 * a.scale]), false));
-            for sg in [-1.0, 1.0] {
-                let f = if sg > 0.0 { a.left[5] } else { a.right[5] };
-                out.push((
-                    0,
-                    Shape::Ellipsoid(
-                        sw([sg * (19.0 - 1.5 * k as f64) * a.scale * f, kv - 11.0 * a.scale, -3.0]),
-                        s1.rotation,
-                        [3.5, 3.5, 6.0],
-                    ),
-                    true,
-                ));
-            }
-        }
-        // Posterior iliac crests lateral to L5–S1, rising from deep laterally to the posterior
-        // superior iliac spines, each side its own distance.
-        for (sg, d) in [(-1.0, a.iliac[1]), (1.0, a.iliac[0])] {
-            let c = sw([sg * d * a.scale, 8.0 * a.scale, 2.0]);
-            let r = s1.rotation.mul(&rot(1, sg * 0.5)).mul(&rot(0, -0.25));
-            out.push((BONE, Shape::Ellipsoid(c, r, [9.0 * a.scale, 34.0 * a.scale, 14.0 * a.scale]), false));
-        }
+        out.extend(self.sacrum_shapes());
         self.shapes = out;
     }
 }
