@@ -286,3 +286,52 @@ fn sibling_modules_do_not_use_each_other() {
     }
     assert!(cycles.is_empty(), "module cycles:\n{}", cycles.join("\n"));
 }
+
+/// `Result<…, String>` types in `code` (the error argument at the top level of the brackets).
+fn string_results(code: &str) -> Vec<usize> {
+    let mut out = vec![];
+    for (at, _) in code.match_indices("Result<") {
+        let rest = &code[at + "Result<".len()..];
+        let (mut depth, mut last_comma, mut end) = (1i32, None, None);
+        for (i, c) in rest.char_indices() {
+            match c {
+                '<' | '(' | '[' => depth += 1,
+                '>' | ')' | ']' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = Some(i);
+                        break;
+                    }
+                }
+                ',' if depth == 1 => last_comma = Some(i),
+                _ => {}
+            }
+        }
+        if let (Some(c), Some(e)) = (last_comma, end)
+            && rest[c + 1..e].trim() == "String"
+        {
+            out.push(code[..at].matches('\n').count() + 1);
+        }
+    }
+    out
+}
+
+#[test]
+fn the_string_result_check_finds_one() {
+    assert_eq!(string_results("fn a() -> Result<Vec<(u8, u8)>, String> {}\nfn b() -> Result<String, E> {}"), vec![1]);
+    assert_eq!(string_results("x: Box<dyn Fn() -> std::result::Result<(), String>>"), vec![1]);
+}
+
+#[test]
+fn libraries_return_typed_errors_not_strings() {
+    let mut found = vec![];
+    for (f, code) in product_sources() {
+        let rel = f.strip_prefix(root()).unwrap().to_string_lossy().to_string();
+        // Binaries (node mains, the sononav CLI) use anyhow.
+        if rel.ends_with("/main.rs") || rel.starts_with("nodes/sononav/") || rel.contains("/src/bin/") {
+            continue;
+        }
+        found.extend(string_results(&code).into_iter().map(|l| format!("{rel}:{l}")));
+    }
+    assert!(found.is_empty(), "Result<_, String> in libraries (use a thiserror enum):\n{}", found.join("\n"));
+}

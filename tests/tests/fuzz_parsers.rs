@@ -238,7 +238,7 @@ fn mcap_chunks_that_claim_huge_sizes_are_damage() {
         let t = std::time::Instant::now();
         let r = sononav_bag::read_bytes(&b);
         assert!(t.elapsed().as_millis() < 500, "{claim}: {:?}", t.elapsed());
-        let damage = r.map(|r| r.damage).unwrap_or_else(Some);
+        let damage = r.map(|r| r.damage).unwrap_or_else(|e| Some(e.to_string()));
         eprintln!("{claim}: {damage:?}");
         assert!(damage.is_some(), "{claim}: no damage reported");
     }

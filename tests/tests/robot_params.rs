@@ -82,13 +82,13 @@ async fn param_set_is_applied_and_used_or_refused_with_the_reason() {
         // A read-only safety limit: refused, with the reason; the value stays.
         let r = me.set_parameter_of(node, "guard.max_force_n", &ParamValue::Double(1000.0), T).await.unwrap();
         let reason = r.expect_err("a safety limit cannot be raised on a running node");
-        assert!(reason.contains("read-only"), "{reason}");
+        assert!(reason.0.contains("read-only"), "{reason}");
         assert_eq!(get(&mut me, "guard.max_force_n").await, ParamValue::Double(15.0));
 
         // A live parameter with a value its validation refuses: the reason names the bound.
         let r = me.set_parameter_of(node, "contact_force_n", &ParamValue::Double(40.0), T).await.unwrap();
         let reason = r.expect_err("40 N is above the guard's force bounds");
-        assert!(reason.contains("contact_force_n"), "{reason}");
+        assert!(reason.0.contains("contact_force_n"), "{reason}");
         assert_eq!(get(&mut me, "contact_force_n").await, ParamValue::Double(5.0));
         // Wrong type: refused too.
         let r = me.set_parameter_of(node, "contact_force_n", &ParamValue::String("lots".into()), T).await.unwrap();

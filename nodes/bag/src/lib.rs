@@ -20,6 +20,8 @@ pub enum BagError {
     Io { path: String, source: std::io::Error },
     #[error("{path}: not a readable MCAP file: {reason}")]
     Format { path: String, reason: String },
+    #[error("not a readable MCAP stream: {0}")]
+    Stream(String),
     #[error("writing the bag: {0}")]
     Write(String),
     #[error("topic {0} was not added to the bag")]
@@ -201,7 +203,10 @@ pub fn read(path: &Path) -> Result<ReadResult, BagError> {
     let file = resolve_mcap(path)?;
     let p = file.display().to_string();
     let bytes = std::fs::read(&file).map_err(|source| BagError::Io { path: p.clone(), source })?;
-    read_bytes(&bytes).map_err(|reason| BagError::Format { path: p, reason })
+    read_bytes(&bytes).map_err(|e| match e {
+        BagError::Stream(reason) => BagError::Format { path: p, reason },
+        e => e,
+    })
 }
 
 /// A rosbag2 folder → the first `.mcap` inside; a file → itself.
@@ -222,10 +227,10 @@ pub fn resolve_mcap(path: &Path) -> Result<std::path::PathBuf, BagError> {
 }
 
 /// Reads a bag held in memory.
-pub fn read_bytes(bytes: &[u8]) -> Result<ReadResult, String> {
+pub fn read_bytes(bytes: &[u8]) -> Result<ReadResult, BagError> {
     // Chunk CRCs are checked so that a damaged chunk is reported, never passed on as data.
     let stream = mcap::MessageStream::new_with_options(bytes, mcap::read::Options::ValidateChunkCrcs.into())
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| BagError::Stream(e.to_string()))?;
     let mut messages = Vec::new();
     let mut schemas = BTreeMap::new();
     let mut damage = None;

@@ -89,7 +89,7 @@ fn truncated_and_corrupted_bags_deliver_the_intact_prefix_and_say_why() {
                 assert!(r.damage.is_some() || r.messages.len() == full.len(), "cut {cut}: damage not reported");
                 assert_eq!(r.messages[..], full[..r.messages.len()], "cut {cut}: a delivered message differs");
             }
-            Err(e) => assert!(!e.is_empty()),
+            Err(e) => assert!(!e.to_string().is_empty()),
         }
     }
     // Flip bytes in the middle of the data section (inside a compressed chunk).

@@ -6,6 +6,15 @@
 use crate::{Event, Finish, Machine, Nanos, Output, Patient, State};
 use scan_model::{Pose, StdView};
 
+/// Why an in-process goal gave no episode.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    #[error("goal refused: {0}")]
+    Refused(String),
+    #[error("no result within {0} frames")]
+    NoResult(usize),
+}
+
 /// What the runner needs of a simulated probe.
 pub trait SimProbe {
     /// Moves the probe to `pose` (the robot's job; skin following included) and images there.
@@ -45,7 +54,7 @@ pub fn run<P: Patient, S: SimProbe>(
     max_steps: u32,
     mut decide: impl FnMut(&mut S) -> usize,
     mut recognize: impl FnMut(&mut S) -> [f64; 4],
-) -> Result<Episode, String> {
+) -> Result<Episode, RunError> {
     let mut now: Nanos = 1_000_000_000;
     let mut ep = Episode {
         finish: Finish {
@@ -88,7 +97,7 @@ pub fn run<P: Patient, S: SimProbe>(
     handle(m, sim, now, Event::Image { stamp: now }, &mut ep);
     now += 1_000_000;
     if let Some(f) = handle(m, sim, now, Event::Goal { view, max_steps }, &mut ep) {
-        return Err(format!("goal refused: {}", f.message));
+        return Err(RunError::Refused(f.message));
     }
     // Each frame: pose, image, the agents' answers, a tick. Bounded: every step takes a few frames.
     let limit = 40 * (max_steps.max(m.config().step.max_steps as u32) as usize + 10);
@@ -117,5 +126,5 @@ pub fn run<P: Patient, S: SimProbe>(
             }
         }
     }
-    Err(format!("no result within {limit} frames"))
+    Err(RunError::NoResult(limit))
 }

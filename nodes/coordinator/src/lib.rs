@@ -286,6 +286,15 @@ pub enum Output {
     Dropped(String),
 }
 
+/// Which input is stale.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+enum Stale {
+    #[error("no probe pose for more than {0} s")]
+    Pose(f64),
+    #[error("no image for more than {0} s")]
+    Image(f64),
+}
+
 /// The coordinator.
 pub struct Machine<P: Patient> {
     cfg: Config,
@@ -480,13 +489,13 @@ impl<P: Patient> Machine<P> {
         out
     }
 
-    fn inputs_fresh(&self, now: Nanos) -> Result<(), String> {
+    fn inputs_fresh(&self, now: Nanos) -> Result<(), Stale> {
         let limit = (self.cfg.stale_s * NS) as Nanos;
         if self.pose.is_none() || now - self.last_pose_at > limit {
-            return Err(format!("no probe pose for more than {} s", self.cfg.stale_s));
+            return Err(Stale::Pose(self.cfg.stale_s));
         }
         if self.last_image.is_none() || now - self.last_image_at > limit {
-            return Err(format!("no image for more than {} s", self.cfg.stale_s));
+            return Err(Stale::Image(self.cfg.stale_s));
         }
         Ok(())
     }

@@ -142,7 +142,7 @@ async fn a_goal_steps_the_probe_feeds_back_and_a_cancel_ends_it() {
     inputs.extend(answers(t0 + 50 * MS, t0 + 40 * MS, 0));
     inputs.push((t0 + 60 * MS, Input::Cancel));
     let out = drive(inputs, true).await;
-    assert!(matches!(out.iter().find(|o| matches!(o, Out::Accepted)), Some(_)), "{:?}", kinds(&out));
+    assert!(out.iter().any(|o| matches!(o, Out::Accepted)), "{:?}", kinds(&out));
     // Action 0 (+x of the probe, 5 mm): the first target.
     let target = out.iter().find_map(|o| if let Out::Target(t) = o { Some(t) } else { None }).expect("a target");
     let p = from_msg(&target.pose).unwrap();

@@ -17,6 +17,7 @@ use sononav_msgs::sensor_msgs::JointState;
 use sononav_msgs::sononav_msgs::ScanStatus;
 use sononav_msgs::std_msgs::StringMsg;
 use sononav_msgs::tf2_msgs::TFMessage;
+use sononav_runtime::params::Refused;
 use sononav_runtime::{Inputs, Live, Publisher, RosArgs, RosNode, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -104,7 +105,7 @@ async fn main() -> anyhow::Result<()> {
     // controller was set up with are read-only.
     let live = Live {
         names: vec!["velocity_fraction".into(), "contact_force_n".into()],
-        validate: Box::new(|c: &Config| c.command.validate().map_err(|e| e.to_string())),
+        validate: Box::new(|c: &Config| c.command.validate().map_err(|e| Refused(e.to_string()))),
     };
     let (mut node, cfg, updates) =
         RosNode::start_live("impedance_command", RosArgs::from_env()?, &Config::default(), live)?;

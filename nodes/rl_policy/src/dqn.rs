@@ -175,38 +175,48 @@ impl DqnConfig {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Error> {
         self.net.validate()?;
         self.env.validate()?;
         if self.net.input != self.env.obs_size {
-            return Err(format!("net input {} ≠ observation size {}", self.net.input, self.env.obs_size));
+            return Err(crate::Error::Config(format!(
+                "net input {} ≠ observation size {}",
+                self.net.input, self.env.obs_size
+            )));
         }
         if self.net.prev_action != self.env.prev_action || self.net.prev_actions != self.env.prev_actions {
-            return Err("net.prev_action(s) and env.prev_action(s) must agree".into());
+            return Err(crate::Error::Config("net.prev_action(s) and env.prev_action(s) must agree".into()));
         }
         if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
-            return Err("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into());
+            return Err(crate::Error::Config("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into()));
         }
         if self.margin_weight.is_nan() || self.margin.is_nan() || self.margin_weight < 0.0 || self.margin < 0.0 {
-            return Err("margin_weight and margin must be ≥ 0".into());
+            return Err(crate::Error::Config("margin_weight and margin must be ≥ 0".into()));
         }
         if !(0.0..=1.0).contains(&self.prev_dropout) || (self.prev_dropout > 0.0 && !self.net.prev_action) {
-            return Err("prev_dropout must be in [0, 1], and only for a prev_action net".into());
+            return Err(crate::Error::Config("prev_dropout must be in [0, 1], and only for a prev_action net".into()));
         }
         if !(self.aggregate_weight >= 0.0 && self.aggregate_weight.is_finite())
             || (self.aggregate_weight > 0.0) != (self.aggregate > 0)
         {
-            return Err("aggregate_weight must be ≥ 0, and > 0 exactly where aggregate > 0".into());
+            return Err(crate::Error::Config(
+                "aggregate_weight must be ≥ 0, and > 0 exactly where aggregate > 0".into(),
+            ));
         }
         if !(0.0..180.0).contains(&self.turn_above_deg) {
-            return Err("turn_above_deg must be in [0, 180)".into());
+            return Err(crate::Error::Config("turn_above_deg must be in [0, 180)".into()));
         }
         if !(0.0..1.0).contains(&self.gamma) || self.lr_schedule.is_empty() || self.volumes == 0 || self.log_every == 0
         {
-            return Err("gamma in [0, 1), a non-empty lr schedule, volumes ≥ 1, log_every ≥ 1".into());
+            return Err(crate::Error::Config(
+                "gamma in [0, 1), a non-empty lr schedule, volumes ≥ 1, log_every ≥ 1".into(),
+            ));
         }
         if self.envs == 0 || self.envs > self.volumes {
-            return Err(format!("envs must be in 1 … volumes ({}), not {}", self.volumes, self.envs));
+            return Err(crate::Error::Config(format!(
+                "envs must be in 1 … volumes ({}), not {}",
+                self.volumes, self.envs
+            )));
         }
         Ok(())
     }
@@ -428,7 +438,7 @@ impl Adam {
         });
     }
 
-    fn save(&self, path: &Path) -> Result<(), String> {
+    fn save(&self, path: &Path) -> Result<(), crate::Error> {
         let named: Vec<(String, &Tensor)> = self
             .names
             .iter()
@@ -436,23 +446,22 @@ impl Adam {
             .map(|(n, t)| (format!("m.{n}"), t))
             .chain(self.names.iter().zip(&self.v).map(|(n, t)| (format!("v.{n}"), t)))
             .collect();
-        Tensor::write_safetensors(&named, path).map_err(|e| format!("{}: {e}", path.display()))
+        Tensor::write_safetensors(&named, path).map_err(crate::Error::at(&path))
     }
 
-    fn load(&mut self, path: &Path, t: u64) -> Result<(), String> {
+    fn load(&mut self, path: &Path, t: u64) -> Result<(), crate::Error> {
         let got: std::collections::HashMap<String, Tensor> =
-            Tensor::read_safetensors(path).map_err(|e| format!("{}: {e}", path.display()))?.into_iter().collect();
+            Tensor::read_safetensors(path).map_err(crate::Error::at(&path))?.into_iter().collect();
         for (i, n) in self.names.iter().enumerate() {
             for (kind, dst) in [("m", &mut self.m[i]), ("v", &mut self.v[i])] {
                 let src =
-                    got.get(&format!("{kind}.{n}")).ok_or_else(|| format!("{}: no {kind}.{n}", path.display()))?;
+                    got.get(&format!("{kind}.{n}")).ok_or_else(|| crate::Error::at(&path)(format!("no {kind}.{n}")))?;
                 if src.size() != dst.size() {
-                    return Err(format!(
-                        "{}: {kind}.{n} has shape {:?}, not {:?}",
-                        path.display(),
+                    return Err(crate::Error::at(&path)(format!(
+                        "{kind}.{n} has shape {:?}, not {:?}",
                         src.size(),
                         dst.size()
-                    ));
+                    )));
                 }
                 tch::no_grad(|| dst.copy_(src));
             }
@@ -536,9 +545,9 @@ pub fn train(
     phantoms: &[Phantom],
     out: &Path,
     opts: &TrainOptions,
-) -> Result<Vec<LogRow>, String> {
+) -> Result<Vec<LogRow>, crate::Error> {
     if opts.snapshot_every == Some(0) || opts.checkpoint_every == 0 {
-        return Err("snapshot_every and checkpoint_every must be ≥ 1".into());
+        return Err(crate::Error::Config("snapshot_every and checkpoint_every must be ≥ 1".into()));
     }
     let mut run = Run::new(cfg, view, phantoms, out, opts.resume)?;
     run.go(opts)
@@ -551,22 +560,26 @@ impl<'a> Run<'a> {
         phantoms: &[Phantom],
         out: &'a Path,
         resume: bool,
-    ) -> Result<Run<'a>, String> {
+    ) -> Result<Run<'a>, crate::Error> {
         cfg.validate()?;
         if phantoms.is_empty() {
-            return Err("no training volumes".into());
+            return Err(crate::Error::Config("no training volumes".into()));
         }
         if cfg.envs > phantoms.len() {
-            return Err(format!("{} episodes side by side need as many volumes, not {}", cfg.envs, phantoms.len()));
+            return Err(crate::Error::Config(format!(
+                "{} episodes side by side need as many volumes, not {}",
+                cfg.envs,
+                phantoms.len()
+            )));
         }
-        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::create_dir_all(out).map_err(crate::Error::at(&out))?;
         let device = Device::cuda_if_available();
         tch::manual_seed(cfg.seed as i64);
         let vs = nn::VarStore::new(device);
         let net = SonoQNet::new(&vs.root(), cfg.net)?;
         let mut target_vs = nn::VarStore::new(device);
         let target = SonoQNet::new(&target_vs.root(), cfg.net)?;
-        target_vs.copy(&vs).map_err(|e| e.to_string())?;
+        target_vs.copy(&vs).map_err(crate::Error::from)?;
         let adam = Adam::new(&vs);
         let envs: Vec<NavEnv> = phantoms.iter().map(|p| NavEnv::new(p, view, cfg.env)).collect::<Result<_, _>>()?;
         let frame_len = cfg.env.obs_size * cfg.env.obs_size;
@@ -604,12 +617,11 @@ impl<'a> Run<'a> {
             truncate_log(&out.join("train.csv"), run.st.update)?;
         } else {
             if resume && out.join("checkpoint.yaml").exists() {
-                return Err(format!(
-                    "{}: a checkpoint of an older version (weights only), which cannot resume exactly; use a new --out",
-                    out.display()
+                return Err(crate::Error::at(&out)(
+                    "a checkpoint of an older version (weights only), which cannot resume exactly; use a new --out",
                 ));
             }
-            std::fs::write(out.join("train.csv"), CSV_HEADER).map_err(|e| e.to_string())?;
+            std::fs::write(out.join("train.csv"), CSV_HEADER).map_err(crate::Error::at(out.join("train.csv")))?;
             for _ in 0..cfg.envs {
                 let a = Actor::start(&mut run.envs, &mut run.busy, &mut run.rng, &mut run.replay, frame_len);
                 run.actors.push(a);
@@ -622,7 +634,7 @@ impl<'a> Run<'a> {
         self.cfg.supervised_updates + self.cfg.updates
     }
 
-    fn go(&mut self, opts: &TrainOptions) -> Result<Vec<LogRow>, String> {
+    fn go(&mut self, opts: &TrainOptions) -> Result<Vec<LogRow>, crate::Error> {
         let total = self.total();
         let bar =
             if opts.progress { indicatif::ProgressBar::new(total as u64) } else { indicatif::ProgressBar::hidden() };
@@ -684,7 +696,7 @@ impl<'a> Run<'a> {
     }
 
     /// One round: every episode takes a step; the updates this makes due go to `due`.
-    fn act(&mut self) -> Result<(), String> {
+    fn act(&mut self) -> Result<(), crate::Error> {
         let cfg = self.cfg;
         let frame_len = cfg.env.obs_size * cfg.env.obs_size;
         let supervised = self.st.update < cfg.supervised_updates;
@@ -753,7 +765,7 @@ impl<'a> Run<'a> {
 
     /// One gradient update (TD loss, the large-margin term on the batch, the aggregated
     /// expert states' term), the target refresh, snapshots and, when due, a log row.
-    fn update(&mut self, opts: &TrainOptions) -> Result<Option<LogRow>, String> {
+    fn update(&mut self, opts: &TrainOptions) -> Result<Option<LogRow>, crate::Error> {
         let cfg = self.cfg;
         let (device, n, s) = (self.device, cfg.batch, cfg.env.obs_size);
         let lr = cfg.lr_at(self.st.update);
@@ -785,7 +797,7 @@ impl<'a> Run<'a> {
         let agree = f64::try_from(
             q_all.argmax(1, false).eq_tensor(&experts_t).to_kind(tch::Kind::Float).mean(tch::Kind::Float),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(crate::Error::from)?;
         let q = q_all.gather(1, &acts, false).squeeze_dim(1);
         let mut loss = q.smooth_l1_loss(&y, tch::Reduction::Mean, 1.0);
         if cfg.margin_weight > 0.0 {
@@ -803,9 +815,9 @@ impl<'a> Run<'a> {
             loss += cfg.aggregate_weight * large_margin(&qa, &ea, cfg.margin);
         }
         self.adam.backward_step(&loss, lr);
-        let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+        let l = f64::try_from(&loss).map_err(crate::Error::from)?;
         if !l.is_finite() {
-            return Err(format!("the loss diverged at update {}", self.st.update));
+            return Err(crate::Error::Config(format!("the loss diverged at update {}", self.st.update)));
         }
         self.acc.loss_sum += l;
         self.acc.loss_n += 1;
@@ -813,11 +825,11 @@ impl<'a> Run<'a> {
         self.st.update += 1;
         let u = self.st.update;
         if u.is_multiple_of(cfg.target_every) {
-            self.target_vs.copy(&self.vs).map_err(|e| e.to_string())?;
+            self.target_vs.copy(&self.vs).map_err(crate::Error::from)?;
         }
         if opts.snapshot_every.is_some_and(|k| u.is_multiple_of(k)) {
             let dir = self.out.join("snapshots").join(u.to_string());
-            std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+            std::fs::create_dir_all(&dir).map_err(crate::Error::at(&dir))?;
             save_policy(&self.vs, cfg.net, self.view, &dir.join(policy_name(self.view, cfg.env.asr)))?;
         }
         if !(u.is_multiple_of(cfg.log_every) || u == self.total()) {
@@ -837,24 +849,25 @@ impl<'a> Run<'a> {
         };
         (self.acc.loss_sum, self.acc.agree_sum) = (0.0, 0.0);
         let csv = self.out.join("train.csv");
-        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&csv).map_err(|e| e.to_string())?;
+        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&csv).map_err(crate::Error::at(&csv))?;
         writeln!(
             f,
             "{},{},{},{:.6},{:.4},{:.3},{:.4},{:e},{:.3}",
             row.update, row.steps, row.episodes, row.loss, row.mean_return, row.final_mm, row.eps, row.lr, row.agree
         )
-        .map_err(|e| e.to_string())?;
-        crate::plot::curves(&self.out.join("curves.png"), &csv).map_err(|e| e.to_string())?;
+        .map_err(crate::Error::at(&csv))?;
+        crate::plot::curves(&self.out.join("curves.png"), &csv)
+            .map_err(crate::Error::at(self.out.join("curves.png")))?;
         Ok(Some(row))
     }
 
     /// Writes `checkpoint/` beside the old one and then swaps them, so a kill at any moment
     /// leaves one whole checkpoint.
-    fn save_checkpoint(&self) -> Result<(), String> {
+    fn save_checkpoint(&self) -> Result<(), crate::Error> {
         let tmp = self.out.join("checkpoint.tmp");
         let _ = std::fs::remove_dir_all(&tmp);
-        std::fs::create_dir_all(&tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        let err = |e: &dyn std::fmt::Display| format!("{}: {e}", tmp.display());
+        std::fs::create_dir_all(&tmp).map_err(crate::Error::at(&tmp))?;
+        let err = |e: &dyn std::fmt::Display| crate::Error::File { path: tmp.clone(), reason: e.to_string() };
         self.vs.save(tmp.join("online.safetensors")).map_err(|e| err(&e))?;
         self.target_vs.save(tmp.join("target.safetensors")).map_err(|e| err(&e))?;
         self.adam.save(&tmp.join("adam.safetensors"))?;
@@ -882,25 +895,28 @@ impl<'a> Run<'a> {
             agg.write(&mut w);
         }
         std::fs::write(tmp.join("state.bin"), &w.buf).map_err(|e| err(&e))?;
-        std::fs::write(tmp.join("state.yaml"), serde_yaml::to_string(&self.st).map_err(|e| e.to_string())?)
+        std::fs::write(tmp.join("state.yaml"), serde_yaml::to_string(&self.st).map_err(crate::Error::from)?)
             .map_err(|e| err(&e))?;
         let dir = self.out.join("checkpoint");
         let old = self.out.join("checkpoint.old");
         let _ = std::fs::remove_dir_all(&old);
         if dir.exists() {
-            std::fs::rename(&dir, &old).map_err(|e| format!("{}: {e}", dir.display()))?;
+            std::fs::rename(&dir, &old).map_err(crate::Error::at(&dir))?;
         }
-        std::fs::rename(&tmp, &dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::rename(&tmp, &dir).map_err(crate::Error::at(&dir))?;
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
     }
 
-    fn load_checkpoint(&mut self, dir: &Path) -> Result<(), String> {
-        let at = |e: &dyn std::fmt::Display| format!("{}: {e}", dir.display());
+    fn load_checkpoint(&mut self, dir: &Path) -> Result<(), crate::Error> {
+        let at = |e: &dyn std::fmt::Display| crate::Error::File { path: dir.to_path_buf(), reason: e.to_string() };
         let text = std::fs::read_to_string(dir.join("state.yaml")).map_err(|e| at(&e))?;
         let st: State = serde_yaml::from_str(&text).map_err(|e| at(&e))?;
         if st.config != *self.cfg {
-            return Err(format!("{}: made with other settings; use a new --out or drop --resume", dir.display()));
+            return Err(crate::Error::Config(format!(
+                "{}: made with other settings; use a new --out or drop --resume",
+                dir.display()
+            )));
         }
         self.vs.load(dir.join("online.safetensors")).map_err(|e| at(&e))?;
         self.target_vs.load(dir.join("target.safetensors")).map_err(|e| at(&e))?;
@@ -955,7 +971,7 @@ fn checkpoint_dir(out: &Path) -> Option<std::path::PathBuf> {
 }
 
 /// Drops the log rows written after the checkpoint a run resumes from.
-fn truncate_log(csv: &Path, update: usize) -> Result<(), String> {
+fn truncate_log(csv: &Path, update: usize) -> Result<(), crate::Error> {
     let text = std::fs::read_to_string(csv).unwrap_or_else(|_| CSV_HEADER.into());
     let mut keep = String::from(CSV_HEADER);
     for line in text.lines().skip(1) {
@@ -964,7 +980,7 @@ fn truncate_log(csv: &Path, update: usize) -> Result<(), String> {
             keep.push('\n');
         }
     }
-    std::fs::write(csv, keep).map_err(|e| format!("{}: {e}", csv.display()))
+    std::fs::write(csv, keep).map_err(crate::Error::at(&csv))
 }
 
 /// The file stem of a view's policy: `<view>_<asr|noasr>` (shipped, snapshots, `--policies`).
@@ -980,11 +996,11 @@ pub struct PolicyMeta {
     pub view: StdView,
 }
 
-pub fn save_policy(vs: &nn::VarStore, net: NetConfig, view: StdView, stem: &Path) -> Result<(), String> {
-    vs.save(stem.with_extension("safetensors")).map_err(|e| e.to_string())?;
+pub fn save_policy(vs: &nn::VarStore, net: NetConfig, view: StdView, stem: &Path) -> Result<(), crate::Error> {
+    vs.save(stem.with_extension("safetensors")).map_err(crate::Error::from)?;
     let meta = PolicyMeta { net, view };
-    std::fs::write(stem.with_extension("yaml"), serde_yaml::to_string(&meta).map_err(|e| e.to_string())?)
-        .map_err(|e| e.to_string())
+    let y = stem.with_extension("yaml");
+    std::fs::write(&y, serde_yaml::to_string(&meta)?).map_err(crate::Error::at(&y))
 }
 
 /// A trained policy: its variables, net, inference net and metadata.
@@ -997,14 +1013,14 @@ pub struct Policy {
 }
 
 impl Policy {
-    pub fn load(stem: &Path, device: Device) -> Result<Policy, String> {
+    pub fn load(stem: &Path, device: Device) -> Result<Policy, crate::Error> {
         let y = stem.with_extension("yaml");
-        let text = std::fs::read_to_string(&y).map_err(|e| format!("{}: {e}", y.display()))?;
-        let meta: PolicyMeta = serde_yaml::from_str(&text).map_err(|e| format!("{}: {e}", y.display()))?;
+        let text = std::fs::read_to_string(&y).map_err(crate::Error::at(&y))?;
+        let meta: PolicyMeta = serde_yaml::from_str(&text).map_err(crate::Error::at(&y))?;
         let mut vs = nn::VarStore::new(device);
-        let net = SonoQNet::new(&vs.root(), meta.net).map_err(|e| format!("{}: {e}", y.display()))?;
+        let net = SonoQNet::new(&vs.root(), meta.net).map_err(crate::Error::at(&y))?;
         let w = stem.with_extension("safetensors");
-        vs.load(&w).map_err(|e| format!("{}: {e}", w.display()))?;
+        vs.load(&w).map_err(crate::Error::at(&w))?;
         let frozen = net.freeze();
         Ok(Policy { vs, net, frozen, meta })
     }
@@ -1083,9 +1099,12 @@ mod tests {
         assert_eq!((DqnConfig::cpu(true).volumes, DqnConfig::cpu_v1(true).volumes), (25, 10));
         let mut bad = tiny();
         bad.net.input = 75;
-        assert!(bad.validate().unwrap_err().contains("observation size"));
+        assert!(bad.validate().unwrap_err().to_string().contains("observation size"));
         for t in [-1.0, 180.0, f64::NAN] {
-            assert!(DqnConfig { turn_above_deg: t, ..tiny() }.validate().unwrap_err().contains("turn_above"), "{t}");
+            assert!(
+                DqnConfig { turn_above_deg: t, ..tiny() }.validate().unwrap_err().to_string().contains("turn_above"),
+                "{t}"
+            );
         }
         DqnConfig { turn_above_deg: 45.0, ..tiny() }.validate().unwrap();
     }
@@ -1164,6 +1183,7 @@ mod tests {
                 &TrainOptions { resume: true, ..Default::default() }
             )
             .unwrap_err()
+            .to_string()
             .contains("other settings")
         );
         let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
@@ -1196,11 +1216,11 @@ mod tests {
         let back: DqnConfig = serde_yaml::from_str(&serde_yaml::to_string(&tiny()).unwrap()).unwrap();
         assert_eq!(back.envs, 1);
         // More episodes than volumes: refused, by the config and by the training.
-        assert!(DqnConfig { envs: 4, ..cfg.clone() }.validate().unwrap_err().contains("envs"));
+        assert!(DqnConfig { envs: 4, ..cfg.clone() }.validate().unwrap_err().to_string().contains("envs"));
         assert!(DqnConfig { envs: 0, ..cfg.clone() }.validate().is_err());
         let err =
             train(&cfg, StdView::Psl, &phs[..2], &dir.join("two"), &TrainOptions { ..Default::default() }).unwrap_err();
-        assert!(err.contains("volumes"), "{err}");
+        assert!(err.to_string().contains("volumes"), "{err}");
         std::fs::remove_dir_all(&dir).ok();
     }
 
@@ -1209,7 +1229,7 @@ mod tests {
         let (ph, dir) = small_phantom_and_dir("dqn_prev");
         let mut cfg = tiny();
         cfg.net.prev_action = true;
-        assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree");
+        assert!(cfg.validate().unwrap_err().to_string().contains("prev_action"), "net and env must agree");
         cfg.env.prev_action = true;
         cfg.prev_dropout = 0.5;
         let rows =
@@ -1226,7 +1246,13 @@ mod tests {
         assert!(qs.iter().any(|q| q != &qs[0]), "the previous action changes the Q-values");
         // A policy without the input ignores the byte.
         let plain = DqnConfig { net: NetConfig { prev_action: false, ..cfg.net }, ..tiny() };
-        assert!(DqnConfig { prev_dropout: 0.5, ..plain.clone() }.validate().unwrap_err().contains("prev_dropout"));
+        assert!(
+            DqnConfig { prev_dropout: 0.5, ..plain.clone() }
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("prev_dropout")
+        );
         let dir2 = dir.join("plain");
         train(&plain, StdView::Psl, std::slice::from_ref(&ph), &dir2, &TrainOptions { ..Default::default() }).unwrap();
         let p2 = Policy::load(&dir2.join("policy"), Device::Cpu).unwrap();
@@ -1241,7 +1267,7 @@ mod tests {
         cfg.net.prev_action = true;
         cfg.env.prev_action = true;
         cfg.net.prev_actions = 3;
-        assert!(cfg.validate().unwrap_err().contains("prev_action"), "net and env must agree on the count");
+        assert!(cfg.validate().unwrap_err().to_string().contains("prev_action"), "net and env must agree on the count");
         cfg.env.prev_actions = 3;
         train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &TrainOptions { ..Default::default() }).unwrap();
         let p = Policy::load(&dir.join("policy"), Device::Cpu).unwrap();
@@ -1318,7 +1344,9 @@ mod tests {
         let d = dir.join("weights_only");
         train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { stop_at: Some(5), ..opts.clone() }).unwrap();
         std::fs::remove_file(d.join("checkpoint/adam.safetensors")).unwrap();
-        let err = train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { resume: true, ..opts.clone() }).unwrap_err();
+        let err = train(&cfg, StdView::Psl, &phs, &d, &TrainOptions { resume: true, ..opts.clone() })
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("adam"), "{err}");
         std::fs::remove_dir_all(&dir).ok();
     }
@@ -1336,7 +1364,7 @@ mod tests {
         let resume = TrainOptions { resume: true, ..Default::default() };
         for cut in [0, 7, 20, good.len() / 2, good.len() - 1] {
             std::fs::write(&state, &good[..cut]).unwrap();
-            let err = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap_err();
+            let err = train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap_err().to_string();
             let want = if cut < 8 { "not a sononav training checkpoint" } else { "ends early" };
             assert!(err.contains(want), "cut at {cut}: {err}");
         }
@@ -1344,7 +1372,10 @@ mod tests {
         longer.extend_from_slice(b"junk");
         std::fs::write(&state, &longer).unwrap();
         assert!(
-            train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap_err().contains("after the end")
+            train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume)
+                .unwrap_err()
+                .to_string()
+                .contains("after the end")
         );
         // Other settings (here the replay size) are refused, not half-loaded.
         std::fs::write(&state, &good).unwrap();
@@ -1352,6 +1383,7 @@ mod tests {
         assert!(
             train(&other, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume)
                 .unwrap_err()
+                .to_string()
                 .contains("other settings")
         );
         train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &resume).unwrap();

@@ -43,9 +43,9 @@ pub fn episode(
     view: StdView,
     policy: &mut dyn FnMut(&[u8]) -> usize,
     recognizer: &mut dyn FnMut(&[u8]) -> [f64; 4],
-) -> Result<Episode, String> {
+) -> Result<Episode, crate::Error> {
     let patient = env_patient(env);
-    let mut m = Machine::new(cfg, patient).map_err(|e| e.to_string())?;
+    let mut m = Machine::new(cfg, patient).map_err(crate::Error::from)?;
     let obs = env.reset_at(start);
     let mut probe = EnvProbe { env, obs };
     // The decision is what the next observation's previous-action byte names (for a policy
@@ -55,7 +55,7 @@ pub fn episode(
         p.env.set_prev_action(scan_model::Action::from_index(a));
         a
     };
-    run(&mut m, &mut probe, view, cfg.step.max_steps as u32, decide, |p| recognizer(p.env.image()))
+    Ok(run(&mut m, &mut probe, view, cfg.step.max_steps as u32, decide, |p| recognizer(p.env.image()))?)
 }
 
 /// The two agents: observation → action, and image → P(PSL, PSAP, TSP, background).
@@ -74,7 +74,7 @@ pub fn evaluate_view(
     starts: impl Into<crate::evaluate::Starts>,
     seed: u64,
     agents: &mut Agents,
-) -> Result<Vec<Case>, String> {
+) -> Result<Vec<Case>, crate::Error> {
     let cfg = Config { step: env_cfg.step, ..cfg };
     protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
         let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;

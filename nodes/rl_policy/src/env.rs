@@ -90,19 +90,19 @@ impl Default for EnvConfig {
 }
 
 impl EnvConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Error> {
         if self.obs_size == 0 || 150 % self.obs_size != 0 {
-            return Err(format!("obs_size {} must divide 150", self.obs_size));
+            return Err(crate::Error::Config(format!("obs_size {} must divide 150", self.obs_size)));
         }
         if self.roi.is_some_and(|r| r >= roi::ROI_COUNT) {
-            return Err(format!("roi must be 0…{}", roi::ROI_COUNT - 1));
+            return Err(crate::Error::Config(format!("roi must be 0…{}", roi::ROI_COUNT - 1)));
         }
-        self.step.validate().map_err(|e| e.to_string())?;
+        self.step.validate().map_err(crate::Error::from)?;
         if self.confidence_downsample == 0 {
-            return Err("confidence_downsample ≥ 1".into());
+            return Err(crate::Error::Config("confidence_downsample ≥ 1".into()));
         }
         if !(1..=MAX_PREV_ACTIONS).contains(&self.prev_actions) {
-            return Err(format!("prev_actions must be 1…{MAX_PREV_ACTIONS}"));
+            return Err(crate::Error::Config(format!("prev_actions must be 1…{MAX_PREV_ACTIONS}")));
         }
         Ok(())
     }
@@ -206,16 +206,16 @@ enum ConfidenceState {
 }
 
 impl NavEnv {
-    pub fn new(ph: &Phantom, view: StdView, cfg: EnvConfig) -> Result<NavEnv, String> {
+    pub fn new(ph: &Phantom, view: StdView, cfg: EnvConfig) -> Result<NavEnv, crate::Error> {
         cfg.validate()?;
         let imaging = ImagingParams::default();
         let conf = if cfg.asr {
             Some(if cfg.confidence_downsample > 1 {
                 ConfidenceState::Fast(
-                    FastConfidence::new(150, 150, cfg.confidence_downsample).map_err(|e| e.to_string())?,
+                    FastConfidence::new(150, 150, cfg.confidence_downsample).map_err(crate::Error::from)?,
                 )
             } else {
-                ConfidenceState::Exact(ConfidenceSolver::new(150, 150).map_err(|e| e.to_string())?)
+                ConfidenceState::Exact(ConfidenceSolver::new(150, 150).map_err(crate::Error::from)?)
             })
         } else {
             None
@@ -559,8 +559,8 @@ pub struct BatchStepper {
 }
 
 impl BatchStepper {
-    pub fn new() -> Result<BatchStepper, String> {
-        let solver = confidence_map::batch::BatchSolver::new(150, 150).map_err(|e| e.to_string())?;
+    pub fn new() -> Result<BatchStepper, crate::Error> {
+        let solver = confidence_map::batch::BatchSolver::new(150, 150).map_err(crate::Error::from)?;
         Ok(BatchStepper { solver })
     }
 
@@ -615,9 +615,11 @@ pub struct VecNavEnv {
 impl VecNavEnv {
     /// `count` environments on one patient; `cfg` must use the shadow reward with the exact
     /// map (otherwise there is nothing to batch: step the [`NavEnv`]s directly).
-    pub fn new(ph: &Phantom, view: StdView, cfg: EnvConfig, count: usize) -> Result<VecNavEnv, String> {
+    pub fn new(ph: &Phantom, view: StdView, cfg: EnvConfig, count: usize) -> Result<VecNavEnv, crate::Error> {
         if !cfg.asr || cfg.confidence_downsample != 1 || count == 0 {
-            return Err("VecNavEnv batches exact confidence maps: asr on, confidence_downsample 1, count ≥ 1".into());
+            return Err(crate::Error::Config(
+                "VecNavEnv batches exact confidence maps: asr on, confidence_downsample 1, count ≥ 1".into(),
+            ));
         }
         let stepper = BatchStepper::new()?;
         let envs = (0..count).map(|_| NavEnv::new(ph, view, cfg)).collect::<Result<Vec<_>, _>>()?;

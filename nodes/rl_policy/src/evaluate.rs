@@ -220,8 +220,8 @@ pub fn protocol(
     cfg: EnvConfig,
     starts: impl Into<Starts>,
     seed: u64,
-    mut episode: impl FnMut(&mut NavEnv, sim_probe::Pose, &mut Rng) -> Result<(usize, Vec<TraceStep>), String>,
-) -> Result<Vec<Case>, String> {
+    mut episode: impl FnMut(&mut NavEnv, sim_probe::Pose, &mut Rng) -> Result<(usize, Vec<TraceStep>), crate::Error>,
+) -> Result<Vec<Case>, crate::Error> {
     let starts: Starts = starts.into();
     let cfg = EnvConfig { stop_at_goal: false, ..cfg };
     let imaging = sim_probe::ImagingParams::default();
@@ -235,10 +235,11 @@ pub fn protocol(
         for _ in 0..starts.per_volume {
             let start = match starts.min_away {
                 None => env.random_start(&mut starts_rng),
-                Some((m, r)) => env
-                    .kin
-                    .random_upright_away(env.bounds(), &env.goal, m, r, &mut starts_rng)
-                    .ok_or_else(|| format!("no start {} mm / {}° from the view", m * 1000.0, r.to_degrees()))?,
+                Some((m, r)) => {
+                    env.kin.random_upright_away(env.bounds(), &env.goal, m, r, &mut starts_rng).ok_or_else(|| {
+                        crate::Error::Run(format!("no start {} mm / {}° from the view", m * 1000.0, r.to_degrees()))
+                    })?
+                }
             };
             let (d0, t0) = start.distance(&env.goal);
             let (steps, trace) = episode(&mut env, start, &mut act_rng)?;
@@ -271,7 +272,7 @@ pub fn evaluate_view(
     starts: impl Into<Starts>,
     seed: u64,
     mover: &mut Mover,
-) -> Result<Vec<Case>, String> {
+) -> Result<Vec<Case>, crate::Error> {
     protocol(phantoms, view, cfg, starts, seed, |env, start, rng| {
         let trace = run_episode(env, start, mover, rng);
         Ok((trace.len(), trace))

@@ -20,6 +20,8 @@
 
 pub mod ckpt;
 pub mod dqn;
+pub mod error;
+pub use error::Error;
 pub mod dual;
 pub mod env;
 pub mod evaluate;

@@ -74,7 +74,7 @@ pub fn collect(
     downsample: usize,
     seed: u64,
     mut progress: impl FnMut(),
-) -> Result<Samples, String> {
+) -> Result<Samples, crate::Error> {
     let cfg = EnvConfig { asr: true, stop_at_goal: false, confidence_downsample: downsample, ..Default::default() };
     let mut s = Samples::default();
     for (v, ph) in phantoms.iter().enumerate() {

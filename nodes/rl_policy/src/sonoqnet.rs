@@ -50,15 +50,15 @@ impl NetConfig {
     pub fn prev_inputs(&self) -> usize {
         if self.prev_action { self.prev_actions } else { 0 }
     }
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Error> {
         if !(16..=1024).contains(&self.input) {
-            return Err(format!("input {} must be 16…1024 (four 2× poolings)", self.input));
+            return Err(crate::Error::Config(format!("input {} must be 16…1024 (four 2× poolings)", self.input)));
         }
         if !(2..=256).contains(&self.width) {
-            return Err(format!("width {} must be 2…256", self.width));
+            return Err(crate::Error::Config(format!("width {} must be 2…256", self.width)));
         }
         if !(1..=crate::env::MAX_PREV_ACTIONS).contains(&self.prev_actions) {
-            return Err(format!("prev_actions must be 1…{}", crate::env::MAX_PREV_ACTIONS));
+            return Err(crate::Error::Config(format!("prev_actions must be 1…{}", crate::env::MAX_PREV_ACTIONS)));
         }
         Ok(())
     }
@@ -77,7 +77,7 @@ pub struct SonoQNet {
 }
 
 impl SonoQNet {
-    pub fn new(vs: &nn::Path, config: NetConfig) -> Result<SonoQNet, String> {
+    pub fn new(vs: &nn::Path, config: NetConfig) -> Result<SonoQNet, crate::Error> {
         config.validate()?;
         let conv = |p: nn::Path, i, o, k| {
             let c = nn::ConvConfig { padding: if k == 3 { 1 } else { 0 }, bias: false, ..Default::default() };

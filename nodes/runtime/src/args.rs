@@ -84,7 +84,8 @@ impl RosArgs {
                     if !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.') {
                         return Err(err(&v, "parameter names use letters, digits, '_' and '.'"));
                     }
-                    out.params.push((name.to_string(), ParamValue::parse_cli(raw).map_err(|e| err(&v, e))?));
+                    out.params
+                        .push((name.to_string(), ParamValue::parse_cli(raw).map_err(|e| err(&v, e.to_string()))?));
                 }
                 "-r" | "--remap" => {
                     let v = value(&arg)?;

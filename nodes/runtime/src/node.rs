@@ -136,13 +136,14 @@ impl RosNode {
         let (cur, lv) = (current.clone(), live.clone());
         options = options.parameter_validator(Box::new(move |name, value| {
             let values = cur.lock().unwrap_or_else(|e| e.into_inner());
-            params::decide_set(&lv, &values, name, &ParamValue::from_ros2(value)).map(|_| ())
+            params::decide_set(&lv, &values, name, &ParamValue::from_ros2(value)).map(|_| ()).map_err(|r| r.0)
         }));
         // Applying runs after the validator accepted: record the value, hand the node its new
         // configuration.
         options = options.parameter_set_action(Box::new(move |name, value| {
             let mut values = current.lock().unwrap_or_else(|e| e.into_inner());
-            let (next, cfg) = params::decide_set(&live, &values, name, &ParamValue::from_ros2(value))?;
+            let (next, cfg) =
+                params::decide_set(&live, &values, name, &ParamValue::from_ros2(value)).map_err(|r| r.0)?;
             *values = next;
             if let Some(cfg) = cfg {
                 tracing::info!("parameter {name} set to {:?}", ParamValue::from_ros2(value));
@@ -190,7 +191,7 @@ impl RosNode {
         name: &str,
         value: &ParamValue,
         timeout: std::time::Duration,
-    ) -> Result<std::result::Result<(), String>> {
+    ) -> Result<std::result::Result<(), params::Refused>> {
         use ros2_client::rcl_interfaces::{SetParametersRequest, SetParametersResponse};
         let param = ros2_client::parameters::Parameter { name: name.to_string(), value: value.to_ros2() };
         let request = SetParametersRequest { parameter: vec![param.into()] };
@@ -199,7 +200,7 @@ impl RosNode {
             .results
             .first()
             .ok_or_else(|| RuntimeError::Dds(format!("{target}/set_parameters: empty answer")))?;
-        Ok(if r.successful { Ok(()) } else { Err(r.reason.clone()) })
+        Ok(if r.successful { Ok(()) } else { Err(params::Refused(r.reason.clone())) })
     }
 
     /// `ros2 param get` from here: the value of `name` on the node `target`.

@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 pub use crate::value::ParamValue;
 
 /// Flattens nested YAML mappings into `a.b.c → value`.
-fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, Value>) -> std::result::Result<(), String> {
+fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, Value>) -> Result<()> {
     match v {
         Value::Mapping(m) => {
             for (k, v) in m {
@@ -22,7 +22,7 @@ fn flatten(prefix: &str, v: &Value, out: &mut BTreeMap<String, Value>) -> std::r
                     Value::String(s) => s.clone(),
                     Value::Number(n) => n.to_string(),
                     Value::Bool(b) => b.to_string(),
-                    other => return Err(format!("parameter key {other:?} is not a string")),
+                    other => return Err(RuntimeError::Config(format!("parameter key {other:?} is not a string"))),
                 };
                 let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
                 flatten(&name, v, out)?;
@@ -92,8 +92,13 @@ pub struct Live<C> {
     pub validate: Validator<C>,
 }
 
+/// Why a `ros2 param set` is refused (sent back to the caller as the reason).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct Refused(pub String);
+
 /// A node's check of a whole configuration: `Err(reason)` refuses it.
-pub type Validator<C> = Box<dyn Fn(&C) -> std::result::Result<(), String> + Send + Sync>;
+pub type Validator<C> = Box<dyn Fn(&C) -> std::result::Result<(), Refused> + Send + Sync>;
 
 impl<C> Live<C> {
     /// Nothing changes at run time.
@@ -114,28 +119,28 @@ pub fn decide_set<C: DeserializeOwned>(
     current: &BTreeMap<String, ParamValue>,
     name: &str,
     value: &ParamValue,
-) -> std::result::Result<(BTreeMap<String, ParamValue>, Option<C>), String> {
+) -> std::result::Result<(BTreeMap<String, ParamValue>, Option<C>), Refused> {
     let Some(decl) = current.get(name) else {
-        return Err(format!("unknown parameter {name}"));
+        return Err(Refused(format!("unknown parameter {name}")));
     };
     let v = value
         .coerce_to(decl)
-        .ok_or_else(|| format!("{name} is a {}, not a {}", decl.type_name(), value.type_name()))?;
+        .ok_or_else(|| Refused(format!("{name} is a {}, not a {}", decl.type_name(), value.type_name())))?;
     if &v == decl {
         return Ok((current.clone(), None)); // unchanged (also how the store declares values)
     }
     if !live.allows(name) {
-        return Err(format!(
+        return Err(Refused(format!(
             "{name} is read-only while the node runs (it is read at start-up: set it with -p or a params file and restart)"
-        ));
+        )));
     }
     let mut next = current.clone();
     next.insert(name.to_string(), v);
     if name == "use_sim_time" {
         return Ok((next, None));
     }
-    let cfg: C = config_from_values(&next).map_err(|e| format!("{name}: {e}"))?;
-    (live.validate)(&cfg).map_err(|e| format!("{name}: {e}"))?;
+    let cfg: C = config_from_values(&next).map_err(|e| Refused(format!("{name}: {e}")))?;
+    (live.validate)(&cfg).map_err(|e| Refused(format!("{name}: {e}")))?;
     Ok((next, Some(cfg)))
 }
 
@@ -155,7 +160,7 @@ where
     let default_yaml = serde_yaml::to_value(defaults).map_err(|e| RuntimeError::Config(e.to_string()))?;
     let mut flat = BTreeMap::new();
     if !matches!(default_yaml, Value::Null) {
-        flatten("", &default_yaml, &mut flat).map_err(RuntimeError::Config)?;
+        flatten("", &default_yaml, &mut flat)?;
     }
     let mut values: BTreeMap<String, ParamValue> = flat
         .iter()
@@ -200,7 +205,7 @@ where
                 continue;
             }
             let mut flat = BTreeMap::new();
-            flatten("", params, &mut flat).map_err(perr)?;
+            flatten("", params, &mut flat).map_err(|e| perr(e.to_string()))?;
             for (name, v) in flat {
                 let pv = ParamValue::from_yaml(&v).map_err(|e| perr(format!("{name}: {e}")))?;
                 set(&name, pv, &mut values)?;

@@ -19,9 +19,20 @@ pub enum ParamValue {
     StringArray(Vec<String>),
 }
 
+/// A YAML value that is not a ROS 2 parameter value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValueError {
+    #[error("integer {0} does not fit in int64")]
+    TooBig(String),
+    #[error("arrays must hold one type (bool, integer, double or string)")]
+    MixedArray,
+    #[error("a parameter value cannot be a mapping")]
+    Mapping,
+}
+
 impl ParamValue {
     /// A value written on the command line (`-p name:=VALUE`), read as YAML like rcl does.
-    pub fn parse_cli(raw: &str) -> std::result::Result<Self, String> {
+    pub fn parse_cli(raw: &str) -> std::result::Result<Self, ValueError> {
         if raw.trim().is_empty() {
             return Ok(ParamValue::String(String::new()));
         }
@@ -30,13 +41,13 @@ impl ParamValue {
     }
 
     /// From a YAML scalar or sequence of one scalar type.
-    pub fn from_yaml(v: &Value) -> std::result::Result<Self, String> {
+    pub fn from_yaml(v: &Value) -> std::result::Result<Self, ValueError> {
         Ok(match v {
             Value::Null => ParamValue::NotSet,
             Value::Bool(b) => ParamValue::Bool(*b),
             Value::Number(n) if n.is_i64() => ParamValue::Integer(n.as_i64().unwrap_or_default()),
             Value::Number(n) if n.is_u64() => {
-                return Err(format!("integer {n} does not fit in int64"));
+                return Err(ValueError::TooBig(n.to_string()));
             }
             Value::Number(n) => ParamValue::Double(n.as_f64().unwrap_or(f64::NAN)),
             Value::String(s) => ParamValue::String(s.clone()),
@@ -79,10 +90,10 @@ impl ParamValue {
                             .collect(),
                     )
                 } else {
-                    return Err("arrays must hold one type (bool, integer, double or string)".into());
+                    return Err(ValueError::MixedArray);
                 }
             }
-            Value::Mapping(_) => return Err("a parameter value cannot be a mapping".into()),
+            Value::Mapping(_) => return Err(ValueError::Mapping),
             Value::Tagged(t) => return Self::from_yaml(&t.value),
         })
     }

@@ -40,8 +40,8 @@ impl Split {
 }
 
 impl std::str::FromStr for Split {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Split, String> {
+    type Err = crate::SimError;
+    fn from_str(s: &str) -> Result<Split, crate::SimError> {
         match s {
             "train" => Ok(Split::Train),
             "intra" => Ok(Split::Intra),
@@ -49,7 +49,9 @@ impl std::str::FromStr for Split {
             "val" => Ok(Split::Val),
             "select" => Ok(Split::Select),
             "population" => Ok(Split::Population),
-            _ => Err(format!("unknown split {s:?} (train, intra, inter, val, select or population)")),
+            _ => Err(crate::SimError::Invalid(format!(
+                "unknown split {s:?} (train, intra, inter, val, select or population)"
+            ))),
         }
     }
 }
@@ -130,7 +132,8 @@ mod tests {
         for other in [&t, &a, &e] {
             assert!(ids(&val).is_disjoint(&ids(other)), "val sessions are new");
         }
-        assert_eq!("val".parse::<Split>(), Ok(Split::Val));
+        assert_eq!("val".parse::<Split>().ok(), Some(Split::Val));
+        assert!("nope".parse::<Split>().unwrap_err().to_string().contains("unknown split"));
         // Choosing and the population: subjects of their own, disjoint from each other and
         // from every subject of the paper's split.
         let sel = volumes(Split::Select, 7, PhantomSize::Small);

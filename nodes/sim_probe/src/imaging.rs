@@ -37,17 +37,17 @@ impl Default for ImagingParams {
 }
 
 impl ImagingParams {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::SimError> {
         if self.width == 0 || self.height == 0 || self.width > 4096 || self.height > 4096 {
-            return Err(format!("image size {}×{} must be 1…4096", self.width, self.height));
+            return Err(crate::SimError::Invalid(format!("image size {}×{} must be 1…4096", self.width, self.height)));
         }
         if !(self.pixel_m.is_finite() && self.pixel_m > 0.0) {
-            return Err(format!("pixel size {} m must be positive", self.pixel_m));
+            return Err(crate::SimError::Invalid(format!("pixel size {} m must be positive", self.pixel_m)));
         }
         if let Some(f) = self.fan
             && !(f.radius_m > 0.0 && f.half_angle_deg > 0.0 && f.half_angle_deg < 90.0)
         {
-            return Err(format!("fan {f:?}: radius must be > 0 and half angle in (0, 90)°"));
+            return Err(crate::SimError::Invalid(format!("fan {f:?}: radius must be > 0 and half angle in (0, 90)°")));
         }
         Ok(())
     }

@@ -27,6 +27,7 @@
 pub use scan_model::geom;
 pub use sononav_volume::{io, skin, volume};
 pub mod benchmark;
+pub mod error;
 pub mod imaging;
 pub mod kinematics;
 pub mod node;
@@ -41,6 +42,7 @@ pub mod spec;
 pub mod ssim;
 pub mod v2;
 
+pub use error::SimError;
 pub use geom::{Mat3, Pose, Quat};
 pub use imaging::{ImagingParams, Slicer};
 pub use phantom::{Phantom, PhantomModel, PhantomSize, PhantomSpec};

@@ -14,13 +14,14 @@ pub struct LoadedPatient {
 }
 
 /// `volume` empty → the phantom of `spec`; else the file (any format `io::read_volume` reads).
-pub fn load(volume: &str, spec: &PhantomSpec, skin_threshold: f64) -> Result<LoadedPatient, String> {
+pub fn load(volume: &str, spec: &PhantomSpec, skin_threshold: f64) -> Result<LoadedPatient, crate::SimError> {
     if volume.is_empty() {
         let ph = Phantom::generate(spec)?;
         let views = [StdView::Psl, StdView::Psap, StdView::Tsp].map(|v| ph.view(v));
         return Ok(LoadedPatient { volume: ph.volume, skin: ph.skin, views: Some(views) });
     }
-    let v = crate::io::read_volume(Path::new(volume)).map_err(|e| format!("{volume}: {e}"))?;
-    let skin = crate::skin::extract(&v, skin_threshold, 0.002).map_err(|e| format!("skin of {volume}: {e}"))?;
+    let v = crate::io::read_volume(Path::new(volume)).map_err(|e| crate::SimError::from(e).of(volume))?;
+    let skin = crate::skin::extract(&v, skin_threshold, 0.002)
+        .map_err(|e| crate::SimError::from(e).of(format!("the skin of {volume}")))?;
     Ok(LoadedPatient { volume: v, skin, views: None })
 }

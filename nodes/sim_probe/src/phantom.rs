@@ -7,6 +7,7 @@
 //! is 0. Ground-truth PSL, PSAP and TSP poses come with it. Internal lengths are millimetres;
 //! poses are metres.
 
+use crate::SimError;
 use crate::geom::{Mat3, Pose};
 use crate::imaging::{ImagingParams, Slicer};
 use crate::kinematics::ProbeKinematics;
@@ -197,9 +198,9 @@ impl Layout {
     }
 }
 
-fn check_target_level(spec: &PhantomSpec) -> Result<(), String> {
+fn check_target_level(spec: &PhantomSpec) -> Result<(), SimError> {
     if !(1..=4).contains(&spec.target_level) {
-        return Err(format!("target level {} must be 1 (L1–L2) … 4 (L4–L5)", spec.target_level));
+        return Err(SimError::Invalid(format!("target level {} must be 1 (L1–L2) … 4 (L4–L5)", spec.target_level)));
     }
     Ok(())
 }
@@ -218,7 +219,7 @@ fn grid(size: PhantomSize) -> ([usize; 3], f64) {
 
 impl Phantom {
     /// Generates the phantom (uses all cores; the result does not depend on their number).
-    pub fn generate(spec: &PhantomSpec) -> Result<Phantom, String> {
+    pub fn generate(spec: &PhantomSpec) -> Result<Phantom, SimError> {
         check_target_level(spec)?;
         if spec.model == PhantomModel::V2 {
             return Phantom::generate_v2(spec);
@@ -254,8 +255,8 @@ impl Phantom {
                 });
             }
         });
-        let volume = Volume::new(dims, [sp; 3], ORIGIN_MM, Voxels::U8(data)).map_err(|e| e.to_string())?;
-        let skin = crate::skin::extract(&volume, SKIN_THRESHOLD, 0.002).map_err(|e| e.to_string())?;
+        let volume = Volume::new(dims, [sp; 3], ORIGIN_MM, Voxels::U8(data))?;
+        let skin = crate::skin::extract(&volume, SKIN_THRESHOLD, 0.002)?;
         let kin = ProbeKinematics::new(skin.clone());
         let s = anatomy.scale;
         let vt = layout.interspace();
@@ -274,7 +275,7 @@ impl Phantom {
 
     /// As [`Phantom::generate`], but a v2 volume comes from (or goes into) the cache in `dir`;
     /// v1 phantoms are generated (a second or two) and not cached.
-    pub fn generate_cached(spec: &PhantomSpec, dir: &std::path::Path) -> Result<Phantom, String> {
+    pub fn generate_cached(spec: &PhantomSpec, dir: &std::path::Path) -> Result<Phantom, SimError> {
         if spec.model == PhantomModel::V1 {
             return Phantom::generate(spec);
         }
@@ -283,12 +284,12 @@ impl Phantom {
         Phantom::v2_from(spec, crate::v2::Patient { body: crate::v2::body(spec), volume })
     }
 
-    fn generate_v2(spec: &PhantomSpec) -> Result<Phantom, String> {
+    fn generate_v2(spec: &PhantomSpec) -> Result<Phantom, SimError> {
         Phantom::v2_from(spec, crate::v2::generate(spec, threads())?)
     }
 
-    fn v2_from(spec: &PhantomSpec, p: crate::v2::Patient) -> Result<Phantom, String> {
-        let skin = crate::skin::extract(&p.volume, SKIN_THRESHOLD, 0.002).map_err(|e| e.to_string())?;
+    fn v2_from(spec: &PhantomSpec, p: crate::v2::Patient) -> Result<Phantom, SimError> {
+        let skin = crate::skin::extract(&p.volume, SKIN_THRESHOLD, 0.002)?;
         let kin = ProbeKinematics::new(skin.clone());
         let views = StdView::ALL.map(|v| (v, crate::v2::view_pose(&p.body, &kin, v, spec.target_level, 1.0)));
         let b = &p.body;
@@ -545,8 +546,8 @@ pub fn look_alikes(
     ph: &Phantom,
     slicer: &crate::Slicer,
     params: &crate::ImagingParams,
-) -> Result<Vec<crate::v2::LookAlikes>, String> {
-    let body = ph.body.as_deref().ok_or("look-alikes need a v2 patient (its anatomy)")?;
+) -> Result<Vec<crate::v2::LookAlikes>, SimError> {
+    let body = ph.body.as_deref().ok_or(SimError::NeedsV2("look-alikes"))?;
     let kin = crate::ProbeKinematics::new(ph.skin.clone());
     let k = ph.spec.target_level;
     let (w, h) = (params.width, params.height);

@@ -43,12 +43,12 @@ pub fn image_stats(
     h: usize,
     pixel_mm: [f64; 2],
     mask: Option<&[bool]>,
-) -> Result<ImageStats, String> {
+) -> Result<ImageStats, crate::SimError> {
     if img.len() != w * h || mask.is_some_and(|m| m.len() != w * h) || w < 8 || h < 8 {
-        return Err(format!("image of {} bytes is not {w}×{h} (at least 8×8)", img.len()));
+        return Err(crate::SimError::Image(format!("image of {} bytes is not {w}×{h} (at least 8×8)", img.len())));
     }
     if !pixel_mm.iter().all(|p| p.is_finite() && *p > 0.0) {
-        return Err(format!("pixel size {pixel_mm:?} mm must be positive"));
+        return Err(crate::SimError::Image(format!("pixel size {pixel_mm:?} mm must be positive")));
     }
     let [lat_mm, ax_mm] = pixel_mm;
     let data = |n: usize| mask.is_none_or(|m| m[n]);
@@ -69,7 +69,7 @@ pub fn image_stats(
         }
     }
     if cnt < 64 {
-        return Err("no soft-tissue band below the skin".into());
+        return Err(crate::SimError::Image("no soft-tissue band below the skin".into()));
     }
     let tissue = sum / cnt as f64;
     // Speckle contrast over 3 × 3 mm windows wholly in the band.

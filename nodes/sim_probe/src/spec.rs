@@ -24,12 +24,12 @@ pub enum PhantomModel {
 }
 
 impl std::str::FromStr for PhantomModel {
-    type Err = String;
-    fn from_str(s: &str) -> Result<PhantomModel, String> {
+    type Err = crate::SimError;
+    fn from_str(s: &str) -> Result<PhantomModel, crate::SimError> {
         match s {
             "v1" => Ok(PhantomModel::V1),
             "v2" => Ok(PhantomModel::V2),
-            _ => Err(format!("unknown phantom model {s:?} (v1 or v2)")),
+            _ => Err(crate::SimError::Invalid(format!("unknown phantom model {s:?} (v1 or v2)"))),
         }
     }
 }

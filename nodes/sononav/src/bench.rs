@@ -155,6 +155,9 @@ pub fn confidence(sizes: &[usize], reps: usize, params: Params, with_monai: bool
     Ok(())
 }
 
+/// (size, kernel, one at a time ms, batched ms, largest difference).
+type BatchRow = (usize, &'static str, f64, f64, f64);
+
 /// Per lane kernel this CPU has: different images, one per lane, one at a time and then as one
 /// batch (ms per map), and the largest difference between the two.
 fn batch_rows_of(
@@ -162,7 +165,7 @@ fn batch_rows_of(
     solver: &mut ConfidenceSolver,
     params: &Params,
     reps: usize,
-) -> anyhow::Result<Vec<(usize, &'static str, f64, f64, f64)>> {
+) -> anyhow::Result<Vec<BatchRow>> {
     let mut rows = vec![];
     let mut batch = confidence_map::batch::BatchSolver::new(n, n)?;
     let mut kernels = confidence_map::batch::available_lanes();

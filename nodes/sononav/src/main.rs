@@ -310,7 +310,7 @@ async fn param(command: ParamCommand) -> anyhow::Result<()> {
             println!("{}", serde_yaml::to_string(&v.to_yaml())?.trim_end());
         }
         ParamCommand::Set { node, name, value } => {
-            let v = sononav_runtime::ParamValue::parse_cli(&value).map_err(anyhow::Error::msg)?;
+            let v = sononav_runtime::ParamValue::parse_cli(&value)?;
             match me.set_parameter_of(&absolute(&node), &name, &v, wait).await? {
                 Ok(()) => println!("Set parameter successful"),
                 Err(reason) => bail!("setting parameter failed: {reason}"),

@@ -52,7 +52,7 @@ impl Default for Config {
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("us_image", RosArgs::from_env()?, &Config::default())?;
-    let p = params(&cfg.crop_px, &cfg.crop_mm, cfg.out_size, cfg.out_spacing_mm).map_err(anyhow::Error::msg)?;
+    let p = params(&cfg.crop_px, &cfg.crop_mm, cfg.out_size, cfg.out_spacing_mm)?;
     let core = UsImage { params: p, frame_id: cfg.frame_id.clone() };
     let out = node.publisher::<Image>(&cfg.image_topic, qos::sensor_data())?;
     match cfg.source.as_str() {

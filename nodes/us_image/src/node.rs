@@ -17,22 +17,33 @@ pub enum DropReason {
     Process(#[from] ProcessError),
 }
 
+/// Node parameters that do not make processing parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamsError {
+    #[error("crop_px {0:?} must be ≥ 0")]
+    NegativeCrop(Vec<i64>),
+    #[error("give crop_px or crop_mm as [top, left, height, width], not both")]
+    Crop,
+    #[error("out_size {0} (16…1024) and out_spacing_mm {1} (> 0)")]
+    Output(i64, f64),
+}
+
 /// Builds the processing parameters from the node's crop parameters (`[top, left, height,
 /// width]`, pixels or mm; empty = no crop).
-pub fn params(crop_px: &[i64], crop_mm: &[f64], out_size: i64, out_spacing_mm: f64) -> Result<Params, String> {
+pub fn params(crop_px: &[i64], crop_mm: &[f64], out_size: i64, out_spacing_mm: f64) -> Result<Params, ParamsError> {
     let crop = match (crop_px.len(), crop_mm.len()) {
         (0, 0) => None,
         (4, 0) => {
             if crop_px.iter().any(|v| *v < 0) {
-                return Err(format!("crop_px {crop_px:?} must be ≥ 0"));
+                return Err(ParamsError::NegativeCrop(crop_px.to_vec()));
             }
             Some(Crop::Pixels([0, 1, 2, 3].map(|k| crop_px[k] as usize)))
         }
         (0, 4) => Some(Crop::Mm([crop_mm[0], crop_mm[1], crop_mm[2], crop_mm[3]])),
-        _ => return Err("give crop_px or crop_mm as [top, left, height, width], not both".into()),
+        _ => return Err(ParamsError::Crop),
     };
     if !((16..=1024).contains(&out_size) && out_spacing_mm > 0.0 && out_spacing_mm.is_finite()) {
-        return Err(format!("out_size {out_size} (16…1024) and out_spacing_mm {out_spacing_mm} (> 0)"));
+        return Err(ParamsError::Output(out_size, out_spacing_mm));
     }
     Ok(Params { crop, out_size: out_size as usize, out_spacing_mm })
 }

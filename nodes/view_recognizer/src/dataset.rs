@@ -59,21 +59,26 @@ impl Default for Protocol {
 }
 
 impl Protocol {
-    pub fn validate(&self) -> Result<(), String> {
-        let pos =
-            |v: f64, n: &str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err(format!("{n} must be > 0, got {v}")) };
+    pub fn validate(&self) -> Result<(), crate::Error> {
+        let pos = |v: f64, n: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(crate::Error::Config(format!("{n} must be > 0, got {v}")))
+            }
+        };
         if self.grid_px == 0 {
-            return Err("grid_px must be ≥ 1".into());
+            return Err(crate::Error::Config("grid_px must be ≥ 1".into()));
         }
         if !(self.central_fraction > 0.0 && self.central_fraction <= 1.0) {
-            return Err(format!("central_fraction {} must be in (0, 1]", self.central_fraction));
+            return Err(crate::Error::Config(format!("central_fraction {} must be in (0, 1]", self.central_fraction)));
         }
         pos(self.fine_step_deg, "fine_step_deg")?;
         pos(self.coarse_step_deg, "coarse_step_deg")?;
         pos(self.view_mm, "view_mm")?;
         pos(self.view_deg, "view_deg")?;
         if self.background_mm < self.view_mm || self.background_deg < self.view_deg {
-            return Err("the background thresholds must not be below the view thresholds".into());
+            return Err(crate::Error::Config("the background thresholds must not be below the view thresholds".into()));
         }
         Ok(())
     }
@@ -252,9 +257,9 @@ impl Dataset {
         std::fs::write(path, b)
     }
 
-    pub fn load(path: &std::path::Path) -> Result<Dataset, String> {
-        let b = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let bad = |why: &str| format!("{}: not a sononav dataset file ({why})", path.display());
+    pub fn load(path: &std::path::Path) -> Result<Dataset, crate::Error> {
+        let b = std::fs::read(path).map_err(crate::Error::io(path))?;
+        let bad = |why: &str| crate::Error::file(path)(format!("not a sononav dataset file ({why})"));
         if b.len() < 24 || &b[..8] != b"SNVDS001" {
             return Err(bad("bad magic"));
         }
@@ -396,7 +401,7 @@ pub fn build_split(
     imaging: &ImagingParams,
     background_cap: Option<usize>,
     mut progress: impl FnMut(usize, usize),
-) -> Result<Dataset, String> {
+) -> Result<Dataset, crate::Error> {
     protocol.validate()?;
     imaging.validate()?;
     let specs = sim_probe::benchmark::volumes_of(patients.model, split, seed, size);
@@ -509,9 +514,9 @@ mod tests {
         assert_eq!((back.size, &back.images, &back.labels, &back.volume), (3, &ds.images, &ds.labels, &ds.volume));
         let bytes = std::fs::read(&f).unwrap();
         std::fs::write(&f, &bytes[..bytes.len() - 1]).unwrap();
-        assert!(Dataset::load(&f).unwrap_err().contains("truncated"));
+        assert!(Dataset::load(&f).unwrap_err().to_string().contains("truncated"));
         std::fs::write(&f, b"not a dataset at all").unwrap();
-        assert!(Dataset::load(&f).unwrap_err().contains("magic"));
+        assert!(Dataset::load(&f).unwrap_err().to_string().contains("magic"));
         std::fs::remove_dir_all(&dir).ok();
     }
 

@@ -14,6 +14,8 @@
 //!   (4 probabilities + the image stamp) out.
 
 pub mod dataset;
+pub mod error;
+pub use error::Error;
 pub mod metrics;
 pub mod model;
 pub mod msf;

@@ -43,21 +43,27 @@ fn is_one(g: &i64) -> bool {
 }
 
 impl ModelConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Error> {
         let min = match self.arch {
             Arch::Vgg16 => 32,
             Arch::Small => 16,
         };
         if self.input < min || self.input > 1024 {
-            return Err(format!("input size {} must be {min}…1024 for {:?}", self.input, self.arch));
+            return Err(crate::Error::Config(format!(
+                "input size {} must be {min}…1024 for {:?}",
+                self.input, self.arch
+            )));
         }
         if self.arch == Arch::Small && !(4..=512).contains(&self.width) {
-            return Err(format!("width {} must be 4…512", self.width));
+            return Err(crate::Error::Config(format!("width {} must be 4…512", self.width)));
         }
         // Four 2× poolings leave an input/16 map; the grid cannot be finer.
         let max_grid = (self.input as i64 / 16).max(1);
         if self.arch == Arch::Small && !(1..=max_grid).contains(&self.grid) {
-            return Err(format!("grid {} must be 1…{max_grid} for input {}", self.grid, self.input));
+            return Err(crate::Error::Config(format!(
+                "grid {} must be 1…{max_grid} for input {}",
+                self.grid, self.input
+            )));
         }
         Ok(())
     }
@@ -84,7 +90,7 @@ const STD: f64 = 0.226;
 const VGG16: [i64; 18] = [64, 64, 0, 128, 128, 0, 256, 256, 256, 0, 512, 512, 512, 0, 512, 512, 512, 0];
 
 impl Net {
-    pub fn new(config: ModelConfig, device: Device) -> Result<Net, String> {
+    pub fn new(config: ModelConfig, device: Device) -> Result<Net, crate::Error> {
         config.validate()?;
         let vs = nn::VarStore::new(device);
         let root = vs.root();
@@ -173,32 +179,32 @@ impl Net {
     }
 
     /// Saves `<stem>.safetensors` and `<stem>.yaml` (the config).
-    pub fn save(&self, stem: &std::path::Path) -> Result<(), String> {
+    pub fn save(&self, stem: &std::path::Path) -> Result<(), crate::Error> {
         let w = stem.with_extension("safetensors");
-        self.vs.save(&w).map_err(|e| format!("{}: {e}", w.display()))?;
+        self.vs.save(&w).map_err(|e| crate::Error::file(&w)(e.to_string()))?;
         let y = stem.with_extension("yaml");
-        let text = serde_yaml::to_string(&self.config).map_err(|e| e.to_string())?;
-        std::fs::write(&y, text).map_err(|e| format!("{}: {e}", y.display()))
+        let text = serde_yaml::to_string(&self.config)?;
+        std::fs::write(&y, text).map_err(crate::Error::io(&y))
     }
 
     /// Loads a network saved by [`Net::save`] from `<stem>.yaml` + `<stem>.safetensors`.
-    pub fn load(stem: &std::path::Path, device: Device) -> Result<Net, String> {
+    pub fn load(stem: &std::path::Path, device: Device) -> Result<Net, crate::Error> {
         let y = stem.with_extension("yaml");
-        let text = std::fs::read_to_string(&y).map_err(|e| format!("{}: {e}", y.display()))?;
-        let config: ModelConfig = serde_yaml::from_str(&text).map_err(|e| format!("{}: {e}", y.display()))?;
-        let mut net = Net::new(config, device).map_err(|e| format!("{}: {e}", y.display()))?;
+        let text = std::fs::read_to_string(&y).map_err(crate::Error::io(&y))?;
+        let config: ModelConfig = serde_yaml::from_str(&text).map_err(|e| crate::Error::file(&y)(e.to_string()))?;
+        let mut net = Net::new(config, device).map_err(|e| crate::Error::file(&y)(e.to_string()))?;
         let w = stem.with_extension("safetensors");
-        net.vs.load(&w).map_err(|e| format!("{}: {e}", w.display()))?;
+        net.vs.load(&w).map_err(|e| crate::Error::file(&w)(e.to_string()))?;
         Ok(net)
     }
 
     /// Loads ImageNet VGG-16 weights (torchvision names, safetensors) into the matching layers;
     /// returns how many tensors were missing from the file (the 4-way head always is).
-    pub fn load_imagenet(&mut self, path: &std::path::Path) -> Result<usize, String> {
+    pub fn load_imagenet(&mut self, path: &std::path::Path) -> Result<usize, crate::Error> {
         if self.config.arch != Arch::Vgg16 {
-            return Err("ImageNet weights fit the paper preset (VGG-16) only".into());
+            return Err(crate::Error::Config("ImageNet weights fit the paper preset (VGG-16) only".into()));
         }
-        let missing = self.vs.load_partial(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let missing = self.vs.load_partial(path).map_err(|e| crate::Error::file(path)(e.to_string()))?;
         Ok(missing.len())
     }
 }

@@ -108,22 +108,22 @@ impl TrainConfig {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::Error> {
         self.model.validate()?;
         if self.epochs == 0 || self.batch == 0 || self.patience == Some(0) {
-            return Err("epochs, batch and patience must be ≥ 1".into());
+            return Err(crate::Error::Config("epochs, batch and patience must be ≥ 1".into()));
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("lr {} must be > 0", self.lr));
+            return Err(crate::Error::Config(format!("lr {} must be > 0", self.lr)));
         }
         if !(0.0..1.0).contains(&self.gain_jitter) || !(0.0..0.5).contains(&self.zoom_jitter) {
-            return Err(format!(
+            return Err(crate::Error::Config(format!(
                 "gain_jitter {} must be in [0, 1) and zoom_jitter {} in [0, 0.5)",
                 self.gain_jitter, self.zoom_jitter
-            ));
+            )));
         }
         if !(0.0..=75.0).contains(&self.shift_jitter) || self.weight_decay.is_nan() || self.weight_decay < 0.0 {
-            return Err("shift_jitter must be 0…75 px and weight_decay ≥ 0".into());
+            return Err(crate::Error::Config("shift_jitter must be 0…75 px and weight_decay ≥ 0".into()));
         }
         Ok(())
     }
@@ -221,7 +221,7 @@ fn one_epoch(
     rng: &mut sim_probe::noise::Rng,
     epoch: usize,
     progress: bool,
-) -> Result<(f64, usize, usize), String> {
+) -> Result<(f64, usize, usize), crate::Error> {
     let steps = train.len().div_ceil(cfg.batch);
     let device = class_w.device();
     let bar = if progress { indicatif::ProgressBar::new(steps as u64) } else { indicatif::ProgressBar::hidden() };
@@ -239,13 +239,12 @@ fn one_epoch(
         let logits = net.forward_t(&xs, true);
         let loss = logits.cross_entropy_loss(&ys, Some(class_w), tch::Reduction::Mean, -100, 0.0);
         opt.backward_step(&loss);
-        let l = f64::try_from(&loss).map_err(|e| e.to_string())?;
+        let l = f64::try_from(&loss)?;
         if !l.is_finite() {
-            return Err(format!("the loss diverged (NaN/inf) at epoch {}", epoch + 1));
+            return Err(crate::Error::Training(format!("the loss diverged (NaN/inf) at epoch {}", epoch + 1)));
         }
         loss_sum += l * chunk.len() as f64;
-        right += i64::try_from(logits.argmax(-1, false).eq_tensor(&ys).sum(Kind::Int64)).map_err(|e| e.to_string())?
-            as usize;
+        right += i64::try_from(logits.argmax(-1, false).eq_tensor(&ys).sum(Kind::Int64))? as usize;
         seen += chunk.len();
         bar.inc(1);
         bar.set_message(format!("loss {:.4} acc {:.3}", loss_sum / seen as f64, right as f64 / seen as f64));
@@ -268,12 +267,12 @@ pub fn train(
     resume: bool,
     imagenet: Option<&Path>,
     progress: bool,
-) -> Result<(Net, Vec<EpochLog>), String> {
+) -> Result<(Net, Vec<EpochLog>), crate::Error> {
     cfg.validate()?;
     if train.is_empty() {
-        return Err("the training set is empty".into());
+        return Err(crate::Error::Training("the training set is empty".into()));
     }
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(crate::Error::io(out))?;
     let device = Device::cuda_if_available();
     tch::manual_seed(cfg.seed as i64);
     let mut net = Net::new(cfg.model.clone(), device)?;
@@ -283,15 +282,14 @@ pub fn train(
     let mut best: Option<(usize, f64)> = None;
     let csv_path = out.join("train.csv");
     if resume && state_path.exists() {
-        let st: Checkpoint = serde_yaml::from_str(&std::fs::read_to_string(&state_path).map_err(|e| e.to_string())?)
-            .map_err(|e| format!("{}: {e}", state_path.display()))?;
+        let text = std::fs::read_to_string(&state_path).map_err(crate::Error::io(&state_path))?;
+        let st: Checkpoint = serde_yaml::from_str(&text).map_err(|e| crate::Error::file(&state_path)(e.to_string()))?;
         if st.config != *cfg {
-            return Err(format!(
-                "{}: the checkpoint was made with other settings; use a new --out or drop --resume",
-                state_path.display()
+            return Err(crate::Error::file(&state_path)(
+                "the checkpoint was made with other settings; use a new --out or drop --resume".into(),
             ));
         }
-        net.vs.load(ckpt.with_extension("safetensors")).map_err(|e| format!("{}: {e}", ckpt.display()))?;
+        net.vs.load(ckpt.with_extension("safetensors")).map_err(|e| crate::Error::file(&ckpt)(e.to_string()))?;
         first_epoch = st.epoch + 1;
         best = st.best;
     } else {
@@ -299,13 +297,12 @@ pub fn train(
             let missing = net.load_imagenet(p)?;
             tracing::info!("ImageNet weights from {} ({missing} tensors not in the file)", p.display());
         }
-        std::fs::write(&csv_path, "epoch,loss,accuracy,val_macro_f1,seconds\n").map_err(|e| e.to_string())?;
+        std::fs::write(&csv_path, "epoch,loss,accuracy,val_macro_f1,seconds\n").map_err(crate::Error::io(&csv_path))?;
     }
     let mut opt = match cfg.optimizer {
         Optimizer::Sgd => nn::Sgd { momentum: 0.9, ..Default::default() }.build(&net.vs, cfg.lr),
         Optimizer::Adam => nn::Adam { wd: cfg.weight_decay, ..Default::default() }.build(&net.vs, cfg.lr),
-    }
-    .map_err(|e| e.to_string())?;
+    }?;
     // Class weights: the classes are far from balanced.
     let counts = train.counts();
     // Square root of the inverse frequency: full inverse weights overcall the rare views.
@@ -348,12 +345,16 @@ pub fn train(
             "epoch {}/{}: loss {:.4}  train acc {:.3}  val macro F1 {:.3}  ({:.0} s)",
             log.epoch, cfg.epochs, log.loss, log.accuracy, log.val_macro_f1, log.seconds
         );
-        let mut f = std::fs::OpenOptions::new().append(true).create(true).open(&csv_path).map_err(|e| e.to_string())?;
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&csv_path)
+            .map_err(crate::Error::io(&csv_path))?;
         writeln!(f, "{},{:.6},{:.6},{:.6},{:.2}", log.epoch, log.loss, log.accuracy, log.val_macro_f1, log.seconds)
-            .map_err(|e| e.to_string())?;
+            .map_err(crate::Error::io(&csv_path))?;
         net.save(&ckpt)?;
         let epochs_dir = out.join("epochs");
-        std::fs::create_dir_all(&epochs_dir).map_err(|e| format!("{}: {e}", epochs_dir.display()))?;
+        std::fs::create_dir_all(&epochs_dir).map_err(crate::Error::io(&epochs_dir))?;
         net.save(&epochs_dir.join(format!("{:02}", epoch + 1)))?;
         // NaN (no validation set) never counts: then the last epoch is kept.
         let f1 = log.val_macro_f1;
@@ -362,13 +363,12 @@ pub fn train(
             net.save(&out.join("best"))?;
         }
         let st = Checkpoint { epoch, config: cfg.clone(), best };
-        std::fs::write(&state_path, serde_yaml::to_string(&st).map_err(|e| e.to_string())?)
-            .map_err(|e| e.to_string())?;
+        std::fs::write(&state_path, serde_yaml::to_string(&st)?).map_err(crate::Error::io(&state_path))?;
         logs.push(log);
     }
     if let Some((e, f)) = best.filter(|_| cfg.keep_best) {
         let w = out.join("best.safetensors");
-        net.vs.load(&w).map_err(|err| format!("{}: {err}", w.display()))?;
+        net.vs.load(&w).map_err(|e| crate::Error::file(&w)(e.to_string()))?;
         if progress {
             eprintln!("kept epoch {e} of {} (best validation macro F1 {f:.3})", cfg.epochs);
         }

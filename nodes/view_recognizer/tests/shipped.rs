@@ -30,10 +30,10 @@ fn missing_or_damaged_weights_are_clear_errors() {
     let dir = std::env::temp_dir().join(format!("vr_shipped_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let e = Net::load(&dir.join("absent"), tch::Device::Cpu).err().unwrap();
-    assert!(e.contains("absent.yaml"), "{e}");
+    assert!(e.to_string().contains("absent.yaml"), "{e}");
     std::fs::write(dir.join("bad.yaml"), "arch: resnet\ninput: 75\n").unwrap();
     let e = Net::load(&dir.join("bad"), tch::Device::Cpu).err().unwrap();
-    assert!(e.contains("bad.yaml"), "{e}");
+    assert!(e.to_string().contains("bad.yaml"), "{e}");
     std::fs::copy(shipped("cpu_msf").with_extension("yaml"), dir.join("w.yaml")).unwrap();
     std::fs::write(dir.join("w.safetensors"), b"\x08\x00\x00\x00\x00\x00\x00\x00{}").unwrap();
     assert!(Net::load(&dir.join("w"), tch::Device::Cpu).is_err(), "weights without the tensors");

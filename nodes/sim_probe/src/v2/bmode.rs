@@ -95,13 +95,15 @@ impl ConvexProbe {
         let ha = self.half_angle_deg.to_radians();
         -ha + (l as f64 + 0.5) * 2.0 * ha / self.lines as f64
     }
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::SimError> {
         let pos = [self.radius, self.depth, self.axial_step, self.frequency, self.axial_sigma, self.lateral_sigma];
         if pos.iter().any(|v| !(v.is_finite() && *v > 0.0))
             || self.lines < 2
             || !(1.0..89.0).contains(&self.half_angle_deg)
         {
-            return Err(format!("probe {self:?}: lengths must be positive, 2+ lines, half angle 1–89°"));
+            return Err(crate::SimError::Invalid(format!(
+                "probe {self:?}: lengths must be positive, 2+ lines, half angle 1–89°"
+            )));
         }
         Ok(())
     }

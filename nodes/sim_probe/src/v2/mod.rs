@@ -165,7 +165,7 @@ pub fn reconstruct_sweep(
     origin: [f64; 3],
     dims: [usize; 3],
     spacing: f64,
-) -> Result<Volume, String> {
+) -> Result<Volume, crate::SimError> {
     let (w, h) = plan.frame_size();
     let mats: Vec<[f64; 16]> = frames.iter().map(|(p, _)| image_to_world(p, w, plan.pixel)).collect();
     let tracked: Vec<TrackedFrame> = frames
@@ -180,7 +180,7 @@ pub fn reconstruct_sweep(
         sdw_radius: plan.sdw_radius,
         ..ReconConfig::default()
     };
-    let r = reconstruct_into(&tracked, &cfg, origin, dims).map_err(|e| e.to_string())?;
+    let r = reconstruct_into(&tracked, &cfg, origin, dims)?;
     Ok(r.volume)
 }
 
@@ -198,7 +198,7 @@ pub fn body(spec: &PhantomSpec) -> Body {
 }
 
 /// Rasterises, sweeps and reconstructs a patient.
-pub fn generate(spec: &PhantomSpec, threads: usize) -> Result<Patient, String> {
+pub fn generate(spec: &PhantomSpec, threads: usize) -> Result<Patient, crate::SimError> {
     let body = body(spec);
     let (dims, sp) = grid(spec.size);
     let labels = Labels::rasterise(&body, dims, sp, ORIGIN_MM);
@@ -279,15 +279,15 @@ pub fn cache_path(dir: &std::path::Path, spec: &PhantomSpec) -> std::path::PathB
 
 /// A v2 patient's volume from the cache in `dir`, or generated (on `threads` threads) and
 /// written there first (through a temporary file, so a concurrent reader never sees half of it).
-pub fn cached_volume(spec: &PhantomSpec, dir: &std::path::Path, threads: usize) -> Result<Volume, String> {
+pub fn cached_volume(spec: &PhantomSpec, dir: &std::path::Path, threads: usize) -> Result<Volume, crate::SimError> {
     let path = cache_path(dir, spec);
     if path.exists() {
-        return crate::io::read_volume(&path).map_err(|e| format!("cached volume: {e}"));
+        return crate::io::read_volume(&path).map_err(|e| crate::SimError::from(e).of("cached volume"));
     }
     let p = generate(spec, threads)?;
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|source| crate::SimError::Io { path: dir.into(), source })?;
     let tmp = path.with_extension(format!("tmp{}.mha", std::process::id()));
-    crate::io::write_volume(&tmp, &p.volume, true).map_err(|e| e.to_string())?;
-    std::fs::rename(&tmp, &path).map_err(|e| format!("{}: {e}", path.display()))?;
+    crate::io::write_volume(&tmp, &p.volume, true)?;
+    std::fs::rename(&tmp, &path).map_err(|source| crate::SimError::Io { path: path.clone(), source })?;
     Ok(p.volume)
 }
