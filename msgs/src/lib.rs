@@ -13,6 +13,7 @@ pub mod builtin_interfaces;
 pub mod cdr;
 pub mod geometry_msgs;
 pub mod lbr_fri_idl;
+pub mod node;
 pub mod schema;
 pub mod sensor_msgs;
 pub mod sononav_msgs;

@@ -3,11 +3,12 @@
 
 use anyhow::Context;
 use confidence_map::Params;
-use confidence_map::node::{ConfidenceNode, DropReason, Io, Output, run};
+use confidence_map::node::ConfidenceNode;
 use serde::{Deserialize, Serialize};
+use sononav_msgs::node::run_map;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::RoiConfidence;
-use sononav_runtime::{Inputs, Publisher, RosArgs, RosNode, qos};
+use sononav_runtime::{Inputs, MapNode, RosArgs, RosNode, qos};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
@@ -33,40 +34,18 @@ impl Default for Config {
     }
 }
 
-struct DdsIo {
-    images: Inputs<Image>,
-    confidence: Publisher<Image>,
-    roi: Publisher<RoiConfidence>,
-}
-
-impl Io for DdsIo {
-    async fn recv(&mut self) -> Option<Image> {
-        self.images.recv().await
-    }
-
-    fn publish(&mut self, out: Output) {
-        self.confidence.send(out.confidence);
-        self.roi.send(out.roi);
-    }
-
-    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
-        tracing::warn!("dropped image stamped {stamp_ns} ns: {reason}");
-    }
-}
-
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("confidence_map", RosArgs::from_env()?, &Config::default())?;
     let params = cfg.params;
     let downsample = usize::try_from(cfg.downsample).context("downsample must be ≥ 1")?;
     let mut core = ConfidenceNode::with_downsample(params, downsample).context("invalid confidence parameters")?;
-    let mut io = DdsIo {
-        images: Inputs::new()?.topic(node.subscription(&cfg.image_topic, qos::sensor_data())?, |i| i),
-        confidence: node.publisher(&cfg.confidence_topic, qos::sensor_data())?,
-        roi: node.publisher(&cfg.roi_topic, qos::sensor_data())?,
-    };
-    tracing::info!("{} → {} and {}", cfg.image_topic, io.confidence.topic(), io.roi.topic());
-    run(&mut io, &mut core).await;
+    let confidence = node.publisher::<Image>(&cfg.confidence_topic, qos::sensor_data())?;
+    let roi = node.publisher::<RoiConfidence>(&cfg.roi_topic, qos::sensor_data())?;
+    tracing::info!("{} → {} and {}", cfg.image_topic, confidence.topic(), roi.topic());
+    let inputs = Inputs::new()?.topic(node.subscription(&cfg.image_topic, qos::sensor_data())?, |i| i);
+    let mut io = MapNode { inputs, out: (confidence, roi) };
+    run_map(&mut io, |img| core.process(img).map(|o| o.messages())).await;
     Ok(())
 }
 

@@ -103,21 +103,9 @@ impl ConfidenceNode {
     }
 }
 
-/// The node's inputs and outputs.
-#[allow(async_fn_in_trait)]
-pub trait Io {
-    /// The next image, or `None` when the input has ended (shutdown).
-    async fn recv(&mut self) -> Option<Image>;
-    fn publish(&mut self, out: Output);
-    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason);
-}
-
-/// Processes images until the input ends; bad images are reported and skipped.
-pub async fn run<I: Io>(io: &mut I, node: &mut ConfidenceNode) {
-    while let Some(img) = io.recv().await {
-        match node.process(&img) {
-            Ok(out) => io.publish(out),
-            Err(e) => io.dropped(img.header.stamp.to_nanos(), &e),
-        }
+impl Output {
+    /// The two messages, as the node publishes them.
+    pub fn messages(self) -> (Image, RoiConfidence) {
+        (self.confidence, self.roi)
     }
 }

@@ -1,30 +1,15 @@
 //! The node logic over channels (no DDS): good frames come out with the same stamp, bad
 //! frames are dropped with a reason and never stop the node.
 
-use confidence_map::node::{ConfidenceNode, DropReason, Io, Output, run};
+use confidence_map::node::{ConfidenceNode, Output};
 use confidence_map::{Params, confidence_map};
 use sononav_msgs::builtin_interfaces::Time;
+use sononav_msgs::node::{Channel, run_map};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::std_msgs::Header;
 use std::collections::VecDeque;
 
-struct ChannelIo {
-    input: VecDeque<Image>,
-    out: Vec<Output>,
-    drops: Vec<(i64, String)>,
-}
-
-impl Io for ChannelIo {
-    async fn recv(&mut self) -> Option<Image> {
-        self.input.pop_front()
-    }
-    fn publish(&mut self, out: Output) {
-        self.out.push(out);
-    }
-    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
-        self.drops.push((stamp_ns, reason.to_string()));
-    }
-}
+type ChannelIo = Channel<Image, Output>;
 
 fn frame(ns: i64, w: u32, h: u32) -> Image {
     let data = (0..w * h).map(|i| ((i * 37 + ns as u32) % 256) as u8).collect();
@@ -45,9 +30,9 @@ async fn good_frames_pass_bad_frames_are_dropped_with_a_reason() {
     mono16.step = 20;
     mono16.data = (0..120u16).flat_map(|v| (v * 300).to_le_bytes()).collect();
     let input = VecDeque::from(vec![frame(1, 20, 20), bad_encoding, short, one_row, empty, frame(6, 30, 24), mono16]);
-    let mut io = ChannelIo { input, out: vec![], drops: vec![] };
+    let mut io = ChannelIo::new(input);
     let mut node = ConfidenceNode::new(Params::default()).unwrap();
-    run(&mut io, &mut node).await;
+    run_map(&mut io, |img| node.process(img)).await;
 
     let stamps: Vec<i64> = io.out.iter().map(|o| o.confidence.header.stamp.to_nanos()).collect();
     assert_eq!(stamps, [1, 6, 7]);
@@ -78,9 +63,9 @@ fn invalid_parameters_are_rejected_up_front() {
 #[tokio::test(flavor = "current_thread")]
 async fn fast_mode_and_size_changes() {
     let input = VecDeque::from(vec![frame(1, 40, 30), frame(2, 24, 20), frame(3, 40, 30)]);
-    let mut io = ChannelIo { input, out: vec![], drops: vec![] };
+    let mut io = ChannelIo::new(input);
     let mut node = ConfidenceNode::with_downsample(Params::default(), 2).unwrap();
-    run(&mut io, &mut node).await;
+    run_map(&mut io, |img| node.process(img)).await;
     assert!(io.drops.is_empty(), "{:?}", io.drops);
     let sizes: Vec<(u32, u32)> = io.out.iter().map(|o| (o.confidence.width, o.confidence.height)).collect();
     assert_eq!(sizes, [(40, 30), (24, 20), (40, 30)]);

@@ -8,13 +8,13 @@ use scan_model::msg::{from_msg, to_msg};
 use scan_model::{Mat3, Pose, ProbeKinematics, SkinMap};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
+use sononav_msgs::node::Timed;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{
     AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, NavigationQ, ScanStatus, ViewRecognition,
 };
 use sononav_msgs::std_msgs::Header;
 use sononav_msgs::visualization_msgs::MarkerArray;
-use std::collections::VecDeque;
 
 const MS: i64 = 1_000_000;
 
@@ -31,20 +31,17 @@ enum Out {
 
 /// Inputs from a queue, each at its own time; outputs kept in order.
 struct ChanIo {
-    inputs: VecDeque<(i64, Input)>,
-    now: i64,
+    inputs: Timed<Input>,
     out: Vec<Out>,
     accept: bool,
 }
 
 impl Io for ChanIo {
     async fn recv(&mut self) -> Option<Input> {
-        let (t, i) = self.inputs.pop_front()?;
-        self.now = t;
-        Some(i)
+        self.inputs.next()
     }
     fn now(&self) -> i64 {
-        self.now
+        self.inputs.now()
     }
     fn target(&mut self, pose: PoseStamped) {
         self.out.push(Out::Target(pose));
@@ -129,7 +126,7 @@ fn kinds(out: &[Out]) -> Vec<String> {
 }
 
 async fn drive(inputs: Vec<(i64, Input)>, accept: bool) -> Vec<Out> {
-    let mut io = ChanIo { inputs: inputs.into(), now: 0, out: vec![], accept };
+    let mut io = ChanIo { inputs: Timed::new(inputs), out: vec![], accept };
     run(&mut io, &mut node()).await;
     io.out
 }

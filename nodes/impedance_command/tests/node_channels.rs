@@ -9,11 +9,11 @@ use sononav_kinematics::{Chain, Joints, Mat3, Pose};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::lbr_fri_idl::{LBRState, LBRWrenchCommand};
+use sononav_msgs::node::Timed;
 use sononav_msgs::sensor_msgs::JointState;
 use sononav_msgs::sononav_msgs::ScanStatus;
 use sononav_msgs::std_msgs::Header;
 use sononav_msgs::tf2_msgs::TFMessage;
-use std::collections::VecDeque;
 
 const MS: i64 = 1_000_000;
 
@@ -28,8 +28,7 @@ struct Sent {
 }
 
 struct ChanIo {
-    inputs: VecDeque<(i64, Input)>,
-    now: i64,
+    inputs: Timed<Input>,
     sent: Sent,
     /// The transport refuses commands (a driver gone).
     broken: bool,
@@ -37,15 +36,13 @@ struct ChanIo {
 
 impl Io for ChanIo {
     async fn recv(&mut self) -> Option<Input> {
-        let (t, i) = self.inputs.pop_front()?;
-        self.now = t;
-        Some(i)
+        self.inputs.next()
     }
     fn now(&self) -> i64 {
-        self.now
+        self.inputs.now()
     }
     fn wall_ns(&self) -> i64 {
-        self.now
+        self.inputs.now()
     }
     fn command(&mut self, command: LBRWrenchCommand) -> Result<(), SendError> {
         if self.broken {
@@ -97,7 +94,7 @@ fn target(t: i64, p: &Pose, frame: &str) -> (i64, Input) {
 async fn drive(inputs: Vec<(i64, Input)>, broken: bool) -> (Sent, CommandNode) {
     let chain = Chain::iiwa7_probe();
     let mut node = CommandNode::new(Commander::new(chain, CommandConfig::default()).unwrap(), "lbr_link_0");
-    let mut io = ChanIo { inputs: inputs.into(), now: 0, sent: Sent::default(), broken };
+    let mut io = ChanIo { inputs: Timed::new(inputs), sent: Sent::default(), broken };
     run(&mut io, &mut node).await;
     (io.sent, node)
 }

@@ -59,6 +59,43 @@ impl<E: 'static> Inputs<E> {
     }
 }
 
+/// Where a map node's outputs go: one publisher, or two for a pair of messages.
+pub trait Sink<Out> {
+    fn put(&self, out: Out);
+}
+
+impl<T: RosMessage> Sink<T> for Publisher<T> {
+    fn put(&self, out: T) {
+        self.send(out);
+    }
+}
+
+impl<A: RosMessage, B: RosMessage> Sink<(A, B)> for (Publisher<A>, Publisher<B>) {
+    fn put(&self, (a, b): (A, B)) {
+        self.0.send(a);
+        self.1.send(b);
+    }
+}
+
+/// The DDS side of a one-in one-out node ([`sononav_msgs::node::MapIo`]): its inputs, where
+/// its outputs go; a dropped input is logged with its stamp and reason.
+pub struct MapNode<In, S> {
+    pub inputs: Inputs<In>,
+    pub out: S,
+}
+
+impl<In: 'static, Out, S: Sink<Out>> sononav_msgs::node::MapIo<In, Out> for MapNode<In, S> {
+    async fn recv(&mut self) -> Option<In> {
+        self.inputs.recv().await
+    }
+    fn publish(&mut self, out: Out) {
+        self.out.put(out);
+    }
+    fn dropped(&mut self, stamp_ns: i64, reason: &dyn std::fmt::Display) {
+        tracing::warn!("dropped a message stamped {stamp_ns} ns: {reason}");
+    }
+}
+
 impl<T: RosMessage> Publisher<T> {
     /// Publishes; a failure is logged here, once, and the node goes on.
     pub fn send(&self, msg: T) {

@@ -23,7 +23,7 @@ pub mod value;
 
 pub use args::RosArgs;
 pub use discovery::DiscoveryConfig;
-pub use io::Inputs;
+pub use io::{Inputs, MapNode};
 pub use node::{ConfigUpdates, Publisher, RosNode, Shutdown, Subscription, shutdown_signal};
 pub use params::{Live, ParamValue};
 pub use raw::{RawMessage, RawPublisher, RawSample, RawSubscription};

@@ -55,6 +55,10 @@ impl<C> ConfigUpdates<C> {
 }
 
 /// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph).
+/// What a node's configuration must be: serde both ways, sendable to the parameter services.
+pub trait NodeConfig: Serialize + DeserializeOwned + Send + 'static {}
+impl<C: Serialize + DeserializeOwned + Send + 'static> NodeConfig for C {}
+
 pub struct RosNode {
     node: ros2_client::Node,
     name: String,
@@ -70,10 +74,7 @@ impl RosNode {
     /// parameter. Returns the node and the resolved configuration.
     /// Its parameters are read-only while it runs: `ros2 param set` of a new value is refused
     /// with that reason (see [`RosNode::start_live`] for nodes that apply changes).
-    pub fn start<C>(default_name: &str, args: RosArgs, defaults: &C) -> Result<(RosNode, C)>
-    where
-        C: Serialize + DeserializeOwned + Send + 'static,
-    {
+    pub fn start<C: NodeConfig>(default_name: &str, args: RosArgs, defaults: &C) -> Result<(RosNode, C)> {
         let discovery = DiscoveryConfig::from_env()?;
         Self::start_in(&discovery, default_name, args, defaults)
     }
@@ -81,44 +82,35 @@ impl RosNode {
     /// Like [`RosNode::start`], and `ros2 param set` of a parameter in `live` is validated as a
     /// whole configuration by `live.validate`, then delivered on the returned [`ConfigUpdates`]
     /// for the node to use; anything else is refused with the reason.
-    pub fn start_live<C>(
+    pub fn start_live<C: NodeConfig>(
         default_name: &str,
         args: RosArgs,
         defaults: &C,
         live: params::Live<C>,
-    ) -> Result<(RosNode, C, ConfigUpdates<C>)>
-    where
-        C: Serialize + DeserializeOwned + Send + 'static,
-    {
+    ) -> Result<(RosNode, C, ConfigUpdates<C>)> {
         let discovery = DiscoveryConfig::from_env()?;
         Self::start_live_in(&discovery, default_name, args, defaults, live)
     }
 
     /// Like [`RosNode::start`], on an explicit domain and discovery range.
-    pub fn start_in<C>(
+    pub fn start_in<C: NodeConfig>(
         discovery: &DiscoveryConfig,
         default_name: &str,
         args: RosArgs,
         defaults: &C,
-    ) -> Result<(RosNode, C)>
-    where
-        C: Serialize + DeserializeOwned + Send + 'static,
-    {
+    ) -> Result<(RosNode, C)> {
         let (node, cfg, _) = Self::start_live_in(discovery, default_name, args, defaults, params::Live::none())?;
         Ok((node, cfg))
     }
 
     /// Like [`RosNode::start_live`], on an explicit domain and discovery range.
-    pub fn start_live_in<C>(
+    pub fn start_live_in<C: NodeConfig>(
         discovery: &DiscoveryConfig,
         default_name: &str,
         args: RosArgs,
         defaults: &C,
         live: params::Live<C>,
-    ) -> Result<(RosNode, C, ConfigUpdates<C>)>
-    where
-        C: Serialize + DeserializeOwned + Send + 'static,
-    {
+    ) -> Result<(RosNode, C, ConfigUpdates<C>)> {
         logging::init(args.log_level.as_deref());
         let name = args.node_name.clone().unwrap_or_else(|| default_name.to_string());
         let namespace = args.namespace.clone().unwrap_or_else(|| "/".to_string());

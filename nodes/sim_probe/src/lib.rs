@@ -13,6 +13,7 @@
 //!   or scalar, chosen at run time) and a per-pixel reference.
 //! - [`kinematics`]: actions, skin following and the step rule (crate `scan_model`), tested on phantoms.
 //! - [`ssim`]: SSIM as DESIGN.md §3 defines it.
+//! - [`sweep`]: sweep planning — a raster of upright poses, guard-sized steps between poses.
 //! - [`benchmark`]: the seeded benchmark split (25 training, 8 intra-, 8 inter-subject volumes).
 //! - [`node`]: the sim_probe node's logic without DDS (`/probe/target_pose` in, `/us/image_raw`
 //!   and `/probe/pose` out).
@@ -40,6 +41,7 @@ pub mod reconstruct;
 pub mod robot;
 pub mod spec;
 pub mod ssim;
+pub mod sweep;
 pub mod v2;
 
 pub use error::SimError;

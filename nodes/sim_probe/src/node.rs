@@ -3,11 +3,11 @@
 //! `/us/image_raw` and the pose on `/probe/pose`, both with the tick's stamp. `main.rs` wires it
 //! to the runtime; tests wire it to channels.
 
-use crate::geom::{Pose, PoseError, Quat};
+use crate::geom::{Pose, PoseError};
 use crate::imaging::{ImagingParams, Slicer};
 use crate::kinematics::ProbeKinematics;
 use sononav_msgs::builtin_interfaces::Time;
-use sononav_msgs::geometry_msgs::{self, PoseStamped};
+use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::std_msgs::Header;
 
@@ -40,18 +40,7 @@ pub struct SimProbe {
     buf: Vec<u8>,
 }
 
-pub fn to_msg(p: &Pose) -> geometry_msgs::Pose {
-    let q = p.quat();
-    geometry_msgs::Pose {
-        position: geometry_msgs::Point { x: p.translation[0], y: p.translation[1], z: p.translation[2] },
-        orientation: geometry_msgs::Quaternion { x: q.x, y: q.y, z: q.z, w: q.w },
-    }
-}
-
-pub fn from_msg(p: &geometry_msgs::Pose) -> Result<Pose, PoseError> {
-    let o = &p.orientation;
-    Pose::from_position_quat([p.position.x, p.position.y, p.position.z], Quat { w: o.w, x: o.x, y: o.y, z: o.z })
-}
+pub use scan_model::msg::{from_msg, to_msg};
 
 impl SimProbe {
     /// `initial` is placed on the skin (None: upright over the middle of the patient).

@@ -6,6 +6,7 @@
 //! reference, like the paper's Fig. 10). `--from-bag` rebuilds the same table from a
 //! recording of the scan alone (the coordinator's end statuses and the images).
 
+use crate::plot::Canvas;
 use anyhow::{Context, bail};
 use futures::StreamExt;
 use serde::{Deserialize, Serialize};
@@ -616,49 +617,6 @@ fn rows_from_bag(bag: &Path, truth: Option<&Truth>) -> anyhow::Result<Vec<Row>> 
 
 const PANEL: usize = 300;
 
-struct Canvas {
-    w: usize,
-    h: usize,
-    rgb: Vec<u8>,
-}
-
-impl Canvas {
-    fn new(w: usize, h: usize) -> Canvas {
-        Canvas { w, h, rgb: vec![255; w * h * 3] }
-    }
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as usize) < self.w && (y as usize) < self.h {
-            let i = (y as usize * self.w + x as usize) * 3;
-            self.rgb[i..i + 3].copy_from_slice(&c);
-        }
-    }
-    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3]) {
-        let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            self.set((a.0 + t * (b.0 - a.0)).round() as i64, (a.1 + t * (b.1 - a.1)).round() as i64, c);
-        }
-    }
-    fn dot(&mut self, p: (f64, f64), r: i64, c: [u8; 3]) {
-        for dy in -r..=r {
-            for dx in -r..=r {
-                if dx * dx + dy * dy <= r * r {
-                    self.set(p.0.round() as i64 + dx, p.1.round() as i64 + dy, c);
-                }
-            }
-        }
-    }
-    /// A grey image scaled to `PANEL`×`PANEL` at column `x0`.
-    fn gray(&mut self, x0: usize, img: &[u8], w: usize, h: usize) {
-        for y in 0..PANEL {
-            for x in 0..PANEL {
-                let v = img[(y * h / PANEL) * w + x * w / PANEL];
-                self.set((x0 + x) as i64, y as i64, [v; 3]);
-            }
-        }
-    }
-}
-
 const START: [u8; 3] = [0, 160, 0];
 const GOAL: [u8; 3] = [220, 0, 0];
 const RL_STOP: [u8; 3] = [230, 140, 0];
@@ -707,18 +665,13 @@ fn figure(path: &Path, t: &Truth, v: StdView, row: &Row, track: &Track) -> anyho
     }
     let params = ImagingParams::default();
     let blank = vec![0u8; params.width * params.height];
-    c.gray(PANEL, track.final_image.as_deref().unwrap_or(&blank), params.width, params.height);
-    c.gray(2 * PANEL, &t.reference(v)?, params.width, params.height);
+    c.gray(PANEL, PANEL, track.final_image.as_deref().unwrap_or(&blank), params.width, params.height);
+    c.gray(2 * PANEL, PANEL, &t.reference(v)?, params.width, params.height);
     for y in 0..PANEL {
         c.set(PANEL as i64, y as i64, [255; 3]);
         c.set(2 * PANEL as i64, y as i64, [255; 3]);
     }
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), c.w as u32, c.h as u32);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.write_header()?.write_image_data(&c.rgb)?;
-    Ok(())
+    c.write_png(path)
 }
 
 #[cfg(test)]

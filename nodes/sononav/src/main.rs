@@ -8,6 +8,7 @@ mod dds;
 mod latency;
 mod launch;
 mod phantom;
+mod plot;
 mod policy;
 mod recognizer;
 mod sweep;

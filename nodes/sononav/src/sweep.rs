@@ -198,22 +198,6 @@ pub struct SweepArgs {
     out: PathBuf,
 }
 
-/// A raster of upright transverse poses (array along world x), lanes along y, boustrophedon.
-pub fn plan(kin: &ProbeKinematics, x: [f64; 2], y: [f64; 2], lane_m: f64, step_m: f64) -> Vec<Pose> {
-    // Lanes at most `lane_m` apart, the outer ones on the region's edges.
-    let lanes = (((x[1] - x[0]) / lane_m).ceil() as usize) + 1;
-    let n = (((y[1] - y[0]) / step_m).floor() as usize) + 1;
-    let mut out = vec![];
-    for l in 0..lanes {
-        let xl = if lanes == 1 { (x[0] + x[1]) / 2.0 } else { x[0] + l as f64 * (x[1] - x[0]) / (lanes - 1) as f64 };
-        for k in 0..n {
-            let k = if l % 2 == 0 { k } else { n - 1 - k };
-            out.push(kin.upright(xl, y[0] + k as f64 * step_m, -std::f64::consts::FRAC_PI_2));
-        }
-    }
-    out
-}
-
 pub fn sweep_cmd(a: SweepArgs) -> anyhow::Result<()> {
     let p = sim_probe::patient::load(&a.volume, &PhantomSpec::default(), sim_probe::phantom::SKIN_THRESHOLD)
         .map_err(anyhow::Error::msg)?;
@@ -230,30 +214,10 @@ pub fn sweep_cmd(a: SweepArgs) -> anyhow::Result<()> {
     if !(a.lane_mm > 0.0 && a.step_mm > 0.0) {
         bail!("--lane-mm and --step-mm must be positive");
     }
-    let poses = plan(&kin, x, y, a.lane_mm / 1000.0, a.step_mm / 1000.0);
+    let poses = sim_probe::sweep::plan(&kin, x, y, a.lane_mm / 1000.0, a.step_mm / 1000.0);
     eprintln!("[sweep] {} poses: x {:.3}…{:.3} m, y {:.3}…{:.3} m", poses.len(), x[0], x[1], y[0], y[1]);
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     rt.block_on(drive(&a, &kin, &poses))
-}
-
-/// Upright poses from `from` to `to` in steps of at most 20 mm and 15° (the command guard
-/// refuses large jumps); `to` itself excluded.
-fn approach(kin: &ProbeKinematics, from: &Pose, to: &Pose) -> Vec<Pose> {
-    let yaw = |p: &Pose| {
-        let y = p.rotation.apply([0.0, 1.0, 0.0]);
-        (-y[0]).atan2(y[1])
-    };
-    let (y0, y1) = (yaw(from), yaw(to));
-    let dyaw = (y1 - y0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    let (d, _) = from.distance(to);
-    let n = ((d / 0.02).max(dyaw.abs() / 15f64.to_radians())).ceil() as usize;
-    (1..n)
-        .map(|k| {
-            let t = k as f64 / n as f64;
-            let p = [0, 1].map(|a| from.translation[a] + t * (to.translation[a] - from.translation[a]));
-            kin.upright(p[0], p[1], y0 + t * dyaw)
-        })
-        .collect()
 }
 
 async fn drive(a: &SweepArgs, kin: &ProbeKinematics, plan: &[Pose]) -> anyhow::Result<()> {
@@ -270,7 +234,7 @@ async fn drive(a: &SweepArgs, kin: &ProbeKinematics, plan: &[Pose]) -> anyhow::R
         .await
         .context("no /probe/pose within 30 s (is impedance_command or sim_probe running?)")?;
     let start = from_msg(&first.pose).context("the first /probe/pose")?;
-    let lead = approach(kin, &start, &plan[0]);
+    let lead = sim_probe::sweep::approach(kin, &start, &plan[0]);
     let poses: Vec<(Pose, bool)> = lead.iter().map(|p| (*p, false)).chain(plan.iter().map(|p| (*p, true))).collect();
     let mut last_pose = (first.header.stamp.to_nanos(), first);
     let bar = ProgressBar::new(plan.len() as u64);

@@ -4,11 +4,11 @@
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
-use sononav_msgs::sensor_msgs::Image;
+use sononav_msgs::node::run_map;
 use sononav_msgs::sononav_msgs::ViewRecognition;
-use sononav_runtime::{Inputs, Publisher, RosArgs, RosNode, qos};
+use sononav_runtime::{Inputs, MapNode, RosArgs, RosNode, qos};
 use view_recognizer::model::Net;
-use view_recognizer::node::{DropReason, Io, Recognizer, run};
+use view_recognizer::node::Recognizer;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
@@ -34,25 +34,6 @@ impl Default for Config {
     }
 }
 
-struct DdsIo {
-    images: Inputs<Image>,
-    out: Publisher<ViewRecognition>,
-}
-
-impl Io for DdsIo {
-    async fn recv(&mut self) -> Option<Image> {
-        self.images.recv().await
-    }
-
-    fn publish(&mut self, out: ViewRecognition) {
-        self.out.send(out);
-    }
-
-    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
-        tracing::warn!("dropped image stamped {stamp_ns} ns: {reason}");
-    }
-}
-
 #[tokio::main(flavor = "current_thread")]
 async fn main() -> anyhow::Result<()> {
     let (mut node, cfg) = RosNode::start("view_recognizer", RosArgs::from_env()?, &Config::default())?;
@@ -65,14 +46,11 @@ async fn main() -> anyhow::Result<()> {
         cfg.weights.clone().into()
     };
     let net = Net::load(&stem, tch::Device::cuda_if_available())
-        .map_err(anyhow::Error::msg)
         .context("loading the recognizer weights (parameter `weights`)")?;
     let mut rec = Recognizer::new(net, size);
-    let mut io = DdsIo {
-        images: Inputs::new()?.topic(node.subscription(&cfg.image_topic, qos::sensor_data())?, |i| i),
-        out: node.publisher(&cfg.recognition_topic, qos::reliable())?,
-    };
-    tracing::info!("{} → {} with {}", cfg.image_topic, io.out.topic(), stem.display());
-    run(&mut io, &mut rec).await;
+    let out = node.publisher::<ViewRecognition>(&cfg.recognition_topic, qos::reliable())?;
+    tracing::info!("{} → {} with {}", cfg.image_topic, out.topic(), stem.display());
+    let inputs = Inputs::new()?.topic(node.subscription(&cfg.image_topic, qos::sensor_data())?, |i| i);
+    run_map(&mut MapNode { inputs, out }, |img| rec.process(img)).await;
     Ok(())
 }

@@ -71,48 +71,11 @@ impl Recognizer {
     }
 }
 
-/// The node's inputs and outputs.
-#[allow(async_fn_in_trait)]
-pub trait Io {
-    /// The next image, or `None` when the input has ended (shutdown).
-    async fn recv(&mut self) -> Option<Image>;
-    fn publish(&mut self, out: ViewRecognition);
-    fn dropped(&mut self, stamp_ns: i64, reason: &DropReason);
-}
-
-/// Recognizes images until the input ends; bad images are reported and skipped.
-pub async fn run<I: Io>(io: &mut I, rec: &mut Recognizer) {
-    while let Some(img) = io.recv().await {
-        match rec.process(&img) {
-            Ok(out) => io.publish(out),
-            Err(e) => io.dropped(img.header.stamp.to_nanos(), &e),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::{Arch, ModelConfig};
     use sononav_msgs::std_msgs::Header;
-
-    struct Chan {
-        inbox: std::collections::VecDeque<Image>,
-        out: Vec<ViewRecognition>,
-        drops: Vec<(i64, String)>,
-    }
-
-    impl Io for Chan {
-        async fn recv(&mut self) -> Option<Image> {
-            self.inbox.pop_front()
-        }
-        fn publish(&mut self, out: ViewRecognition) {
-            self.out.push(out);
-        }
-        fn dropped(&mut self, stamp_ns: i64, reason: &DropReason) {
-            self.drops.push((stamp_ns, reason.to_string()));
-        }
-    }
 
     fn header(ns: i64) -> Header {
         Header { stamp: sononav_msgs::builtin_interfaces::Time::from_nanos(ns), frame_id: "probe".into() }
@@ -135,8 +98,8 @@ mod tests {
         let mut float = Image::float32(header(9), 150, 150, &vec![f32::NAN; 150 * 150]);
         float.header = header(9);
         wrong_size.header = header(6);
-        let mut io = Chan { inbox: [good, wrong_size, short, rgb, float].into(), out: vec![], drops: vec![] };
-        futures::executor::block_on(run(&mut io, &mut rec));
+        let mut io = sononav_msgs::node::Channel::<Image, ViewRecognition>::new([good, wrong_size, short, rgb, float]);
+        futures::executor::block_on(sononav_msgs::node::run_map(&mut io, |img| rec.process(img)));
         assert_eq!(io.out.len(), 1);
         assert_eq!(io.out[0].header.stamp.to_nanos(), 5);
         let s: f32 = io.out[0].probabilities.iter().sum();
