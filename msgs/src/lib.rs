@@ -5,6 +5,8 @@
 //! texts ([`schema`]) built from the `.msg` sources under `msg/`.
 //! Units are SI (metres, radians, seconds, newtons) unless a field says otherwise.
 //!
+//! [`topics`] is DESIGN.md §2's topic table; [`node`] the I/O seam of a one-in one-out node.
+//!
 //! Each type implements [`RosMessage`], which knows its ROS type name
 //! (`sensor_msgs/msg/Image`), its DDS type name (`sensor_msgs::msg::dds_::Image_`) and its
 //! schema text.

@@ -63,7 +63,7 @@ impl<In, Out> MapIo<In, Out> for Channel<In, Out> {
     }
 }
 
-/// Inputs for a node's channel tests, each at the time it arrives (ns): [`Timed::next`] gives
+/// Inputs for a node's channel tests, each at the time it arrives (ns): [`Timed::pop`] gives
 /// the next one and moves [`Timed::now`] to its time.
 #[derive(Debug)]
 pub struct Timed<I> {
@@ -75,7 +75,7 @@ impl<I> Timed<I> {
     pub fn new(inputs: impl IntoIterator<Item = (i64, I)>) -> Self {
         Timed { queue: inputs.into_iter().collect(), now: 0 }
     }
-    pub fn next(&mut self) -> Option<I> {
+    pub fn pop(&mut self) -> Option<I> {
         let (t, i) = self.queue.pop_front()?;
         self.now = t;
         Some(i)

@@ -8,6 +8,12 @@
 //!
 //! Units: poses in metres (`world_from_probe`), steps in mm and degrees, times in ns.
 //!
+//! - [`Machine`]: the state machine (below); its step is `scan_model`'s `HierarchicalStep`.
+//! - [`patient`]: the patient as the machine sees it (probe kinematics on a skin).
+//! - [`node`]: the node's loop without DDS (messages in, messages and action answers out)
+//!   behind an `Io` trait; `main.rs` wires it to the runtime.
+//! - [`inproc`]: the machine driven in process over a simulated probe (`rl_policy::dual`).
+//!
 //! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
 //! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
 //! bounded, and replayed when that image becomes the decision image):

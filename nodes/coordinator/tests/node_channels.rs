@@ -38,7 +38,7 @@ struct ChanIo {
 
 impl Io for ChanIo {
     async fn recv(&mut self) -> Option<Input> {
-        self.inputs.next()
+        self.inputs.pop()
     }
     fn now(&self) -> i64 {
         self.inputs.now()

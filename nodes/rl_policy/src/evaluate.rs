@@ -3,8 +3,8 @@
 //! the reference view; mean ± std per view and over the views.
 
 use crate::env::{EnvConfig, NavEnv};
+use scan_model::Rng;
 use serde::Serialize;
-use sim_probe::noise::Rng;
 use sim_probe::{Action, Phantom, StdView};
 
 /// Who moves the probe.

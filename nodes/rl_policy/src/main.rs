@@ -7,8 +7,8 @@
 use anyhow::Context;
 use rl_policy::dqn::Policy;
 use rl_policy::node::PolicyNode;
+use scan_model::StdView;
 use serde::{Deserialize, Serialize};
-use sim_probe::StdView;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{NavigationQ, ScanStatus};
 use sononav_runtime::{Inputs, RosArgs, RosNode, qos};

@@ -2,7 +2,7 @@
 //! observation drops the oldest and adds the step's new frame. FIFO; sampling is uniform.
 
 use crate::env::MAX_PREV_ACTIONS;
-use sim_probe::noise::Rng;
+use scan_model::Rng;
 
 /// The actions before an observation, most recent first (None before the episode's start).
 pub type Prevs = [Option<usize>; MAX_PREV_ACTIONS];

@@ -9,8 +9,8 @@
 
 use crate::env::{EnvConfig, NavEnv, nav_reward};
 use confidence_map::roi::{ROI_COUNT, roi_means};
+use scan_model::Rng;
 use serde::Serialize;
-use sim_probe::noise::Rng;
 use sim_probe::{Action, Phantom, StdView};
 
 /// Per-step samples: progress terms and Δc for every ROI.

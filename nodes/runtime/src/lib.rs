@@ -8,7 +8,9 @@
 //! `ros2 param list/get` see, `/rosout` logging via `tracing`, ROS time or sim time (ns), and a
 //! shutdown signal on SIGINT/SIGTERM.
 //!
-//! Cores never import this crate; node `main.rs` files do.
+//! Cores never import this crate; node `main.rs` files do. It is the only crate that depends on
+//! ros2-client and rustdds and re-exports neither (`tests/architecture.rs`): [`io`] merges a
+//! node's inputs, [`action`] wraps the action server and client.
 
 pub mod action;
 pub mod args;

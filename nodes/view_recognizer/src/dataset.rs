@@ -9,9 +9,10 @@
 //! every view; otherwise dropped.
 
 use crate::Class;
+use scan_model::StdView;
 use serde::{Deserialize, Serialize};
 use sim_probe::geom::Pose;
-use sim_probe::phantom::{Phantom, StdView};
+use sim_probe::phantom::Phantom;
 use sim_probe::{ImagingParams, ProbeKinematics, Slicer};
 
 /// The sampling and labelling protocol (defaults = the paper's).
@@ -294,7 +295,7 @@ pub enum LookAlike {
 pub fn look_alike_poses(ph: &Phantom, n: usize, seed: u64) -> Vec<(StdView, LookAlike, Pose)> {
     let kin = ProbeKinematics::new(ph.skin.clone());
     let tsp = ph.view(StdView::Tsp).translation;
-    let mut rng = sim_probe::noise::Rng::new(seed ^ 0x100c_a11e);
+    let mut rng = scan_model::Rng::new(seed ^ 0x100c_a11e);
     let mut out = vec![];
     for &(v, goal) in &ph.views {
         // Lateral offset of the view from the midline (mm).
@@ -356,7 +357,7 @@ pub fn build_volume(
         }
     }
     // Seeded Fisher–Yates, then keep the first `cap`.
-    let mut rng = sim_probe::noise::Rng::new(seed ^ (volume_index as u64) << 32);
+    let mut rng = scan_model::Rng::new(seed ^ (volume_index as u64) << 32);
     for i in (1..backgrounds.len()).rev() {
         let j = (rng.next_u64() % (i as u64 + 1)) as usize;
         backgrounds.swap(i, j);

@@ -22,8 +22,8 @@ pub mod msf;
 pub mod node;
 pub mod train;
 
+use scan_model::StdView;
 use serde::{Deserialize, Serialize};
-use sim_probe::StdView;
 
 /// The four classes, in the order of `ViewRecognition::probabilities`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -142,7 +142,7 @@ pub fn batch(
     ds: &Dataset,
     idx: &[usize],
     model: &ModelConfig,
-    jitter: Option<(&mut sim_probe::noise::Rng, Jitter)>,
+    jitter: Option<(&mut scan_model::Rng, Jitter)>,
     device: Device,
 ) -> (Tensor, Tensor) {
     let s = model.input;
@@ -218,7 +218,7 @@ fn one_epoch(
     order: &[usize],
     cfg: &TrainConfig,
     class_w: &Tensor,
-    rng: &mut sim_probe::noise::Rng,
+    rng: &mut scan_model::Rng,
     epoch: usize,
     progress: bool,
 ) -> Result<(f64, usize, usize), crate::Error> {
@@ -309,7 +309,7 @@ pub fn train(
     let weights: Vec<f32> =
         counts.iter().map(|&c| if c == 0 { 0.0 } else { (train.len() as f32 / (4.0 * c as f32)).sqrt() }).collect();
     let class_w = Tensor::from_slice(&weights).to_device(device);
-    let mut rng = sim_probe::noise::Rng::new(cfg.seed ^ 0x7a11);
+    let mut rng = scan_model::Rng::new(cfg.seed ^ 0x7a11);
     let mut logs = vec![];
     for epoch in first_epoch..cfg.epochs {
         // Checked before each epoch, so a resumed run that had already stopped stays stopped.
@@ -393,7 +393,7 @@ mod tests {
 
     /// 4 classes of 32 × 32 images, each a bright bar at a class-specific place, with noise.
     fn bars(n_per_class: usize, seed: u64) -> Dataset {
-        let mut rng = sim_probe::noise::Rng::new(seed);
+        let mut rng = scan_model::Rng::new(seed);
         let mut ds = Dataset { size: 32, ..Default::default() };
         for k in 0..n_per_class * 4 {
             let c = Class::from_index(k % 4).expect("4 classes");
