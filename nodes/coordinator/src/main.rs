@@ -13,7 +13,7 @@
 
 use anyhow::Context;
 use coordinator::Machine;
-use coordinator::node::{CoordinatorNode, GoalEnd, Input, Io, NodeConfig, run};
+use coordinator::node::{CoordinatorNode, GoalEnd, Input, Io, NodeConfig, Out, run};
 use coordinator::patient::SkinPatient;
 use scan_model::ProbeKinematics;
 use serde::{Deserialize, Serialize};
@@ -109,31 +109,27 @@ impl Io for DdsIo {
     fn now(&self) -> i64 {
         self.node.now().to_nanos()
     }
-    fn target(&mut self, pose: PoseStamped) {
-        self.target.send(pose);
-    }
-    fn status(&mut self, status: ScanStatus) {
-        self.status.send(status);
-    }
-    fn markers(&mut self, markers: MarkerArray) {
-        self.markers.send(markers);
+    fn send(&mut self, out: Out) {
+        match out {
+            Out::Target(p) => self.target.send(p),
+            Out::Status(s) => self.status.send(s),
+            Out::Markers(m) => self.markers.send(m),
+            Out::Feedback(f) => self.server.feedback(f),
+            Out::Result(end, r) => {
+                let end = match end {
+                    GoalEnd::Succeeded => action::GoalEnd::Succeeded,
+                    GoalEnd::Aborted => action::GoalEnd::Aborted,
+                    GoalEnd::Canceled => action::GoalEnd::Canceled,
+                };
+                self.server.finish(end, r);
+            }
+        }
     }
     async fn accept_goal(&mut self) -> bool {
         self.server.accept().await.inspect_err(|e| tracing::warn!("{e}")).is_ok()
     }
     async fn reject_goal(&mut self) {
         self.server.reject().await;
-    }
-    fn feedback(&mut self, feedback: AcquireViewFeedback) {
-        self.server.feedback(feedback);
-    }
-    fn result(&mut self, end: GoalEnd, result: AcquireViewResult) {
-        let end = match end {
-            GoalEnd::Succeeded => action::GoalEnd::Succeeded,
-            GoalEnd::Aborted => action::GoalEnd::Aborted,
-            GoalEnd::Canceled => action::GoalEnd::Canceled,
-        };
-        self.server.finish(end, result);
     }
 }
 

@@ -46,6 +46,21 @@ pub enum GoalEnd {
     Canceled,
 }
 
+/// One message the node sends.
+#[derive(Debug, Clone)]
+pub enum Out {
+    /// `/probe/target_pose`.
+    Target(PoseStamped),
+    /// `/scan/status`.
+    Status(ScanStatus),
+    /// `/viz/markers`.
+    Markers(MarkerArray),
+    /// The action's feedback for the goal in progress.
+    Feedback(AcquireViewFeedback),
+    /// The goal's end and result.
+    Result(GoalEnd, AcquireViewResult),
+}
+
 /// The node's inputs and outputs.
 #[allow(async_fn_in_trait)]
 pub trait Io {
@@ -53,14 +68,10 @@ pub trait Io {
     async fn recv(&mut self) -> Option<Input>;
     /// ROS time now (ns).
     fn now(&self) -> Nanos;
-    fn target(&mut self, pose: PoseStamped);
-    fn status(&mut self, status: ScanStatus);
-    fn markers(&mut self, markers: MarkerArray);
+    fn send(&mut self, out: Out);
     /// Accepts the goal [`Io::recv`] gave; false when it could not be accepted.
     async fn accept_goal(&mut self) -> bool;
     async fn reject_goal(&mut self);
-    fn feedback(&mut self, feedback: AcquireViewFeedback);
-    fn result(&mut self, end: GoalEnd, result: AcquireViewResult);
 }
 
 /// The node's own settings (the core's are in [`crate::Config`]).
@@ -222,7 +233,7 @@ impl CoordinatorNode {
         if self.beats % 10 == 1 {
             out.push(m(10, "skin", Marker::POINTS, color(0.9, 0.75, 0.65), 0.002, self.skin.clone()));
         }
-        io.markers(MarkerArray { markers: out });
+        io.send(Out::Markers(MarkerArray { markers: out }));
     }
 
     fn stamped(&self, now: Nanos, p: &Pose) -> PoseStamped {
@@ -235,7 +246,7 @@ impl CoordinatorNode {
 
     fn publish_status_at<I: Io>(&self, io: &mut I, state: u8, detail: String, stamp: Option<Time>, pose: Pose) {
         let (d, t) = self.m.step_sizes();
-        io.status(ScanStatus {
+        io.send(Out::Status(ScanStatus {
             header: Header::new(stamp.unwrap_or_else(|| Time::from_nanos(io.now())), self.cfg.world_frame.clone()),
             view: self.m.view().name().to_ascii_lowercase(),
             state,
@@ -245,7 +256,7 @@ impl CoordinatorNode {
             step_rotation: t.to_radians(),
             candidates: self.m.candidates().len() as u32,
             probe_pose: to_msg(&pose),
-        });
+        }));
     }
 
     fn heartbeat<I: Io>(&mut self, io: &mut I) {
@@ -262,11 +273,11 @@ impl CoordinatorNode {
         let outs = self.m.handle(now, event);
         for o in outs {
             match o {
-                Output::Target(p) => io.target(self.stamped(now, &p)),
+                Output::Target(p) => io.send(Out::Target(self.stamped(now, &p))),
                 Output::Hold { reason } => {
                     tracing::warn!("holding: {reason}");
                     if let Some(p) = self.m.pose() {
-                        io.target(self.stamped(now, &p));
+                        io.send(Out::Target(self.stamped(now, &p)));
                     }
                     self.publish_status(io, ScanStatus::STATE_HOLDING, reason, None);
                 }
@@ -277,11 +288,11 @@ impl CoordinatorNode {
                     let stamp = Time::from_nanos(self.m.decision_image());
                     self.publish_status(io, ScanStatus::STATE_NAVIGATING, format!("step {step}"), Some(stamp));
                     if self.goal_active {
-                        io.feedback(AcquireViewFeedback {
+                        io.send(Out::Feedback(AcquireViewFeedback {
                             step,
                             pose: self.stamped(now, &pose),
                             candidates: candidates.iter().map(to_msg).collect(),
-                        });
+                        }));
                     }
                 }
                 Output::Finished(f) => self.finished(io, now, f),
@@ -329,7 +340,7 @@ impl CoordinatorNode {
             steps: f.steps,
         };
         if std::mem::take(&mut self.goal_active) {
-            io.result(end, result);
+            io.send(Out::Result(end, result));
         }
     }
 

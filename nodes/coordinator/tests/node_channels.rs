@@ -1,7 +1,7 @@
 //! The coordinator node's loop over channels (no DDS): messages in, messages and action
 //! answers out, as the node sends them to the runtime.
 
-use coordinator::node::{CoordinatorNode, GoalEnd, Input, Io, NodeConfig, run};
+use coordinator::node::{CoordinatorNode, GoalEnd, Input, Io, NodeConfig, Out, run};
 use coordinator::patient::SkinPatient;
 use coordinator::{Config, Machine};
 use scan_model::msg::{from_msg, to_msg};
@@ -10,29 +10,23 @@ use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::node::Timed;
 use sononav_msgs::sensor_msgs::Image;
-use sononav_msgs::sononav_msgs::{
-    AcquireViewFeedback, AcquireViewGoal, AcquireViewResult, NavigationQ, ScanStatus, ViewRecognition,
-};
+use sononav_msgs::sononav_msgs::{AcquireViewGoal, AcquireViewResult, NavigationQ, ScanStatus, ViewRecognition};
 use sononav_msgs::std_msgs::Header;
-use sononav_msgs::visualization_msgs::MarkerArray;
 
 const MS: i64 = 1_000_000;
 
+/// What came out, in order: the node's messages and its answers to goals.
 #[derive(Debug)]
-enum Out {
-    Target(PoseStamped),
-    Status(ScanStatus),
-    Markers(#[allow(dead_code)] MarkerArray),
+enum Sent {
+    Out(Out),
     Accepted,
     Rejected,
-    Feedback(AcquireViewFeedback),
-    Result(GoalEnd, AcquireViewResult),
 }
 
 /// Inputs from a queue, each at its own time; outputs kept in order.
 struct ChanIo {
     inputs: Timed<Input>,
-    out: Vec<Out>,
+    out: Vec<Sent>,
     accept: bool,
 }
 
@@ -43,27 +37,15 @@ impl Io for ChanIo {
     fn now(&self) -> i64 {
         self.inputs.now()
     }
-    fn target(&mut self, pose: PoseStamped) {
-        self.out.push(Out::Target(pose));
-    }
-    fn status(&mut self, status: ScanStatus) {
-        self.out.push(Out::Status(status));
-    }
-    fn markers(&mut self, markers: MarkerArray) {
-        self.out.push(Out::Markers(markers));
+    fn send(&mut self, out: Out) {
+        self.out.push(Sent::Out(out));
     }
     async fn accept_goal(&mut self) -> bool {
-        self.out.push(Out::Accepted);
+        self.out.push(Sent::Accepted);
         self.accept
     }
     async fn reject_goal(&mut self) {
-        self.out.push(Out::Rejected);
-    }
-    fn feedback(&mut self, feedback: AcquireViewFeedback) {
-        self.out.push(Out::Feedback(feedback));
-    }
-    fn result(&mut self, end: GoalEnd, result: AcquireViewResult) {
-        self.out.push(Out::Result(end, result));
+        self.out.push(Sent::Rejected);
     }
 }
 
@@ -112,20 +94,20 @@ fn goal(t: i64, view: u8) -> (i64, Input) {
 }
 
 /// What came out, briefly (for failure messages).
-fn kinds(out: &[Out]) -> Vec<String> {
+fn kinds(out: &[Sent]) -> Vec<String> {
     out.iter()
         .map(|o| match o {
-            Out::Status(s) => format!("Status({}, {:?})", s.state, s.detail),
-            Out::Markers(_) => "Markers".into(),
-            Out::Target(_) => "Target".into(),
-            Out::Feedback(f) => format!("Feedback({})", f.step),
-            Out::Result(e, r) => format!("Result({e:?}, {})", r.outcome),
+            Sent::Out(Out::Status(s)) => format!("Status({}, {:?})", s.state, s.detail),
+            Sent::Out(Out::Markers(_)) => "Markers".into(),
+            Sent::Out(Out::Target(_)) => "Target".into(),
+            Sent::Out(Out::Feedback(f)) => format!("Feedback({})", f.step),
+            Sent::Out(Out::Result(e, r)) => format!("Result({e:?}, {})", r.outcome),
             o => format!("{o:?}"),
         })
         .collect()
 }
 
-async fn drive(inputs: Vec<(i64, Input)>, accept: bool) -> Vec<Out> {
+async fn drive(inputs: Vec<(i64, Input)>, accept: bool) -> Vec<Sent> {
     let mut io = ChanIo { inputs: Timed::new(inputs), out: vec![], accept };
     run(&mut io, &mut node()).await;
     io.out
@@ -139,25 +121,29 @@ async fn a_goal_steps_the_probe_feeds_back_and_a_cancel_ends_it() {
     inputs.extend(answers(t0 + 50 * MS, t0 + 40 * MS, 0));
     inputs.push((t0 + 60 * MS, Input::Cancel));
     let out = drive(inputs, true).await;
-    assert!(out.iter().any(|o| matches!(o, Out::Accepted)), "{:?}", kinds(&out));
+    assert!(out.iter().any(|o| matches!(o, Sent::Accepted)), "{:?}", kinds(&out));
     // Action 0 (+x of the probe, 5 mm): the first target.
-    let target = out.iter().find_map(|o| if let Out::Target(t) = o { Some(t) } else { None }).expect("a target");
+    let target =
+        out.iter().find_map(|o| if let Sent::Out(Out::Target(t)) = o { Some(t) } else { None }).expect("a target");
     let p = from_msg(&target.pose).unwrap();
     let (d, th) = p.distance(&p0);
     assert!((d - 0.005).abs() < 1e-9 && th < 1e-9, "{d} m, {th} rad");
     assert_eq!(target.header.frame_id, "lbr_link_0");
-    let fb = out.iter().find_map(|o| if let Out::Feedback(f) = o { Some(f) } else { None }).expect("feedback");
+    let fb =
+        out.iter().find_map(|o| if let Sent::Out(Out::Feedback(f)) = o { Some(f) } else { None }).expect("feedback");
     assert_eq!((fb.step, fb.candidates.len()), (1, 1), "P(PSL) 0.9 makes the pose a candidate");
     let step_status = out.iter().find_map(|o| match o {
-        Out::Status(s) if s.detail == "coordinator: step 1" => Some(s),
+        Sent::Out(Out::Status(s)) if s.detail == "coordinator: step 1" => Some(s),
         _ => None,
     });
     assert_eq!(step_status.expect("step status").header.stamp.to_nanos(), t0 + 40 * MS, "stamped with the image");
-    match out.iter().rev().find(|o| matches!(o, Out::Result(..))) {
-        Some(Out::Result(GoalEnd::Canceled, r)) => assert_eq!(r.outcome, AcquireViewResult::OUTCOME_CANCELED),
+    match out.iter().rev().find(|o| matches!(o, Sent::Out(Out::Result(..)))) {
+        Some(Sent::Out(Out::Result(GoalEnd::Canceled, r))) => {
+            assert_eq!(r.outcome, AcquireViewResult::OUTCOME_CANCELED)
+        }
         other => panic!("canceled result expected, got {other:?}"),
     }
-    assert!(out.iter().any(|o| matches!(o, Out::Markers(_))), "markers on each step");
+    assert!(out.iter().any(|o| matches!(o, Sent::Out(Out::Markers(_)))), "markers on each step");
 }
 
 #[tokio::test(flavor = "current_thread")]
@@ -166,15 +152,19 @@ async fn bad_goals_are_rejected_and_shutdown_ends_a_goal_in_progress() {
     let p0 = start_pose();
     // No pose or image yet: rejected with the reason on /scan/status; a view byte of 7: rejected.
     let out = drive(vec![goal(t0, 0), pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 7)], true).await;
-    assert_eq!(out.iter().filter(|o| matches!(o, Out::Rejected)).count(), 2, "{:?}", kinds(&out));
-    assert!(!out.iter().any(|o| matches!(o, Out::Accepted | Out::Result(..))));
-    assert!(out.iter().any(|o| matches!(o, Out::Status(s) if s.detail.contains("goal rejected"))));
+    assert_eq!(out.iter().filter(|o| matches!(o, Sent::Rejected)).count(), 2, "{:?}", kinds(&out));
+    assert!(!out.iter().any(|o| matches!(o, Sent::Accepted | Sent::Out(Out::Result(..)))));
+    assert!(out.iter().any(|o| matches!(o, Sent::Out(Out::Status(s)) if s.detail.contains("goal rejected"))));
     // Accepted, then the input ends (shutdown): the goal is canceled and answered.
     let out = drive(vec![pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 1)], true).await;
-    assert!(out.iter().any(|o| matches!(o, Out::Result(GoalEnd::Canceled, _))), "{:?}", kinds(&out));
+    assert!(out.iter().any(|o| matches!(o, Sent::Out(Out::Result(GoalEnd::Canceled, _)))), "{:?}", kinds(&out));
     // A goal the transport could not accept is not executed.
     let out = drive(vec![pose_in(t0, &p0), image_in(t0, 80), goal(t0 + MS, 1)], false).await;
-    assert!(!out.iter().any(|o| matches!(o, Out::Result(..) | Out::Feedback(_))), "{:?}", kinds(&out));
+    assert!(
+        !out.iter().any(|o| matches!(o, Sent::Out(Out::Result(..)) | Sent::Out(Out::Feedback(_)))),
+        "{:?}",
+        kinds(&out)
+    );
 }
 
 #[tokio::test(flavor = "current_thread")]
@@ -205,11 +195,15 @@ async fn lost_coupling_holds_and_malformed_inputs_are_dropped() {
     ];
     let out = drive(inputs, true).await;
     let holds: Vec<_> =
-        out.iter().filter(|o| matches!(o, Out::Status(s) if s.state == ScanStatus::STATE_HOLDING)).collect();
+        out.iter().filter(|o| matches!(o, Sent::Out(Out::Status(s)) if s.state == ScanStatus::STATE_HOLDING)).collect();
     assert!(!holds.is_empty(), "{:?}", kinds(&out));
-    let Some(Out::Status(h)) = holds.first() else { unreachable!() };
+    let Some(Sent::Out(Out::Status(h))) = holds.first() else { unreachable!() };
     assert!(h.detail.contains("non-zero pixels"), "{}", h.detail);
-    let held = out.iter().find_map(|o| if let Out::Target(t) = o { Some(t) } else { None }).expect("held target");
+    let held =
+        out.iter().find_map(|o| if let Sent::Out(Out::Target(t)) = o { Some(t) } else { None }).expect("held target");
     assert!(from_msg(&held.pose).unwrap().distance(&p0).0 < 1e-9, "held where the probe is");
-    assert!(matches!(out.iter().find(|o| matches!(o, Out::Result(..))), Some(Out::Result(GoalEnd::Aborted, _))));
+    assert!(matches!(
+        out.iter().find(|o| matches!(o, Sent::Out(Out::Result(..)))),
+        Some(Sent::Out(Out::Result(GoalEnd::Aborted, _)))
+    ));
 }

@@ -7,7 +7,7 @@
 //! drivers).
 
 use anyhow::Context;
-use impedance_command::node::{CommandNode, Input, Io, SendError, run};
+use impedance_command::node::{CommandNode, Input, Io, Out, SendError, run};
 use impedance_command::{CommandConfig, Commander};
 use serde::{Deserialize, Serialize};
 use sononav_kinematics::Chain;
@@ -69,22 +69,18 @@ impl Io for DdsIo {
     fn command(&mut self, command: LBRWrenchCommand) -> Result<(), SendError> {
         self.command.publish(command).map_err(|e| SendError(e.to_string()))
     }
-    fn pose(&mut self, pose: PoseStamped) {
-        self.pose.send(pose);
-    }
-    fn joint_state(&mut self, joints: JointState) {
-        self.joint_states.send(joints);
-    }
-    fn tf(&mut self, tf: TFMessage) {
-        self.tf.send(tf);
-    }
-    fn cartesian_target(&mut self, target: PoseStamped) {
-        if let Some(p) = &self.cartesian {
-            p.send(target);
+    fn send(&mut self, out: Out) {
+        match out {
+            Out::Pose(p) => self.pose.send(p),
+            Out::Joints(j) => self.joint_states.send(j),
+            Out::Tf(t) => self.tf.send(t),
+            Out::CartesianTarget(t) => {
+                if let Some(p) = &self.cartesian {
+                    p.send(t);
+                }
+            }
+            Out::Status(s) => self.status.send(s),
         }
-    }
-    fn status(&mut self, status: ScanStatus) {
-        self.status.send(status);
     }
 }
 

@@ -27,6 +27,21 @@ pub enum Input {
     Config(CommandConfig),
 }
 
+/// One message the node sends (besides the command, whose sending can fail).
+#[derive(Debug, Clone)]
+pub enum Out {
+    /// `/probe/pose`: FK of the measured joints.
+    Pose(PoseStamped),
+    /// `/joint_states`.
+    Joints(JointState),
+    /// `/tf`: the joints' transforms.
+    Tf(TFMessage),
+    /// An accepted target, for Cartesian-pose drivers (an Io without one drops it).
+    CartesianTarget(PoseStamped),
+    /// `/scan/status`: a refused target or a hold.
+    Status(ScanStatus),
+}
+
 /// The node's inputs and outputs.
 #[allow(async_fn_in_trait)]
 pub trait Io {
@@ -37,12 +52,7 @@ pub trait Io {
     /// A monotonic wall clock (ns): the guard notices a ROS clock that stops.
     fn wall_ns(&self) -> i64;
     fn command(&mut self, command: LBRWrenchCommand) -> Result<(), SendError>;
-    fn pose(&mut self, pose: PoseStamped);
-    fn joint_state(&mut self, joints: JointState);
-    fn tf(&mut self, tf: TFMessage);
-    /// An accepted target, for Cartesian-pose drivers (an Io without one drops it).
-    fn cartesian_target(&mut self, target: PoseStamped);
-    fn status(&mut self, status: ScanStatus);
+    fn send(&mut self, out: Out);
 }
 
 /// A command that could not be sent (the transport's reason).
@@ -106,12 +116,12 @@ impl CommandNode {
 
     fn report<I: Io>(&self, io: &mut I, why: &Reject, holding: bool) {
         tracing::warn!("{why}");
-        io.status(ScanStatus {
+        io.send(Out::Status(ScanStatus {
             header: Header::new(Time::from_nanos(io.now()), self.world_frame.clone()),
             state: if holding { ScanStatus::STATE_HOLDING } else { ScanStatus::STATE_FAILED },
             detail: format!("impedance_command: {why}"),
             ..Default::default()
-        });
+        }));
     }
 
     /// One input.
@@ -136,16 +146,16 @@ impl CommandNode {
             return self.report(io, &why, false);
         }
         let now = Time::from_nanos(io.now());
-        io.joint_state(JointState {
+        io.send(Out::Joints(JointState {
             header: Header::new(now, ""),
             name: self.joint_names.clone(),
             position: s.measured_joint_position.to_vec(),
             velocity: vec![],
             effort: vec![],
-        });
-        io.tf(tf_of(self.core.chain().joint_transforms(&s.measured_joint_position), now));
+        }));
+        io.send(Out::Tf(tf_of(self.core.chain().joint_transforms(&s.measured_joint_position), now)));
         if let Some(p) = self.core.measured_pose() {
-            io.pose(PoseStamped { header: Header::new(now, self.world_frame.clone()), pose: to_msg(&p) });
+            io.send(Out::Pose(PoseStamped { header: Header::new(now, self.world_frame.clone()), pose: to_msg(&p) }));
         }
     }
 
@@ -154,7 +164,7 @@ impl CommandNode {
         match result {
             Ok(_) => {
                 let header = Header::new(Time::from_nanos(io.now()), self.world_frame.clone());
-                io.cartesian_target(PoseStamped { header, pose: t.pose });
+                io.send(Out::CartesianTarget(PoseStamped { header, pose: t.pose }));
             }
             Err(why) => self.report(io, &why, why.is_transient()),
         }

@@ -1,14 +1,17 @@
 //! The impedance_command node's loop over channels (no DDS): robot states, targets, ticks and
 //! parameter changes in; commands, poses, joint states, tf and status reports out.
 
-use impedance_command::guard::fri;
-use impedance_command::node::{CommandNode, Input, Io, SendError, run};
+mod common;
+
+use common::probe_down;
+
+use impedance_command::node::{CommandNode, Input, Io, Out, SendError, run};
 use impedance_command::{CommandConfig, Commander};
 use scan_model::msg::{from_msg, to_msg};
-use sononav_kinematics::{Chain, Joints, Mat3, Pose};
+use sononav_kinematics::{Chain, Joints, Pose};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
-use sononav_msgs::lbr_fri_idl::{LBRState, LBRWrenchCommand};
+use sononav_msgs::lbr_fri_idl::LBRWrenchCommand;
 use sononav_msgs::node::Timed;
 use sononav_msgs::sensor_msgs::JointState;
 use sononav_msgs::sononav_msgs::ScanStatus;
@@ -51,40 +54,21 @@ impl Io for ChanIo {
         self.sent.commands.push(command);
         Ok(())
     }
-    fn pose(&mut self, pose: PoseStamped) {
-        self.sent.poses.push(pose);
-    }
-    fn joint_state(&mut self, joints: JointState) {
-        self.sent.joints.push(joints);
-    }
-    fn tf(&mut self, tf: TFMessage) {
-        self.sent.tf.push(tf);
-    }
-    fn cartesian_target(&mut self, target: PoseStamped) {
-        self.sent.cartesian.push(target);
-    }
-    fn status(&mut self, status: ScanStatus) {
-        self.sent.status.push(status);
+    fn send(&mut self, out: Out) {
+        let s = &mut self.sent;
+        match out {
+            Out::Pose(p) => s.poses.push(p),
+            Out::Joints(j) => s.joints.push(j),
+            Out::Tf(t) => s.tf.push(t),
+            Out::CartesianTarget(t) => s.cartesian.push(t),
+            Out::Status(st) => s.status.push(st),
+        }
     }
 }
 
-fn probe_down(c: &Chain) -> Joints {
-    let target = Pose::new(Mat3::from_columns([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]), [0.45, 0.0, 0.15]);
-    c.ik(&target, &[0.0, 0.7, 0.0, -1.5, 0.0, 0.95, 0.0], &Default::default()).unwrap()
-}
-
+/// A commanding wrench session's state of joints `q` at `t`, as an input.
 fn state(q: Joints, t: i64) -> (i64, Input) {
-    let s = LBRState {
-        sample_time: 0.002,
-        session_state: fri::COMMANDING_ACTIVE,
-        client_command_mode: fri::WRENCH,
-        safety_state: fri::NORMAL_OPERATION,
-        time_stamp_sec: (t / 1_000_000_000) as u32,
-        time_stamp_nano_sec: (t % 1_000_000_000) as u32,
-        measured_joint_position: q,
-        ..Default::default()
-    };
-    (t, Input::State(s))
+    (t, Input::State(common::state(q, t)))
 }
 
 fn target(t: i64, p: &Pose, frame: &str) -> (i64, Input) {
