@@ -145,7 +145,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
 
     let disc = DiscoveryConfig { domain_id: DOMAIN, localhost_only: true };
     let (mut me, _) = RosNode::start_in(&disc, "scan_graph_check", RosArgs::default(), &()).unwrap();
-    let client: Client = me.action_client("/scan/acquire_view", "sononav_msgs", "AcquireView").unwrap();
+    let client: Client = me.action_client("/scan/acquire_view", "sononav_msgs/action/AcquireView").unwrap();
     let status = me.subscription::<ScanStatus>("/scan/status", qos::reliable()).unwrap();
     let bad_pose = me.publisher::<PoseStamped>("/probe/pose", qos::reliable()).unwrap();
     let bad_image = me.publisher::<Image>("/us/image", qos::sensor_data()).unwrap();

@@ -169,7 +169,7 @@ async fn start(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
     let target = node.publisher::<PoseStamped>(&cfg.target_topic, qos::reliable())?;
     let status = node.publisher::<ScanStatus>(&cfg.status_topic, qos::reliable())?;
     let markers = node.publisher::<MarkerArray>(&cfg.markers_topic, qos::reliable())?;
-    let server = node.action_server(&cfg.action, "sononav_msgs", "AcquireView")?;
+    let server = node.action_server(&cfg.action, "sononav_msgs/action/AcquireView")?;
     tracing::info!("action {} ready; targets on {}", cfg.action, target.topic());
     let node_cfg = NodeConfig { world_frame: cfg.world_frame.clone(), min_nonzero: cfg.min_nonzero };
     let mut core = CoordinatorNode::new(node_cfg, m, truth);

@@ -38,14 +38,14 @@ struct ChanIo {
 }
 
 impl Io for ChanIo {
-    async fn recv(&mut self) -> Option<Input> {
-        self.inputs.pop()
-    }
     fn now(&self) -> i64 {
         self.inputs.now()
     }
     fn wall_ns(&self) -> i64 {
         self.inputs.now()
+    }
+    async fn recv(&mut self) -> Option<Input> {
+        self.inputs.pop()
     }
     fn command(&mut self, command: LBRWrenchCommand) -> Result<(), SendError> {
         if self.broken {

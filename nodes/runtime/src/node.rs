@@ -1,5 +1,6 @@
 //! A ROS 2 node: DDS context on the right networks, parameters, typed topics, time, shutdown.
 
+use crate::action::{GoalClient, GoalServer};
 use crate::args::RosArgs;
 use crate::discovery::DiscoveryConfig;
 use crate::params::{self, ParamValue};
@@ -7,6 +8,7 @@ use crate::{Result, RuntimeError, logging};
 use futures::StreamExt;
 use ros2_client::{Context, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 use serde::{Serialize, de::DeserializeOwned};
+use sononav_msgs::RosMessage as Msg;
 use sononav_msgs::RosMessage;
 use sononav_msgs::builtin_interfaces::Time;
 use std::collections::BTreeMap;
@@ -294,22 +296,16 @@ impl RosNode {
 
     /// A typed publisher on `topic` (after remaps).
     pub fn publisher<T: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Publisher<T>> {
-        let (t, resolved) = self.topic::<T>(topic, &qos)?;
-        let inner = self
-            .node
-            .create_publisher::<T>(&t, Some(qos))
-            .map_err(|e| RuntimeError::Dds(format!("cannot create publisher on {resolved}: {e:?}")))?;
-        Ok(Publisher { inner, topic: resolved })
+        let (t, topic) = self.topic::<T>(topic, &qos)?;
+        let inner = self.node.create_publisher::<T>(&t, Some(qos)).map_err(|e| cannot("publisher", &topic, e))?;
+        Ok(Publisher { inner, topic })
     }
 
     /// A typed subscription on `topic` (after remaps).
     pub fn subscription<T: RosMessage>(&mut self, topic: &str, qos: QosProfile) -> Result<Subscription<T>> {
-        let (t, resolved) = self.topic::<T>(topic, &qos)?;
-        let inner = self
-            .node
-            .create_subscription::<T>(&t, Some(qos))
-            .map_err(|e| RuntimeError::Dds(format!("cannot create subscription on {resolved}: {e:?}")))?;
-        Ok(Subscription { inner, topic: resolved })
+        let (t, topic) = self.topic::<T>(topic, &qos)?;
+        let inner = self.node.create_subscription::<T>(&t, Some(qos)).map_err(|e| cannot("subscription", &topic, e))?;
+        Ok(Subscription { inner, topic })
     }
 
     /// Number of matched subscribers of a resolved topic name seen by discovery.
@@ -332,44 +328,24 @@ impl RosNode {
             .collect()
     }
 
-    /// The action server `name` (after remaps) of the action `pkg/action/Type`.
-    pub fn action_server<G: RosMessage, R: RosMessage, F: RosMessage>(
-        &mut self,
-        name: &str,
-        package: &str,
-        action_type: &str,
-    ) -> Result<crate::action::GoalServer<G, R, F>> {
+    /// The action server `name` (after remaps) of the action `ty` (`pkg/action/Type`).
+    pub fn action_server<G: Msg, R: Msg, F: Msg>(&mut self, name: &str, ty: &str) -> Result<GoalServer<G, R, F>> {
         let resolved = self.resolve_topic(name);
         let n = ros_name(&resolved)?;
         let server = self
             .node
-            .create_action_server(
-                crate::action::service_mapping(),
-                &n,
-                &ros2_client::ActionTypeName::new(package, action_type),
-                crate::action::server_qos(),
-            )
+            .create_action_server(crate::action::service_mapping(), &n, &action_type(ty)?, crate::action::server_qos())
             .map_err(|e| RuntimeError::Dds(format!("cannot create action server {resolved}: {e:?}")))?;
-        Ok(crate::action::GoalServer::new(ros2_client::action::AsyncActionServer::new(server)))
+        Ok(GoalServer::new(ros2_client::action::AsyncActionServer::new(server)))
     }
 
-    /// A client of the action `name` (after remaps) of type `pkg/action/Type`.
-    pub fn action_client<G: RosMessage, R: RosMessage, F: RosMessage>(
-        &mut self,
-        name: &str,
-        package: &str,
-        action_type: &str,
-    ) -> Result<crate::action::GoalClient<G, R, F>> {
+    /// A client of the action `name` (after remaps) of type `ty` (`pkg/action/Type`).
+    pub fn action_client<G: Msg, R: Msg, F: Msg>(&mut self, name: &str, ty: &str) -> Result<GoalClient<G, R, F>> {
         let resolved = self.resolve_topic(name);
         let n = ros_name(&resolved)?;
         self.node
-            .create_action_client(
-                crate::action::service_mapping(),
-                &n,
-                &ros2_client::ActionTypeName::new(package, action_type),
-                crate::action::client_qos(),
-            )
-            .map(crate::action::GoalClient::new)
+            .create_action_client(crate::action::service_mapping(), &n, &action_type(ty)?, crate::action::client_qos())
+            .map(GoalClient::new)
             .map_err(|e| RuntimeError::Dds(format!("cannot create action client {resolved}: {e:?}")))
     }
 
@@ -377,6 +353,22 @@ impl RosNode {
     pub(crate) fn raw(&mut self) -> &mut ros2_client::Node {
         &mut self.node
     }
+}
+
+/// `pkg/action/Type` (or `pkg/Type`) as ros2-client names an action type.
+fn action_type(ty: &str) -> Result<ros2_client::ActionTypeName> {
+    let parts: Vec<&str> = ty.split('/').collect();
+    match parts[..] {
+        [pkg, "action", name] | [pkg, name] if !pkg.is_empty() && !name.is_empty() => {
+            Ok(ros2_client::ActionTypeName::new(pkg, name))
+        }
+        _ => Err(RuntimeError::Name { name: ty.into(), reason: "an action type is pkg/action/Type".into() }),
+    }
+}
+
+/// A DDS entity that could not be made.
+fn cannot(what: &str, topic: &str, e: impl std::fmt::Debug) -> RuntimeError {
+    RuntimeError::Dds(format!("cannot create {what} on {topic}: {e:?}"))
 }
 
 /// A typed publisher.
@@ -493,6 +485,15 @@ pub async fn shutdown_signal() {
 #[cfg(test)]
 mod name_tests {
     use super::ros_topic_and_type;
+
+    #[test]
+    fn action_types_are_named_as_ros_names_them() {
+        assert!(super::action_type("sononav_msgs/action/AcquireView").is_ok());
+        assert!(super::action_type("sononav_msgs/AcquireView").is_ok());
+        for bad in ["AcquireView", "/action/AcquireView", "a/b/c/d", "sononav_msgs/"] {
+            assert!(super::action_type(bad).is_err(), "{bad}");
+        }
+    }
 
     #[test]
     fn dds_names_map_to_ros_names() {

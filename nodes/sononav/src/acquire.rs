@@ -355,8 +355,7 @@ async fn acquire_all(
     let (mut node, ()) = RosNode::start("sononav_acquire", RosArgs::from_env()?, &())?;
     let client = node.action_client::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
         "/scan/acquire_view",
-        "sononav_msgs",
-        "AcquireView",
+        "sononav_msgs/action/AcquireView",
     )?;
     let images = node.subscription::<Image>("/us/image", qos::sensor_data())?;
     let statuses = node.subscription::<ScanStatus>("/scan/status", qos::reliable())?;

@@ -172,8 +172,7 @@ async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>,
     let (mut me, ()) = RosNode::start_in(&disc, "sononav_latency", RosArgs::default(), &())?;
     let client = me.action_client::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
         "/scan/acquire_view",
-        "sononav_msgs",
-        "AcquireView",
+        "sononav_msgs/action/AcquireView",
     )?;
     let statuses = me.subscription::<ScanStatus>("/scan/status", qos::reliable_depth(100))?;
     let targets = me.subscription::<PoseStamped>("/probe/target_pose", qos::reliable_depth(100))?;
