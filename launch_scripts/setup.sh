@@ -3,7 +3,8 @@
 #
 #   1. checks the Rust toolchain (cargo, rustc, rustfmt, clippy);
 #   2. creates a project-local Python venv (.venv) with torch==2.11.0 (libtorch for tch 0.24)
-#      and numpy, mcap, mcap-ros2-support (independent readers the tests compare against);
+#      and numpy, mcap, mcap-ros2-support, scikit-image, cyclonedds (independent readers and
+#      peers the tests compare against), and, as root on Debian, the Fast DDS peer's packages;
 #   3. writes .cargo/config.toml (git-ignored) so every cargo command finds libtorch
 #      (LIBTORCH) and every built binary carries an rpath to torch/lib: nothing to export.
 #
@@ -45,9 +46,24 @@ if [ "${SONONAV_SKIP_TORCH:-0}" != "1" ]; then
         say "torch $have already installed"
     fi
 fi
-if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2, skimage' 2>/dev/null; then
-    say "installing numpy, mcap, mcap-ros2-support and scikit-image into the venv (independent test peers)"
-    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support scikit-image
+if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2, skimage, cyclonedds.domain' 2>/dev/null; then
+    say "installing numpy, mcap, mcap-ros2-support, scikit-image and cyclonedds into the venv (independent test peers)"
+    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support scikit-image cyclonedds
+fi
+
+# The Fast DDS peer of tests/tests/dds_peers.rs: Debian's Fast DDS 2.9, fastddsgen and g++.
+need_apt=()
+[ -f /usr/include/fastdds/dds/domain/DomainParticipant.hpp ] || need_apt+=(libfastrtps-dev)
+command -v fastddsgen >/dev/null || need_apt+=(fastddsgen)
+command -v g++ >/dev/null || need_apt+=(g++)
+if [ ${#need_apt[@]} -gt 0 ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        say "installing ${need_apt[*]} (Debian packages of the Fast DDS test peer)"
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null
+    else
+        say "warning: install ${need_apt[*]} (Debian/Ubuntu: apt-get install ${need_apt[*]}) for the Fast DDS peer test; without them it is SKIPPED (and fails under CI)"
+    fi
 fi
 
 # 3. Cargo configuration: LIBTORCH and the rpath.

@@ -19,7 +19,8 @@ echo "[test] cargo fmt --check"
 cargo fmt --all -- --check
 echo "[test] cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
-echo "[test] cargo build --workspace --bins (the integration tests start the node binaries)"
-cargo build --workspace --bins --quiet
+# `cargo test --workspace` builds every package's binaries, which the integration tests start,
+# before it runs any test. A separate `cargo build --bins` compiled them all a second time:
+# the tests' dev-dependencies unify other features into shared crates (rustdds and up).
 echo "[test] cargo test"
 cargo test --workspace --no-fail-fast "$@"

@@ -81,7 +81,11 @@ pub fn workspace_bin(name: &str) -> std::path::PathBuf {
     // target/<profile>/deps/<test> → target/<profile>/<name>
     let dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>");
     let path = dir.join(name);
-    assert!(path.exists(), "{} not built: run `cargo build --workspace` (test.sh does)", path.display());
+    assert!(
+        path.exists(),
+        "{} not built: `cargo test --workspace` (test.sh) or `cargo build --workspace --bins` builds it",
+        path.display()
+    );
     path
 }
 

@@ -56,18 +56,45 @@ impl<C> ConfigUpdates<C> {
     }
 }
 
-/// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph).
 /// What a node's configuration must be: serde both ways, sendable to the parameter services.
 pub trait NodeConfig: Serialize + DeserializeOwned + Send + 'static {}
 impl<C: Serialize + DeserializeOwned + Send + 'static> NodeConfig for C {}
 
+/// A running ROS 2 node (spinner on its own thread; dropped → leaves the graph at once).
 pub struct RosNode {
     node: ros2_client::Node,
     name: String,
     namespace: String,
     args: RosArgs,
     params: BTreeMap<String, ParamValue>,
+    // Field order is drop order: the node (its drop tells the spinner to stop), then the
+    // spinner (waited for), then the context, so the participant goes with the last handle.
+    _spinner: SpinnerThread,
     _context: Context,
+}
+
+/// How long a dropped node waits for its spinner before it leaves without it.
+const SPINNER_STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// The spinner's thread, waited for when dropped. The thread holds a handle on the DDS
+/// participant: while it runs, the participant outlives `main` and is never dropped, RustDDS
+/// never disposes it and its endpoints, and peers keep the node until its lease runs out
+/// (50 s). Waiting lets the participant go with the node.
+struct SpinnerThread(Option<std::thread::JoinHandle<()>>);
+
+impl Drop for SpinnerThread {
+    fn drop(&mut self) {
+        let Some(thread) = self.0.take() else { return };
+        let deadline = std::time::Instant::now() + SPINNER_STOP_WAIT;
+        while !thread.is_finished() && std::time::Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        if thread.is_finished() {
+            let _ = thread.join();
+        } else {
+            tracing::warn!("the ROS spinner did not stop within {SPINNER_STOP_WAIT:?}; leaving without it");
+        }
+    }
 }
 
 impl RosNode {
@@ -151,7 +178,7 @@ impl RosNode {
             .new_node(node_name, options)
             .map_err(|e| RuntimeError::Dds(format!("cannot create node {fqn}: {e:?}")))?;
         let spinner = node.spinner().map_err(|e| RuntimeError::Dds(format!("cannot start spinner: {e:?}")))?;
-        std::thread::Builder::new()
+        let spinner = std::thread::Builder::new()
             .name(format!("{name}-spin"))
             .spawn(move || {
                 if let Err(e) = futures::executor::block_on(spinner.spin()) {
@@ -167,7 +194,15 @@ impl RosNode {
         );
         let config = resolved.config;
         Ok((
-            RosNode { node, name, namespace, args, params: resolved.values, _context: context },
+            RosNode {
+                node,
+                name,
+                namespace,
+                args,
+                params: resolved.values,
+                _spinner: SpinnerThread(Some(spinner)),
+                _context: context,
+            },
             config,
             ConfigUpdates(rx),
         ))

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Builds the Fast DDS peer into OUT (default target/peers/fastdds): types by fastddsgen from
+# ros.idl, linked against Debian's libfastrtps 2.9. Exits 3 with a message when a tool is missing.
+set -euo pipefail
+HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+OUT="${1:-$HERE/../../../target/peers/fastdds}"
+for tool in fastddsgen g++; do
+    command -v "$tool" >/dev/null || { echo "fastdds peer: $tool not found (apt-get install fastddsgen libfastrtps-dev g++)" >&2; exit 3; }
+done
+[ -f /usr/include/fastdds/dds/domain/DomainParticipant.hpp ] || { echo "fastdds peer: Fast DDS headers not found (apt-get install libfastrtps-dev)" >&2; exit 3; }
+mkdir -p "$OUT/gen"
+fastddsgen -replace -d "$OUT/gen" "$HERE/ros.idl" >/dev/null
+g++ -std=c++17 -O1 -w -I"$OUT/gen" -o "$OUT/fastdds_peer.tmp" "$HERE/peer.cpp" "$OUT/gen/ros.cxx" "$OUT/gen/rosPubSubTypes.cxx" -lfastrtps -lfastcdr -lpthread
+mv "$OUT/fastdds_peer.tmp" "$OUT/fastdds_peer"
+echo "$OUT/fastdds_peer"
