@@ -9,7 +9,7 @@ use tracing_subscriber::layer::{Context, SubscriberExt};
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::{EnvFilter, Layer};
 
-type Sink = Arc<RwLock<Option<(NodeLoggingHandle, String)>>>;
+type Sink = RwLock<Option<Arc<(NodeLoggingHandle, String)>>>;
 
 fn sink() -> &'static Sink {
     static SINK: OnceLock<Sink> = OnceLock::new();
@@ -42,7 +42,7 @@ pub fn init(level: Option<&str>) {
 /// From now on, `tracing` events of level INFO and above also go to `/rosout` as `name`.
 pub(crate) fn attach(handle: NodeLoggingHandle, name: String) {
     if let Ok(mut s) = sink().write() {
-        *s = Some((handle, name));
+        *s = Some(Arc::new((handle, name)));
     }
 }
 
@@ -71,13 +71,17 @@ impl Visit for Message {
 impl<S: tracing::Subscriber> Layer<S> for RosoutLayer {
     fn on_event(&self, event: &tracing::Event<'_>, _ctx: Context<'_, S>) {
         let meta = event.metadata();
-        if meta.target().starts_with("ros2_client") || meta.target().starts_with("rustdds") || IN_ROSOUT.get() {
+        // Events of crates that log through `log` (RustDDS, ros2-client) arrive with the target
+        // "log": they stay on stderr. Forwarding them would publish from inside the DDS event
+        // loop's own thread, which that publish may wait for.
+        let target = meta.target();
+        if target == "log" || target.starts_with("ros2_client") || target.starts_with("rustdds") || IN_ROSOUT.get() {
             return;
         }
-        let Ok(guard) = sink().read() else { return };
-        let Some((handle, name)) = guard.as_ref() else {
-            return;
-        };
+        // Publish outside the lock: a publish that waits must not hold up `attach`, and through
+        // its queued writer, every other thread's logging.
+        let Some(sink) = sink().read().ok().and_then(|g| g.clone()) else { return };
+        let (handle, name) = &*sink;
         let mut msg = Message::default();
         event.record(&mut msg);
         let level = match *meta.level() {

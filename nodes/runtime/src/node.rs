@@ -73,6 +73,9 @@ pub struct RosNode {
     _context: Context,
 }
 
+/// How long a parameter call waits for its reply before it asks again.
+const PARAMETER_RETRY: std::time::Duration = std::time::Duration::from_millis(500);
+
 /// How long a dropped node waits for its spinner before it leaves without it.
 const SPINNER_STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
@@ -259,10 +262,19 @@ impl RosNode {
         tokio::time::timeout(timeout, client.wait_for_service(&self.node))
             .await
             .map_err(|_| dds(format!("no such service within {timeout:?}")))?;
-        tokio::time::timeout(timeout, client.async_call_service(request))
-            .await
-            .map_err(|_| dds(format!("no answer within {timeout:?}")))?
-            .map_err(|e| dds(format!("{e:?}")))
+        // A fresh client's reply reader may not be matched by the server's reply writer yet
+        // when `wait_for_service` returns (it sees only this side): a reply sent then is lost.
+        // Parameter requests are idempotent, so ask again until the deadline.
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            let id = client.async_send_request(request.clone()).await.map_err(|e| dds(format!("{e:?}")))?;
+            let wait = PARAMETER_RETRY.min(deadline.saturating_duration_since(tokio::time::Instant::now()));
+            match tokio::time::timeout(wait, client.async_receive_response(id)).await {
+                Ok(reply) => return reply.map_err(|e| dds(format!("{e:?}"))),
+                Err(_) if tokio::time::Instant::now() < deadline => continue,
+                Err(_) => return Err(dds(format!("no answer within {timeout:?}"))),
+            }
+        }
     }
 
     fn parameter_client<Req, Resp>(&mut self, target: &str, kind: &str) -> Result<ros2_client::Client<Req, Resp>>
