@@ -22,5 +22,14 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 # `cargo test --workspace` builds every package's binaries, which the integration tests start,
 # before it runs any test. A separate `cargo build --bins` compiled them all a second time:
 # the tests' dev-dependencies unify other features into shared crates (rustdds and up).
-echo "[test] cargo test"
-cargo test --workspace --no-fail-fast "$@"
+# cargo-nextest, where installed, runs the test binaries side by side (the multi-process DDS
+# tests mostly wait on the clock): the same tests, about a quarter less time on 2 cores. It
+# does not run doctests, so those follow.
+if cargo nextest --version >/dev/null 2>&1; then
+    echo "[test] cargo nextest run (then the doctests)"
+    cargo nextest run --workspace --no-fail-fast --final-status-level slow "$@"
+    cargo test --workspace --doc --quiet
+else
+    echo "[test] cargo test (cargo-nextest not installed)"
+    cargo test --workspace --no-fail-fast "$@"
+fi

@@ -50,6 +50,27 @@ pub fn robot_sim_args(volume: &std::path::Path, position: [f64; 3], quat: [f64; 
     ]
 }
 
+/// The Fast DDS peer (`tests/peers/fastdds`), built into `out` by its `build.sh` unless a
+/// build newer than its sources is there; `Err` says why it cannot be built here.
+pub fn fastdds_peer(out: &std::path::Path) -> Result<std::path::PathBuf, String> {
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("peers/fastdds");
+    let built = out.join("fastdds_peer");
+    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let newest_src = ["peer.cpp", "ros.idl", "build.sh"].iter().filter_map(|f| modified(&src.join(f))).max();
+    let fresh = modified(&built);
+    if fresh.is_none() || fresh < newest_src {
+        let res = std::process::Command::new("bash")
+            .arg(src.join("build.sh"))
+            .arg(out)
+            .output()
+            .map_err(|e| format!("cannot run tests/peers/fastdds/build.sh: {e}"))?;
+        if !res.status.success() {
+            return Err(format!("build.sh failed: {}", String::from_utf8_lossy(&res.stderr).trim()));
+        }
+    }
+    Ok(built)
+}
+
 /// Kills and reaps a node process when dropped, so a failing test leaves no process behind.
 pub struct Reap(pub std::process::Child);
 

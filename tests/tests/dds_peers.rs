@@ -21,7 +21,7 @@ use serde_json::Value;
 use sim_probe::StdView;
 use sim_probe::node::to_msg;
 use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec};
-use sononav_integration_tests::{Reap, loopback_env, verify_image, workspace_bin};
+use sononav_integration_tests::{Reap, fastdds_peer, loopback_env, verify_image, workspace_bin};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
 use std::io::{BufRead, BufReader};
@@ -60,24 +60,7 @@ fn peer_program(kind: Kind) -> Result<Vec<String>, String> {
     match kind {
         Kind::FastDds => {
             let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fastdds_peer");
-            let built = out.join("fastdds_peer");
-            let src = root().join("tests/peers/fastdds");
-            let newest_src = ["peer.cpp", "ros.idl", "build.sh"]
-                .iter()
-                .filter_map(|f| std::fs::metadata(src.join(f)).and_then(|m| m.modified()).ok())
-                .max();
-            let fresh = std::fs::metadata(&built).and_then(|m| m.modified()).ok();
-            if fresh.is_none() || fresh < newest_src {
-                let res = Command::new("bash")
-                    .arg(src.join("build.sh"))
-                    .arg(&out)
-                    .output()
-                    .map_err(|e| format!("cannot run tests/peers/fastdds/build.sh: {e}"))?;
-                if !res.status.success() {
-                    return Err(format!("build.sh failed: {}", String::from_utf8_lossy(&res.stderr).trim()));
-                }
-            }
-            Ok(vec![built.display().to_string()])
+            Ok(vec![fastdds_peer(&out)?.display().to_string()])
         }
         Kind::Cyclone => {
             let py = root().join(".venv/bin/python");

@@ -4,7 +4,9 @@
 //!
 //! 1. `sononav acquire psl` completes an acquisition through `/scan/acquire_view` and writes
 //!    its table and figure;
-//! 2. a goal is canceled through the action and ends canceled;
+//! 2. a goal is canceled through the action and ends canceled; a Fast DDS client (the C++
+//!    peer of `tests/peers/fastdds`, as `ros2 action send_goal` on rmw_fastrtps) runs a goal
+//!    to its end and cancels another, with send_goal, feedback, cancel_goal and get_result;
 //! 3. malformed and out-of-order inputs are dropped with a diagnostic, nothing panics;
 //! 4. stopping sim_probe mid-scan for 2 s (SIGSTOP, SIGCONT) holds the probe, and the
 //!    acquisition then completes;
@@ -14,7 +16,7 @@
 use futures::StreamExt;
 use sim_probe::node::to_msg;
 use sim_probe::{Mat3, Pose};
-use sononav_integration_tests::{loopback_env, workspace_bin};
+use sononav_integration_tests::{fastdds_peer, loopback_env, workspace_bin};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sensor_msgs::Image;
@@ -105,6 +107,53 @@ async fn first_feedback(client: &Client, id: GoalId, coord: &Proc) {
     let mut fb = Box::pin(client.feedback(id));
     let got = tokio::time::timeout(Duration::from_secs(30), fb.next()).await;
     assert!(got.is_ok(), "no feedback within 30 s; coordinator:\n{}", coord.text());
+}
+
+/// One goal by the Fast DDS peer (`tests/peers/fastdds`, `action` mode): its JSON report.
+async fn fastdds_goal(peer: &std::path::Path, view: &str, max_steps: &str, mode: &str) -> serde_json::Value {
+    let mut cmd = Command::new(peer);
+    cmd.args([&DOMAIN.to_string(), "action", "/scan/acquire_view", view, max_steps, mode]).envs(loopback_env(DOMAIN));
+    // The peer bounds each of its waits (at most 120 s for a result), so it always ends.
+    let out = tokio::task::spawn_blocking(move || cmd.output())
+        .await
+        .expect("the Fast DDS client finishes")
+        .expect("the Fast DDS client runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().rev().find(|l| l.contains("\"event\":\"action\"")).unwrap_or_else(|| {
+        panic!("no report from the Fast DDS client: {text}\n{}", String::from_utf8_lossy(&out.stderr))
+    });
+    serde_json::from_str(line).unwrap()
+}
+
+async fn fastdds_action_client(coord: &Proc) {
+    let peer = match fastdds_peer(&std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("fastdds_peer")) {
+        Ok(p) => p,
+        Err(why) => {
+            assert!(std::env::var_os("CI").is_none(), "Fast DDS peer unavailable under CI: {why}");
+            eprintln!("SKIPPED: the Fast DDS action client: {why}");
+            return;
+        }
+    };
+    // action_msgs/GoalStatus: 4 succeeded, 5 canceled, 6 aborted.
+    let done = fastdds_goal(&peer, "2", "3", "complete").await;
+    eprintln!("Fast DDS client, a 3-step TSP goal: {done}");
+    assert_eq!(done["accepted"], true, "{done}\ncoordinator:\n{}", coord.text());
+    let outcome = done["outcome"].as_u64().unwrap() as u8;
+    let want = if outcome == AcquireViewResult::OUTCOME_SUCCEEDED { 4 } else { 6 };
+    assert_eq!(done["status"].as_u64(), Some(want), "{done}");
+    assert!(outcome != AcquireViewResult::OUTCOME_CANCELED, "{done}");
+    assert!(done["feedback"].as_u64().unwrap() >= 1, "feedback reached the Fast DDS client: {done}");
+    assert_eq!(done["final_frame"], "lbr_link_0", "{done}");
+
+    let canceled = fastdds_goal(&peer, "1", "120", "cancel").await;
+    eprintln!("Fast DDS client, a canceled PSAP goal: {canceled}");
+    assert_eq!(canceled["accepted"], true, "{canceled}");
+    assert_eq!(canceled["cancel_return_code"], 0, "ERROR_NONE: {canceled}");
+    assert_eq!(canceled["canceling"], 1, "{canceled}");
+    assert_eq!(canceled["status"], 5, "{canceled}");
+    assert_eq!(canceled["outcome"].as_u64(), Some(AcquireViewResult::OUTCOME_CANCELED as u64), "{canceled}");
+    // Every request of both kinds of client was named by its sample identity.
+    assert!(!coord.text().contains("related_sample_identity missing"), "coordinator:\n{}", coord.text());
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -200,6 +249,10 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
         .expect("result");
     assert_eq!(st, GoalStatus::Canceled);
     assert_eq!(res.outcome, AcquireViewResult::OUTCOME_CANCELED, "{res:?}");
+
+    // 2b. The same through a Fast DDS client, as `ros2 action send_goal` drives it on
+    // rmw_fastrtps: a short goal to its end, and a goal canceled after its first feedback.
+    fastdds_action_client(&coord).await;
 
     // 3. Malformed and out-of-order inputs: dropped, logged.
     let nan = Pose::new(Mat3::from_columns([1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]), [f64::NAN, 0.0, 0.3]);

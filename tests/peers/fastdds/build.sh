@@ -8,8 +8,12 @@ for tool in fastddsgen g++; do
     command -v "$tool" >/dev/null || { echo "fastdds peer: $tool not found (apt-get install fastddsgen libfastrtps-dev g++)" >&2; exit 3; }
 done
 [ -f /usr/include/fastdds/dds/domain/DomainParticipant.hpp ] || { echo "fastdds peer: Fast DDS headers not found (apt-get install libfastrtps-dev)" >&2; exit 3; }
-mkdir -p "$OUT/gen"
-fastddsgen -replace -d "$OUT/gen" "$HERE/ros.idl" >/dev/null
-g++ -std=c++17 -O1 -w -I"$OUT/gen" -o "$OUT/fastdds_peer.tmp" "$HERE/peer.cpp" "$OUT/gen/ros.cxx" "$OUT/gen/rosPubSubTypes.cxx" -lfastrtps -lfastcdr -lpthread
-mv "$OUT/fastdds_peer.tmp" "$OUT/fastdds_peer"
+# Each build in a folder of its own, then one rename: tests running at once may build together.
+mkdir -p "$OUT"
+TMP="$(mktemp -d "$OUT/build.XXXXXX")"
+trap 'rm -rf "$TMP"' EXIT
+mkdir "$TMP/gen"
+fastddsgen -replace -d "$TMP/gen" "$HERE/ros.idl" >&2
+g++ -std=c++17 -O1 -w -I"$TMP/gen" -o "$TMP/fastdds_peer" "$HERE/peer.cpp" "$TMP/gen/ros.cxx" "$TMP/gen/rosPubSubTypes.cxx" -lfastrtps -lfastcdr -lpthread
+mv -f "$TMP/fastdds_peer" "$OUT/fastdds_peer"
 echo "$OUT/fastdds_peer"

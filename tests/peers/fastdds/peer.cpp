@@ -14,6 +14,9 @@
 //       calls NODE's rcl_interfaces/srv/GetParameters as rmw_fastrtps' client does: request on
 //       rq<NODE>/get_parametersRequest with related_sample_identity = (its reply reader, SN
 //       unknown), reply on rr<NODE>/get_parametersReply matched by that identity
+//   fastdds_peer DOMAIN action NAME VIEW MAX_STEPS complete|cancel
+//       one AcquireView goal through NAME's send_goal, feedback and get_result (and
+//       cancel_goal after the first feedback), as `ros2 action send_goal` on rmw_fastrtps
 //
 // Output: one JSON object per line on stdout. Exit status 0 unless set-up failed.
 
@@ -33,6 +36,8 @@
 #include <fastrtps/utils/IPLocator.h>
 
 #include <algorithm>
+#include <array>
+#include <unistd.h>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -171,8 +176,8 @@ struct Peer {
 };
 
 // rmw_fastrtps' profiles: sensor data is best effort, the rest reliable; both volatile.
-static DataReaderQos reader_qos(bool reliable, int depth) {
-    DataReaderQos q = DATAREADER_QOS_DEFAULT;
+template <class Qos>
+static Qos ros_qos(Qos q, bool reliable, int depth) {
     q.reliability().kind = reliable ? RELIABLE_RELIABILITY_QOS : BEST_EFFORT_RELIABILITY_QOS;
     q.durability().kind = VOLATILE_DURABILITY_QOS;
     q.history().kind = KEEP_LAST_HISTORY_QOS;
@@ -181,15 +186,8 @@ static DataReaderQos reader_qos(bool reliable, int depth) {
     return q;
 }
 
-static DataWriterQos writer_qos(bool reliable, int depth) {
-    DataWriterQos q = DATAWRITER_QOS_DEFAULT;
-    q.reliability().kind = reliable ? RELIABLE_RELIABILITY_QOS : BEST_EFFORT_RELIABILITY_QOS;
-    q.durability().kind = VOLATILE_DURABILITY_QOS;
-    q.history().kind = KEEP_LAST_HISTORY_QOS;
-    q.history().depth = depth;
-    q.endpoint().history_memory_policy = rtps::PREALLOCATED_WITH_REALLOC_MEMORY_MODE;
-    return q;
-}
+static DataReaderQos reader_qos(bool reliable, int depth) { return ros_qos(DATAREADER_QOS_DEFAULT, reliable, depth); }
+static DataWriterQos writer_qos(bool reliable, int depth) { return ros_qos(DATAWRITER_QOS_DEFAULT, reliable, depth); }
 
 static uint8_t pixel(uint32_t i, uint32_t seq) { return uint8_t((i * 7u + seq * 13u) % 251u); }
 
@@ -417,18 +415,53 @@ static int listen(Peer& peer, const std::string& topic, double seconds) {
     return 0;
 }
 
-using ParamReq = rcl_interfaces::srv::dds_::GetParameters_Request_;
-using ParamResp = rcl_interfaces::srv::dds_::GetParameters_Response_;
-
-class ReplyWait : public DataReaderListener {
+// A ROS 2 service client as rmw_fastrtps' is: request on rq<name>Request carrying
+// related_sample_identity = (its reply reader, SN unknown); the reply on rr<name>Reply is the
+// one whose related_sample_identity is (that reader, the request's sequence number).
+template <class Req, class ReqType, class Resp, class RespType>
+class ServiceClient : public DataReaderListener {
 public:
-    std::mutex mu;
-    rtps::SampleIdentity want;
-    std::atomic<bool> got{false};
-    ParamResp reply;
-    int foreign = 0;
+    ServiceClient(Peer& peer, const std::string& service) {
+        Topic* rq = peer.topic(service + "Request", TypeSupport(new ReqType()), "rq");
+        Topic* rr = peer.topic(service + "Reply", TypeSupport(new RespType()), "rr");
+        reader = peer.subscriber->create_datareader(rr, reader_qos(true, 10), this);
+        writer = peer.publisher->create_datawriter(rq, writer_qos(true, 10));
+        if (!reader || !writer) Peer::fail("cannot create the endpoints of " + service);
+    }
+
+    // As rclcpp's wait_for_service: both sides of the service matched (at most 20 s).
+    bool wait_for_service() {
+        for (int i = 0; i < 2000; ++i) {
+            PublicationMatchedStatus p;
+            SubscriptionMatchedStatus s;
+            writer->get_publication_matched_status(p);
+            reader->get_subscription_matched_status(s);
+            if (p.current_count > 0 && s.current_count > 0) return true;
+            sleep_s(0.01);
+        }
+        return false;
+    }
+
+    // Sends `req` and waits at most `seconds` for its reply.
+    bool call(Req& req, Resp& out, double seconds) {
+        rtps::WriteParams wp;
+        wp.related_sample_identity().writer_guid(reader->guid());
+        {
+            std::lock_guard<std::mutex> g(mu);
+            got = false;
+            if (!writer->write(&req, wp)) return false;
+            want = rtps::SampleIdentity();
+            want.writer_guid(reader->guid());
+            want.sequence_number(wp.sample_identity().sequence_number());
+        }
+        for (int i = 0; i < int(seconds * 100) && !got; ++i) sleep_s(0.01);
+        std::lock_guard<std::mutex> g(mu);
+        if (got) out = reply;
+        return got;
+    }
+
     void on_data_available(DataReader* r) override {
-        ParamResp m;
+        Resp m;
         SampleInfo info;
         while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
             std::lock_guard<std::mutex> g(mu);
@@ -442,7 +475,20 @@ public:
             }
         }
     }
+
+    int foreign = 0;
+
+private:
+    DataReader* reader = nullptr;
+    DataWriter* writer = nullptr;
+    std::mutex mu;
+    rtps::SampleIdentity want;
+    std::atomic<bool> got{false};
+    Resp reply;
 };
+
+using ParamReq = rcl_interfaces::srv::dds_::GetParameters_Request_;
+using ParamResp = rcl_interfaces::srv::dds_::GetParameters_Response_;
 
 static std::string value_json(const rcl_interfaces::msg::dds_::ParameterValue_& v) {
     std::ostringstream o;
@@ -456,44 +502,98 @@ static std::string value_json(const rcl_interfaces::msg::dds_::ParameterValue_& 
 }
 
 static int get_params(Peer& peer, const std::string& node, const std::vector<std::string>& names) {
-    Topic* rq = peer.topic(node + "/get_parametersRequest",
-                           TypeSupport(new rcl_interfaces::srv::dds_::GetParameters_Request_PubSubType()), "rq");
-    Topic* rr = peer.topic(node + "/get_parametersReply",
-                           TypeSupport(new rcl_interfaces::srv::dds_::GetParameters_Response_PubSubType()), "rr");
-    ReplyWait wait;
-    DataReader* reader = peer.subscriber->create_datareader(rr, reader_qos(true, 10), &wait);
-    DataWriter* writer = peer.publisher->create_datawriter(rq, writer_qos(true, 10));
-    if (!reader || !writer) Peer::fail("cannot create the service endpoints");
-    // As rclcpp's wait_for_service: both sides of the service matched (at most 20 s).
-    for (int i = 0; i < 2000; ++i) {
-        PublicationMatchedStatus p;
-        SubscriptionMatchedStatus s;
-        writer->get_publication_matched_status(p);
-        reader->get_subscription_matched_status(s);
-        if (p.current_count > 0 && s.current_count > 0) break;
-        sleep_s(0.01);
-    }
+    ServiceClient<ParamReq, rcl_interfaces::srv::dds_::GetParameters_Request_PubSubType, ParamResp,
+                  rcl_interfaces::srv::dds_::GetParameters_Response_PubSubType>
+        client(peer, node + "/get_parameters");
+    if (!client.wait_for_service()) Peer::fail("no GetParameters service at " + node);
     ParamReq req;
     req.names(names);
-    rtps::WriteParams wp;
-    wp.related_sample_identity().writer_guid(reader->guid());
-    {
-        std::lock_guard<std::mutex> g(wait.mu);
-        if (!writer->write(&req, wp)) Peer::fail("cannot write the request");
-        // The reply names the request by the reply reader and the request's sequence number.
-        wait.want = rtps::SampleIdentity();
-        wait.want.writer_guid(reader->guid());
-        wait.want.sequence_number(wp.sample_identity().sequence_number());
-    }
-    for (int i = 0; i < 1000 && !wait.got; ++i) sleep_s(0.01);
-    std::lock_guard<std::mutex> g(wait.mu);
-    if (!wait.got) {
-        emit("{\"event\":\"params\",\"answered\":false,\"foreign\":" + std::to_string(wait.foreign) + "}");
+    ParamResp reply;
+    if (!client.call(req, reply, 10.0)) {
+        emit("{\"event\":\"params\",\"answered\":false,\"foreign\":" + std::to_string(client.foreign) + "}");
         return 0;
     }
     std::string vals = "[";
-    for (size_t i = 0; i < wait.reply.values().size(); ++i) vals += (i ? "," : "") + value_json(wait.reply.values()[i]);
+    for (size_t i = 0; i < reply.values().size(); ++i) vals += (i ? "," : "") + value_json(reply.values()[i]);
     emit("{\"event\":\"params\",\"answered\":true,\"values\":" + vals + "]}");
+    return 0;
+}
+
+namespace av = sononav_msgs::action::dds_;
+using Uuid = unique_identifier_msgs::msg::dds_::UUID_;
+
+// Feedback of one goal: how many, and the last step.
+class FeedbackCount : public DataReaderListener {
+public:
+    Uuid goal;
+    std::atomic<int> n{0};
+    std::atomic<uint32_t> last_step{0};
+    void on_data_available(DataReader* r) override {
+        av::AcquireView_FeedbackMessage_ m;
+        SampleInfo info;
+        while (r->take_next_sample(&m, &info) == ReturnCode_t::RETCODE_OK) {
+            if (!info.valid_data || m.goal_id().uuid() != goal.uuid()) continue;
+            last_step = m.feedback().step();
+            ++n;
+        }
+    }
+};
+
+// One goal of ACTION (e.g. /scan/acquire_view) as `ros2 action send_goal` drives it: send_goal,
+// feedback, then get_result (`complete`), or cancel_goal after the first feedback, then
+// get_result (`cancel`).
+static int action(Peer& peer, const std::string& name, int view, uint32_t max_steps, const std::string& mode) {
+    const std::string a = name + "/_action/";
+    ServiceClient<av::AcquireView_SendGoal_Request_, av::AcquireView_SendGoal_Request_PubSubType,
+                  av::AcquireView_SendGoal_Response_, av::AcquireView_SendGoal_Response_PubSubType>
+        send_goal(peer, a + "send_goal");
+    ServiceClient<av::AcquireView_GetResult_Request_, av::AcquireView_GetResult_Request_PubSubType,
+                  av::AcquireView_GetResult_Response_, av::AcquireView_GetResult_Response_PubSubType>
+        get_result(peer, a + "get_result");
+    ServiceClient<action_msgs::srv::dds_::CancelGoal_Request_, action_msgs::srv::dds_::CancelGoal_Request_PubSubType,
+                  action_msgs::srv::dds_::CancelGoal_Response_, action_msgs::srv::dds_::CancelGoal_Response_PubSubType>
+        cancel_goal(peer, a + "cancel_goal");
+    FeedbackCount feedback;
+    Topic* ft = peer.topic(a + "feedback", TypeSupport(new av::AcquireView_FeedbackMessage_PubSubType()));
+    if (!peer.subscriber->create_datareader(ft, reader_qos(true, 10), &feedback)) Peer::fail("no feedback reader");
+    if (!send_goal.wait_for_service() || !get_result.wait_for_service() || !cancel_goal.wait_for_service())
+        Peer::fail("no action server at " + name);
+
+    std::array<uint8_t, 16> id;
+    uint64_t seed = uint64_t(now_ns()) ^ (uint64_t(getpid()) << 32);
+    for (auto& b : id) {
+        seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+        b = uint8_t(seed >> 56);
+    }
+    feedback.goal.uuid(id);
+    av::AcquireView_SendGoal_Request_ goal;
+    goal.goal_id().uuid(id);
+    goal.goal().view(uint8_t(view));
+    goal.goal().max_steps(max_steps);
+    av::AcquireView_SendGoal_Response_ accepted;
+    if (!send_goal.call(goal, accepted, 20.0)) Peer::fail("send_goal unanswered");
+    std::ostringstream o;
+    o << "{\"event\":\"action\",\"accepted\":" << (accepted.accepted() ? "true" : "false");
+    if (accepted.accepted()) {
+        if (mode == "cancel") {
+            for (int i = 0; i < 3000 && feedback.n == 0; ++i) sleep_s(0.01);
+            action_msgs::srv::dds_::CancelGoal_Request_ c;
+            c.goal_info().goal_id().uuid(id);
+            action_msgs::srv::dds_::CancelGoal_Response_ cr;
+            if (!cancel_goal.call(c, cr, 20.0)) Peer::fail("cancel_goal unanswered");
+            o << ",\"cancel_return_code\":" << int(cr.return_code()) << ",\"canceling\":" << cr.goals_canceling().size();
+        }
+        av::AcquireView_GetResult_Request_ rq;
+        rq.goal_id().uuid(id);
+        av::AcquireView_GetResult_Response_ result;
+        if (!get_result.call(rq, result, 120.0)) Peer::fail("get_result unanswered");
+        o << ",\"status\":" << int(result.status()) << ",\"outcome\":" << int(result.result().outcome())
+          << ",\"steps\":" << result.result().steps() << ",\"message\":" << jstr(result.result().message())
+          << ",\"final_frame\":" << jstr(result.result().final_pose().header().frame_id());
+    }
+    sleep_s(0.2);
+    o << ",\"feedback\":" << feedback.n << ",\"last_feedback_step\":" << feedback.last_step << "}";
+    emit(o.str());
     return 0;
 }
 
@@ -514,6 +614,8 @@ int main(int argc, char** argv) {
         return talk(peer, argv[3], uint32_t(std::atoi(argv[4])), uint32_t(std::atoi(argv[5])), std::atof(argv[6]),
                     std::atof(argv[7]), std::atoi(argv[8]));
     if (cmd == "listen" && argc == 5) return listen(peer, argv[3], std::atof(argv[4]));
+    if (cmd == "action" && argc == 7)
+        return action(peer, argv[3], std::atoi(argv[4]), uint32_t(std::atoi(argv[5])), argv[6]);
     if (cmd == "params" && argc >= 5) return get_params(peer, argv[3], std::vector<std::string>(argv + 4, argv + argc));
     std::fprintf(stderr, "fastdds_peer: bad arguments for %s\n", cmd.c_str());
     return 2;
