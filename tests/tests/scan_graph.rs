@@ -4,6 +4,8 @@
 //!
 //! 1. `sononav acquire psl` completes an acquisition through `/scan/acquire_view` and writes
 //!    its table and figure;
+//!    Every topic and plotted path of the shipped Foxglove layout is advertised by this graph
+//!    (the demo's nodes) with the type its panel draws;
 //! 2. a goal is canceled through the action and ends canceled; a Fast DDS client (the C++
 //!    peer of `tests/peers/fastdds`, as `ros2 action send_goal` on rmw_fastrtps) runs a goal
 //!    to its end and cancels another, with send_goal, feedback, cancel_goal and get_result;
@@ -107,6 +109,128 @@ async fn first_feedback(client: &Client, id: GoalId, coord: &Proc) {
     let mut fb = Box::pin(client.feedback(id));
     let got = tokio::time::timeout(Duration::from_secs(30), fb.next()).await;
     assert!(got.is_ok(), "no feedback within 30 s; coordinator:\n{}", coord.text());
+}
+
+/// `launch_scripts/foxglove_layout.json` against the live graph's topics (`live`: ROS names
+/// and types): every topic a panel names is advertised with a type that panel draws, and
+/// every plotted path is a numeric field of its message, inside its fixed-size array.
+fn check_foxglove_layout(layout: &serde_json::Value, live: &[(String, String)]) {
+    let panels = layout["configById"].as_object().expect("a layout's panels are configById");
+    let mut checked = 0;
+    for (id, cfg) in panels {
+        let mut want = |topic: &str, types: &[&str]| -> String {
+            let ty = live.iter().find(|(n, _)| n == topic).map(|(_, t)| t.clone());
+            let ty = ty.unwrap_or_else(|| panic!("layout panel {id}: {topic} is not advertised; live: {live:?}"));
+            assert!(
+                types.is_empty() || types.contains(&ty.as_str()),
+                "panel {id}: {topic} is {ty}, it draws {types:?}"
+            );
+            checked += 1;
+            ty
+        };
+        let str_at =
+            |v: &serde_json::Value| v.as_str().unwrap_or_else(|| panic!("panel {id}: {v} is no topic")).to_string();
+        match id.split('!').next().unwrap() {
+            "3D" => {
+                for topic in cfg["topics"].as_object().unwrap().keys() {
+                    want(topic, &["visualization_msgs/msg/MarkerArray", "std_msgs/msg/String"]);
+                }
+                for layer in cfg["layers"].as_object().unwrap().values() {
+                    if layer["layerId"] == "foxglove.Urdf" {
+                        want(&str_at(&layer["topic"]), &["std_msgs/msg/String"]);
+                    }
+                }
+                // It follows a tf frame, so the graph must send tf.
+                assert!(cfg["followTf"].is_string());
+                want("/tf", &["tf2_msgs/msg/TFMessage"]);
+            }
+            "Image" => {
+                for topic in [&cfg["imageMode"]["imageTopic"], &cfg["cameraTopic"]] {
+                    want(&str_at(topic), &["sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"]);
+                }
+            }
+            "Plot" => {
+                for path in cfg["paths"].as_array().unwrap() {
+                    let path = str_at(&path["value"]);
+                    let (topic, field) = path.split_once('.').unwrap_or_else(|| panic!("{path}: no field"));
+                    let ty = want(topic, &[]);
+                    check_plot_field(&ty, field);
+                }
+            }
+            "RawMessages" => {
+                want(&str_at(&cfg["topicPath"]), &[]);
+            }
+            other => panic!("layout panel {id}: no check for {other} panels yet"),
+        }
+    }
+    assert!(checked >= 10, "only {checked} topics checked");
+}
+
+fn shipped_layout() -> serde_json::Value {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch_scripts/foxglove_layout.json");
+    serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap()
+}
+
+/// What the demo graph advertises for the layout's panels, as in a passing run.
+fn demo_topics() -> Vec<(String, String)> {
+    [
+        ("/viz/markers", "visualization_msgs/msg/MarkerArray"),
+        ("/robot_description", "std_msgs/msg/String"),
+        ("/tf", "tf2_msgs/msg/TFMessage"),
+        ("/us/image", "sensor_msgs/msg/Image"),
+        ("/us/confidence", "sensor_msgs/msg/Image"),
+        ("/nav/q_values", "sononav_msgs/msg/NavigationQ"),
+        ("/view/recognition", "sononav_msgs/msg/ViewRecognition"),
+        ("/scan/status", "sononav_msgs/msg/ScanStatus"),
+    ]
+    .map(|(n, t)| (n.to_string(), t.to_string()))
+    .to_vec()
+}
+
+#[test]
+fn the_layout_check_passes_on_the_demo_topics_and_finds_a_missing_or_mistyped_one() {
+    check_foxglove_layout(&shipped_layout(), &demo_topics());
+    let missing: Vec<_> = demo_topics().into_iter().filter(|(n, _)| n != "/us/confidence").collect();
+    let r = std::panic::catch_unwind(|| check_foxglove_layout(&shipped_layout(), &missing));
+    assert!(r.is_err(), "a panel's topic that nobody advertises is found");
+    let mut mistyped = demo_topics();
+    mistyped[3].1 = "std_msgs/msg/String".into();
+    let r = std::panic::catch_unwind(|| check_foxglove_layout(&shipped_layout(), &mistyped));
+    assert!(r.is_err(), "an image panel on a String topic is found");
+}
+
+#[test]
+fn plot_paths_past_an_array_or_to_a_non_number_are_refused() {
+    check_plot_field("sononav_msgs/msg/NavigationQ", "q_values[9]");
+    for field in ["q_values[10]", "header", "no_such_field", "q_values"] {
+        let r = std::panic::catch_unwind(|| check_plot_field("sononav_msgs/msg/NavigationQ", field));
+        assert!(r.is_err(), "{field} is refused");
+    }
+}
+
+/// `field` (`name` or `name[i]`) is a number, or an element of a numeric array long enough.
+fn check_plot_field(ty: &str, field: &str) {
+    let def = sononav_msgs::schema::definition(ty).unwrap_or_else(|| panic!("no definition of {ty}"));
+    let (name, index) = match field.split_once('[') {
+        Some((n, i)) => (n, Some(i.trim_end_matches(']').parse::<usize>().expect("an index"))),
+        None => (field, None),
+    };
+    let decl = def
+        .lines()
+        .map(|l| l.split('#').next().unwrap().split_whitespace().collect::<Vec<_>>())
+        .find(|t| t.len() == 2 && t[1] == name)
+        .unwrap_or_else(|| panic!("{ty} has no field {name}"));
+    let (base, len) = match decl[0].split_once('[') {
+        Some((b, l)) => (b, l.trim_end_matches(']').parse::<usize>().ok()),
+        None => (decl[0], None),
+    };
+    let numeric = ["float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64"];
+    assert!(numeric.contains(&base), "{ty}.{name} is {base}, not a number to plot");
+    match (index, len) {
+        (Some(i), Some(n)) => assert!(i < n, "{ty}.{name}[{i}] is past its {n} elements"),
+        (None, None) => {}
+        (i, n) => panic!("{ty}.{field}: index {i:?} against array length {n:?}"),
+    }
 }
 
 /// One goal by the Fast DDS peer (`tests/peers/fastdds`, `action` mode): its JSON report.
@@ -238,6 +362,8 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     for ns in ["imaging_plane", "trajectory", "candidates", "ground_truth"] {
         assert!(seen.contains_key(ns), "no {ns} marker in {seen:?}");
     }
+    // The shipped Foxglove layout names only what this graph (the demo's nodes) advertises.
+    check_foxglove_layout(&shipped_layout(), &me.discovered_topics());
 
     // 2. Cancel through the action.
     let id = send(&client, 1, 120).await;
