@@ -23,8 +23,8 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 # before it runs any test. A separate `cargo build --bins` compiled them all a second time:
 # the tests' dev-dependencies unify other features into shared crates (rustdds and up).
 # cargo-nextest, where installed, runs the test binaries side by side (the multi-process DDS
-# tests mostly wait on the clock): the same tests, about a quarter less time on 2 cores. It
-# does not run doctests, so those follow.
+# tests mostly wait on the clock): the same 270 tests in 305 s against 377 s here (2 cores,
+# BENCHMARKS.md "Test suite"). It does not run doctests, so those follow.
 if cargo nextest --version >/dev/null 2>&1; then
     echo "[test] cargo nextest run (then the doctests)"
     cargo nextest run --workspace --no-fail-fast --final-status-level slow "$@"
