@@ -71,6 +71,15 @@ pub fn fastdds_peer(out: &std::path::Path) -> Result<std::path::PathBuf, String>
     Ok(built)
 }
 
+/// A test peer that cannot run here: says SKIPPED and why, or panics when `CI` is set, so CI
+/// never passes by skipping (as `sononav_msgs::testdata::shared` does for reference data).
+pub fn skip_unless_ci(what: &str, why: &str) {
+    if std::env::var_os("CI").is_some() {
+        panic!("{what} unavailable: {why}; CI is set, so this is a failure, not a skip");
+    }
+    eprintln!("SKIPPED: {what}: {why}");
+}
+
 /// Kills and reaps a node process when dropped, so a failing test leaves no process behind.
 pub struct Reap(pub std::process::Child);
 

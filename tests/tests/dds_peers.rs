@@ -21,7 +21,7 @@ use serde_json::Value;
 use sim_probe::StdView;
 use sim_probe::node::to_msg;
 use sim_probe::phantom::{Phantom, PhantomSize, PhantomSpec};
-use sononav_integration_tests::{Reap, fastdds_peer, loopback_env, verify_image, workspace_bin};
+use sononav_integration_tests::{Reap, fastdds_peer, loopback_env, skip_unless_ci, verify_image, workspace_bin};
 use sononav_msgs::sensor_msgs::Image;
 use sononav_runtime::{DiscoveryConfig, RosArgs, RosNode, qos};
 use std::io::{BufRead, BufReader};
@@ -340,8 +340,7 @@ async fn exchange(kind: Kind, domain: u16) {
     let program = match peer_program(kind) {
         Ok(p) => p,
         Err(why) => {
-            assert!(std::env::var_os("CI").is_none(), "{} peer unavailable under CI: {why}", kind.name());
-            eprintln!("SKIPPED: {} peer: {why}", kind.name());
+            skip_unless_ci(&format!("the {} peer", kind.name()), &why);
             return;
         }
     };

@@ -18,7 +18,7 @@
 use futures::StreamExt;
 use sim_probe::node::to_msg;
 use sim_probe::{Mat3, Pose};
-use sononav_integration_tests::{fastdds_peer, loopback_env, workspace_bin};
+use sononav_integration_tests::{fastdds_peer, loopback_env, skip_unless_ci, workspace_bin};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sensor_msgs::Image;
@@ -171,30 +171,19 @@ fn shipped_layout() -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap()
 }
 
-/// What the demo graph advertises for the layout's panels, as in a passing run.
-fn demo_topics() -> Vec<(String, String)> {
-    [
-        ("/viz/markers", "visualization_msgs/msg/MarkerArray"),
-        ("/robot_description", "std_msgs/msg/String"),
-        ("/tf", "tf2_msgs/msg/TFMessage"),
-        ("/us/image", "sensor_msgs/msg/Image"),
-        ("/us/confidence", "sensor_msgs/msg/Image"),
-        ("/nav/q_values", "sononav_msgs/msg/NavigationQ"),
-        ("/view/recognition", "sononav_msgs/msg/ViewRecognition"),
-        ("/scan/status", "sononav_msgs/msg/ScanStatus"),
-    ]
-    .map(|(n, t)| (n.to_string(), t.to_string()))
-    .to_vec()
+/// The topics the nodes publish, with their types (sononav_msgs' topic table, DESIGN.md §2).
+fn table_topics() -> Vec<(String, String)> {
+    sononav_msgs::topics::SONONAV_TOPICS.iter().map(|t| (t.name.to_string(), t.type_name.to_string())).collect()
 }
 
 #[test]
-fn the_layout_check_passes_on_the_demo_topics_and_finds_a_missing_or_mistyped_one() {
-    check_foxglove_layout(&shipped_layout(), &demo_topics());
-    let missing: Vec<_> = demo_topics().into_iter().filter(|(n, _)| n != "/us/confidence").collect();
+fn the_layout_check_passes_on_the_topic_table_and_finds_a_missing_or_mistyped_one() {
+    check_foxglove_layout(&shipped_layout(), &table_topics());
+    let missing: Vec<_> = table_topics().into_iter().filter(|(n, _)| n != "/us/confidence").collect();
     let r = std::panic::catch_unwind(|| check_foxglove_layout(&shipped_layout(), &missing));
     assert!(r.is_err(), "a panel's topic that nobody advertises is found");
-    let mut mistyped = demo_topics();
-    mistyped[3].1 = "std_msgs/msg/String".into();
+    let mut mistyped = table_topics();
+    mistyped.iter_mut().find(|(n, _)| n == "/us/image").unwrap().1 = "std_msgs/msg/String".into();
     let r = std::panic::catch_unwind(|| check_foxglove_layout(&shipped_layout(), &mistyped));
     assert!(r.is_err(), "an image panel on a String topic is found");
 }
@@ -253,8 +242,7 @@ async fn fastdds_action_client(coord: &Proc) {
     let peer = match fastdds_peer(&std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("fastdds_peer")) {
         Ok(p) => p,
         Err(why) => {
-            assert!(std::env::var_os("CI").is_none(), "Fast DDS peer unavailable under CI: {why}");
-            eprintln!("SKIPPED: the Fast DDS action client: {why}");
+            skip_unless_ci("the Fast DDS action client", &why);
             return;
         }
     };
