@@ -202,6 +202,9 @@ fn sim_probe_to_peer(kind: Kind, program: &[String], domain: u16, rows: &mut Vec
     let peer = Peer::spawn(program, domain, &args, true);
     let summary = peer.until("summary", Duration::from_secs(60)).pop().unwrap();
     eprintln!("{}: sim_probe → peer: {summary}", kind.name());
+    // The peer waits up to 30 s for both streams before its window opens.
+    let flowing = summary["flowing_after_s"].as_f64().unwrap();
+    assert!(flowing < 30.0, "{}: images and poses did not both arrive within 30 s: {summary}", kind.name());
     assert_eq!(summary["image_error_count"], 0, "{}: image fields: {summary}", kind.name());
     assert_eq!(summary["pose_error_count"], 0, "{}: pose fields: {summary}", kind.name());
     let rate = summary["rate_hz"].as_f64().unwrap();

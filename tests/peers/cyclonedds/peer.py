@@ -212,6 +212,12 @@ def watch(dp, seconds, target):
         DataReader(dp, Topic(dp, "rt/probe/pose", PoseStamped_), qos=qos(True, 10), listener=poses),
     ]
     writer = DataWriter(dp, Topic(dp, "rt/probe/target_pose", PoseStamped_), qos=qos(True, 10))
+    # The window opens once both streams flow: discovery can take a few seconds on a loaded
+    # machine, and that is not what is measured.
+    start = time.monotonic()
+    while time.monotonic() - start < 30 and not (images.n > 0 and poses.n > 0):
+        time.sleep(0.01)
+    flowing_after = time.monotonic() - start
     t0, sent = time.monotonic(), False
     while time.monotonic() - t0 < seconds:
         if not sent and poses.n > 0 and writer.get_publication_matched_status().current_count > 0:
@@ -219,7 +225,7 @@ def watch(dp, seconds, target):
             writer.write(PoseStamped_(Header_(stamp(now_ns()), "lbr_link_0"), pose))
             sent = True
         time.sleep(0.01)
-    emit({"event": "summary", **images.summary(), **poses.summary(), "target_sent": sent})
+    emit({"event": "summary", **images.summary(), **poses.summary(), "target_sent": sent, "flowing_after_s": flowing_after})
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (images.gone_ns and poses.gone_ns):
         time.sleep(0.01)

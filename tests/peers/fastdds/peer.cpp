@@ -256,6 +256,11 @@ public:
         }
     }
 
+    bool flowing() {
+        std::lock_guard<std::mutex> g(mu);
+        return n > 0;
+    }
+
     std::string summary() {
         std::lock_guard<std::mutex> g(mu);
         double rate = n > 1 ? double(n - 1) / (double(last - first) / 1e9) : 0.0;
@@ -337,10 +342,18 @@ static int watch(Peer& peer, double seconds, const double* target) {
     DataWriter* wt = peer.publisher->create_datawriter(target_t, writer_qos(true, 10));
     if (!ri || !rp || !wt) Peer::fail("cannot create the readers and the writer");
 
+    // The window opens once both streams flow: discovery can take a few seconds on a loaded
+    // machine (a lost SEDP sample waits for the next heartbeat), and that is not what is measured.
+    auto since = [](std::chrono::steady_clock::time_point t) {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+    };
+    auto start = std::chrono::steady_clock::now();
+    while (since(start) < 30.0 && !(poses.have_pose && images.flowing())) sleep_s(0.01);
+    double flowing_after = since(start);
     // The target goes out once the probe's pose flows and the follower's reader is matched.
     auto t0 = std::chrono::steady_clock::now();
     bool sent = false;
-    while (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < seconds) {
+    while (since(t0) < seconds) {
         if (!sent && poses.have_pose) {
             PublicationMatchedStatus st;
             wt->get_publication_matched_status(st);
@@ -355,7 +368,8 @@ static int watch(Peer& peer, double seconds, const double* target) {
         sleep_s(0.01);
     }
     emit("{\"event\":\"summary\"," + images.summary() + "," + poses.summary() +
-         ",\"target_sent\":" + (sent ? "true" : "false") + "}");
+         ",\"target_sent\":" + (sent ? "true" : "false") + ",\"flowing_after_s\":" +
+         std::to_string(flowing_after) + "}");
     // Then wait for the node to go (the test stops it), at most 60 s.
     for (int i = 0; i < 6000 && (images.gone_ns == 0 || poses.gone_ns == 0); ++i) sleep_s(0.01);
     sleep_s(0.2);
