@@ -46,9 +46,9 @@ if [ "${SONONAV_SKIP_TORCH:-0}" != "1" ]; then
         say "torch $have already installed"
     fi
 fi
-if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2, skimage, cyclonedds.domain' 2>/dev/null; then
-    say "installing numpy, mcap, mcap-ros2-support, scikit-image and cyclonedds into the venv (independent test peers)"
-    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support scikit-image cyclonedds
+if ! "$VENV/bin/python" -c 'import numpy, mcap, mcap_ros2, skimage, cyclonedds.domain, websockets' 2>/dev/null; then
+    say "installing numpy, mcap, mcap-ros2-support, scikit-image, cyclonedds and websockets into the venv (independent test peers)"
+    "$VENV/bin/python" -m pip install --quiet numpy mcap mcap-ros2-support scikit-image cyclonedds websockets
 fi
 
 # The Fast DDS peer of tests/tests/dds_peers.rs: Debian's Fast DDS 2.9, fastddsgen and g++.

@@ -80,6 +80,67 @@ pub fn skip_unless_ci(what: &str, why: &str) {
     eprintln!("SKIPPED: {what}: {why}");
 }
 
+/// `sononav foxglove ARGS --port 0` on `domain`, once it serves: the process, its port, and
+/// its stderr as it comes (one line a message).
+pub fn start_foxglove(domain_id: u16, args: &[&str]) -> (Reap, u16, std::sync::mpsc::Receiver<String>) {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(workspace_bin("sononav"))
+        .arg("foxglove")
+        .args(args)
+        .args(["--port", "0"])
+        .envs(loopback_env(domain_id))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start sononav foxglove");
+    let (tx, rx) = std::sync::mpsc::channel();
+    let err = child.stderr.take().unwrap();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let proc = Reap(child);
+    let mut said = String::new();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    while let Ok(line) = rx.recv_timeout(deadline.saturating_duration_since(std::time::Instant::now())) {
+        // "foxglove: serving ws://127.0.0.1:PORT (…)"
+        if let Some(port) = line.split("ws://127.0.0.1:").nth(1).and_then(|r| r.split(' ').next()) {
+            return (proc, port.parse().expect("a port number"), rx);
+        }
+        said += &line;
+        said.push('\n');
+    }
+    panic!("sononav foxglove did not start serving within 20 s:\n{said}");
+}
+
+/// The independent Foxglove WebSocket client (`tests/peers/foxglove/client.py`, Python
+/// `websockets` + `mcap-ros2-support`) as a command, or why it cannot run here.
+pub fn foxglove_client(port: u16, args: &[&str]) -> Result<std::process::Command, String> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let py = root.join(".venv/bin/python");
+    let ok = std::process::Command::new(&py)
+        .args(["-c", "import websockets, mcap_ros2.decoder"])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        return Err(format!("{} cannot import websockets and mcap_ros2 (launch_scripts/setup.sh)", py.display()));
+    }
+    let mut cmd = std::process::Command::new(py);
+    cmd.arg(root.join("tests/peers/foxglove/client.py")).arg(format!("ws://127.0.0.1:{port}")).args(args);
+    Ok(cmd)
+}
+
+/// The `{"event": "summary", …}` line a Foxglove client printed.
+pub fn foxglove_summary(out: &std::process::Output) -> serde_json::Value {
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["event"] == "summary")
+        .unwrap_or_else(|| panic!("no summary from the client:\n{text}\n{}", String::from_utf8_lossy(&out.stderr)))
+}
+
 /// Kills and reaps a node process when dropped, so a failing test leaves no process behind.
 pub struct Reap(pub std::process::Child);
 

@@ -4,7 +4,7 @@
 use crate::dds::until;
 use anyhow::{Context, bail};
 use futures::StreamExt;
-use sononav_bag::{BagWriter, qos_yaml};
+use sononav_bag::{BagMessage, BagWriter, qos_yaml};
 use sononav_runtime::qos::of_class as profile;
 
 /// A bag written to a file.
@@ -149,21 +149,16 @@ pub async fn play(path: &Path, o: &PlayOptions) -> anyhow::Result<()> {
     tokio::time::sleep(Duration::from_secs_f64(o.delay_s.max(0.0))).await;
     let mut shutdown = shutdown;
     let mut sent = 0usize;
-    'outer: loop {
-        let t0 = Instant::now();
-        for m in &msgs {
-            let due = t0 + Duration::from_secs_f64((m.log_time_ns - start) as f64 / 1e9 / o.rate);
-            tokio::select! {
-                _ = tokio::time::sleep_until(due.into()) => {}
-                _ = shutdown.recv() => break 'outer,
-            }
+    loop {
+        let played = paced(&msgs, start, o.rate, &mut shutdown, |m| {
             let (p, _) = &pubs[&m.topic];
             if let Err(e) = p.publish(RawMessage { payload: m.data.clone() }) {
                 eprintln!("warning: {e}");
             }
-            sent += 1;
-        }
-        if !o.repeat {
+        })
+        .await;
+        sent += played;
+        if played < msgs.len() || !o.repeat {
             break;
         }
     }
@@ -176,6 +171,27 @@ pub async fn play(path: &Path, o: &PlayOptions) -> anyhow::Result<()> {
     tokio::time::sleep(Duration::from_millis(200)).await;
     eprintln!("played {sent} message(s) from {}", path.display());
     Ok(())
+}
+
+/// Hands each of `msgs` to `send` at its log time after `start`, scaled by `rate`; returns how
+/// many went (fewer than all when SIGINT / SIGTERM came first).
+pub async fn paced(
+    msgs: &[&BagMessage],
+    start: u64,
+    rate: f64,
+    shutdown: &mut Shutdown,
+    mut send: impl FnMut(&BagMessage),
+) -> usize {
+    let t0 = Instant::now();
+    for (i, m) in msgs.iter().enumerate() {
+        let due = t0 + Duration::from_secs_f64(m.log_time_ns.saturating_sub(start) as f64 / 1e9 / rate);
+        tokio::select! {
+            _ = tokio::time::sleep_until(due.into()) => {}
+            _ = shutdown.recv() => return i,
+        }
+        send(m);
+    }
+    msgs.len()
 }
 
 /// Offline replay through the confidence-map core: every intact image of `topic` becomes a

@@ -5,6 +5,7 @@ mod acquire;
 mod bagcmd;
 mod bench;
 mod dds;
+mod foxglove;
 mod latency;
 mod launch;
 mod phantom;
@@ -83,6 +84,8 @@ enum Command {
     Launch { file: PathBuf },
     /// The ROI-selection study of the acoustic-shadow reward (DESIGN.md §5): ρ per ROI and view.
     RoiAnalysis(policy::RoiArgs),
+    /// A live view for the Foxglove app: every DDS topic (or a bag's) over a WebSocket on 127.0.0.1:8765.
+    Foxglove(foxglove::FoxgloveArgs),
     /// Benchmarks, each against a baseline run in the same command.
     Bench {
         #[command(subcommand)]
@@ -348,6 +351,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Topic { command } => topic_cmd(command)?,
         Command::Bag { command } => bag(command)?,
         Command::Bench { command } => bench_cmd(command)?,
+        Command::Foxglove(a) => foxglove::run(a)?,
     }
     Ok(())
 }
