@@ -50,6 +50,7 @@ rm -f "$SONONAV_BAG" "$OUT/results.yaml"
 say "launching the graph (log: $OUT/launch.log)"
 "$BIN/sononav" launch launch_scripts/sim_scan.yaml > "$OUT/launch.log" 2>&1 < /dev/null &
 LAUNCH=$!
+say "watch it live: in the Foxglove app, Open connection → ws://127.0.0.1:${SONONAV_FOXGLOVE_PORT:-8765}, then import launch_scripts/foxglove_layout.json"
 LAUNCH_RC=0
 stop_graph() {
     if kill -0 "$LAUNCH" 2>/dev/null; then

@@ -64,3 +64,9 @@ nodes:
   - name: recorder
     binary: sononav
     args: [bag, record, -o, "${SONONAV_BAG}", --all]
+  # The live view: every topic above over Foxglove's WebSocket protocol on 127.0.0.1 (open
+  # ws://127.0.0.1:8765 in the Foxglove app with launch_scripts/foxglove_layout.json). A topic
+  # is read from DDS only while a client subscribes to it.
+  - name: foxglove
+    binary: sononav
+    args: [foxglove, --port, "${SONONAV_FOXGLOVE_PORT:-8765}"]

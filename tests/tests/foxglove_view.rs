@@ -79,8 +79,16 @@ fn a_bag_played_through_the_server_reaches_a_foxglove_client_decoded_by_its_sche
     assert!(said.iter().any(|l| l.contains(&format!("played {total} message(s)"))), "{said:?}");
 
     let topics: std::collections::BTreeSet<&str> = bag.messages.iter().map(|m| m.topic.as_str()).collect();
-    let advertised: Vec<&str> = summary["advertised"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    assert_eq!(advertised, topics.iter().copied().collect::<Vec<_>>());
+    let advertised = summary["advertised"].as_array().unwrap();
+    assert_eq!(
+        advertised.iter().map(|c| c["topic"].as_str().unwrap()).collect::<Vec<_>>(),
+        topics.iter().copied().collect::<Vec<_>>()
+    );
+    for c in advertised {
+        let m = bag.messages.iter().find(|m| m.topic == c["topic"]).unwrap();
+        assert_eq!((c["encoding"].as_str(), c["schemaEncoding"].as_str()), (Some("cdr"), Some("ros2msg")), "{c}");
+        assert_eq!(c["schemaName"], m.type_name.as_str(), "{c}");
+    }
     for topic in topics {
         let of: Vec<&BagMessage> = bag.messages.iter().filter(|m| m.topic == topic).collect();
         let got = &summary["topics"][topic];

@@ -5,7 +5,9 @@
 //! 1. `sononav acquire psl` completes an acquisition through `/scan/acquire_view` and writes
 //!    its table and figure;
 //!    Every topic and plotted path of the shipped Foxglove layout is advertised by this graph
-//!    (the demo's nodes) with the type its panel draws;
+//!    (the demo's nodes) with the type its panel draws; meanwhile `sononav foxglove` serves
+//!    the live graph to an independent Foxglove WebSocket client (`tests/peers/foxglove`),
+//!    which decodes `/us/image`, `/tf` and `/scan/status` with the schemas it advertised;
 //! 2. a goal is canceled through the action and ends canceled; a Fast DDS client (the C++
 //!    peer of `tests/peers/fastdds`, as `ros2 action send_goal` on rmw_fastrtps) runs a goal
 //!    to its end and cancels another, with send_goal, feedback, cancel_goal and get_result;
@@ -18,7 +20,9 @@
 use futures::StreamExt;
 use sim_probe::node::to_msg;
 use sim_probe::{Mat3, Pose};
-use sononav_integration_tests::{fastdds_peer, loopback_env, skip_unless_ci, workspace_bin};
+use sononav_integration_tests::{
+    Reap, fastdds_peer, foxglove_client, foxglove_summary, loopback_env, skip_unless_ci, start_foxglove, workspace_bin,
+};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sensor_msgs::Image;
@@ -268,6 +272,87 @@ async fn fastdds_action_client(coord: &Proc) {
     assert!(!coord.text().contains("related_sample_identity missing"), "coordinator:\n{}", coord.text());
 }
 
+/// `sononav foxglove` on the live graph and a Foxglove client subscribed through it.
+struct FoxgloveWatch {
+    server: Reap,
+    log: std::sync::mpsc::Receiver<String>,
+    client: Option<Child>,
+}
+
+const WATCHED: [&str; 3] = ["/us/image", "/tf", "/scan/status"];
+
+impl FoxgloveWatch {
+    fn start() -> FoxgloveWatch {
+        let (server, port, log) = start_foxglove(DOMAIN, &[]);
+        let mut args = vec!["--topics"];
+        args.extend(WATCHED);
+        args.extend(["--count", "3", "--timeout", "120"]);
+        let client = match foxglove_client(port, &args) {
+            Ok(mut c) => Some(c.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap()),
+            Err(why) => {
+                skip_unless_ci("the Foxglove client", &why);
+                None
+            }
+        };
+        FoxgloveWatch { server, log, client }
+    }
+
+    /// What the client decoded is what the nodes sent; every `live` topic of a known type
+    /// was advertised with its type's schema; the server stops cleanly.
+    fn check(mut self, live: &[(String, String)]) {
+        let Some(client) = self.client.take() else { return };
+        let summary = foxglove_summary(&client.wait_with_output().unwrap());
+        let said = || self.log.try_iter().collect::<Vec<_>>().join("\n");
+        for topic in WATCHED {
+            let got = &summary["topics"][topic];
+            assert_eq!(got["errors"], serde_json::json!([]), "{topic}: {got}");
+            assert!(got["n"].as_u64().unwrap_or(0) >= 3, "{topic}: {got}\nserver:\n{}", said());
+        }
+        let image = &summary["topics"]["/us/image"]["last"];
+        assert_eq!(
+            (image["width"].as_u64(), image["height"].as_u64(), image["step"].as_u64()),
+            (Some(150), Some(150), Some(150))
+        );
+        assert_eq!(
+            (image["encoding"].as_str(), image["data"]["bytes"].as_u64()),
+            (Some("mono8"), Some(22500)),
+            "{image}"
+        );
+        let tf = summary["topics"]["/tf"]["last"]["transforms"].as_array().expect("transforms");
+        assert!(!tf.is_empty());
+        for t in tf {
+            let q = &t["transform"]["rotation"];
+            let norm = ["x", "y", "z", "w"].iter().map(|k| q[k].as_f64().unwrap().powi(2)).sum::<f64>().sqrt();
+            assert!((norm - 1.0).abs() < 1e-6, "{t}");
+            assert!(
+                !t["child_frame_id"].as_str().unwrap().is_empty()
+                    && !t["header"]["frame_id"].as_str().unwrap().is_empty(),
+                "{t}"
+            );
+        }
+        let status = &summary["topics"]["/scan/status"]["last"];
+        assert!(status["state"].as_u64().unwrap() <= ScanStatus::STATE_HOLDING as u64, "{status}");
+        assert!(status["header"]["stamp"]["sec"].as_i64().unwrap() > 0, "{status}");
+        let advertised: std::collections::BTreeMap<&str, &serde_json::Value> =
+            summary["advertised"].as_array().unwrap().iter().map(|c| (c["topic"].as_str().unwrap(), c)).collect();
+        for (topic, ty) in live.iter().filter(|(_, ty)| sononav_msgs::schema::ros2msg_schema(ty).is_ok()) {
+            let c = advertised
+                .get(topic.as_str())
+                .unwrap_or_else(|| panic!("{topic} ({ty}) not advertised: {advertised:?}"));
+            assert_eq!((c["schemaName"].as_str(), c["encoding"].as_str()), (Some(ty.as_str()), Some("cdr")), "{c}");
+            assert_eq!(c["schemaEncoding"], "ros2msg", "{c}");
+        }
+        eprintln!(
+            "Foxglove client: {} topics advertised, decoded {}",
+            advertised.len(),
+            WATCHED.map(|t| format!("{t} ×{}", summary["topics"][t]["n"])).join(", ")
+        );
+        Command::new("kill").args(["-TERM", &self.server.0.id().to_string()]).status().unwrap();
+        let st = self.server.0.wait().unwrap();
+        assert!(st.success(), "sononav foxglove exits cleanly on SIGTERM:\n{}", said());
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robot_dies() {
     let dir = std::env::temp_dir().join(format!("scan_graph_{}", std::process::id()));
@@ -314,7 +399,8 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     let found = tokio::time::timeout(Duration::from_secs(60), client.wait_for_server(&mut me)).await;
     assert!(found.is_ok(), "no action server within 60 s; coordinator:\n{}", coord.text());
 
-    // 1. A whole acquisition through the operator's command.
+    // 1. A whole acquisition through the operator's command, watched live in Foxglove.
+    let watch = FoxgloveWatch::start();
     let out = dir.join("acquire");
     let acq = Command::new(workspace_bin("sononav"))
         .envs(loopback_env(DOMAIN))
@@ -352,6 +438,7 @@ async fn the_scan_graph_acquires_cancels_drops_bad_input_and_holds_when_the_robo
     }
     // The shipped Foxglove layout names only what this graph (the demo's nodes) advertises.
     check_foxglove_layout(&shipped_layout(), &me.discovered_topics());
+    watch.check(&me.discovered_topics());
 
     // 2. Cancel through the action.
     let id = send(&client, 1, 120).await;

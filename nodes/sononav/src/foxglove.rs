@@ -2,6 +2,8 @@
 //! protocol) without a ROS 2 install. As foxglove_bridge does, every live DDS topic is advertised
 //! with its `ros2msg` schema and `cdr` encoding, and each message goes out as the CDR bytes that
 //! arrived (encapsulation header included), stamped with its arrival time (ns since the epoch).
+//! A topic is read from DDS only while a client subscribes to it, so an idle viewer costs the
+//! graph nothing.
 //! With `--bag`, a rosbag2 MCAP file is played through the same server at its recorded pace,
 //! each message stamped with its recorded log time.
 
@@ -47,9 +49,11 @@ pub fn run(a: FoxgloveArgs) -> anyhow::Result<()> {
     rt.block_on(async {
         let shutdown = Shutdown::new()?;
         let ctx = Context::new();
+        let wake = Arc::new(tokio::sync::Notify::new());
         let server = ctx
             .websocket_server()
             .name("sononav")
+            .listener(Arc::new(Wake(wake.clone())))
             .bind(a.host.clone(), a.port)
             .start()
             .await
@@ -58,7 +62,7 @@ pub fn run(a: FoxgloveArgs) -> anyhow::Result<()> {
         eprintln!("foxglove: serving ws://{}:{} (protocol foxglove.sdk.v1)", a.host, server.port());
         let result = match &a.bag {
             Some(path) => play_bag(&ctx, path, &a, shutdown).await,
-            None => bridge_live(&ctx, &a.topics, shutdown).await,
+            None => bridge_live(&ctx, &a.topics, &wake, shutdown).await,
         };
         stop(server).await;
         result
@@ -78,11 +82,12 @@ fn channel(ctx: &Arc<Context>, topic: &str, type_name: &str, schema: &str) -> an
         .with_context(|| format!("cannot advertise {topic}"))
 }
 
-/// One live topic on the server: its type, its channel, and the task feeding it.
+/// One live topic on the server: its type, its channel, and while a client subscribes to it,
+/// the task that feeds it from DDS.
 struct Bridged {
     type_name: String,
     channel: Arc<RawChannel>,
-    task: tokio::task::JoinHandle<()>,
+    task: Option<tokio::task::JoinHandle<()>>,
 }
 
 /// Forwards every sample of `sub` to `channel` until the task is aborted.
@@ -123,8 +128,26 @@ fn qos_for(topic: &str) -> QosClass {
     lookup(topic).map_or(QosClass::SensorData, |t| t.qos)
 }
 
-/// Bridges the live graph until SIGINT / SIGTERM, following topics as they come and go.
-async fn bridge_live(ctx: &Arc<Context>, only: &[String], mut shutdown: Shutdown) -> anyhow::Result<()> {
+/// Wakes the bridge when a client subscribes or unsubscribes.
+struct Wake(Arc<tokio::sync::Notify>);
+
+impl foxglove::websocket::ServerListener for Wake {
+    fn on_subscribe(&self, _: foxglove::websocket::Client, _: foxglove::websocket::ChannelView) {
+        self.0.notify_one();
+    }
+    fn on_unsubscribe(&self, _: foxglove::websocket::Client, _: foxglove::websocket::ChannelView) {
+        self.0.notify_one();
+    }
+}
+
+/// Bridges the live graph until SIGINT / SIGTERM: advertises topics as they come and go, and
+/// reads a topic from DDS only while a client subscribes to it (as foxglove_bridge does).
+async fn bridge_live(
+    ctx: &Arc<Context>,
+    only: &[String],
+    wake: &tokio::sync::Notify,
+    mut shutdown: Shutdown,
+) -> anyhow::Result<()> {
     let (mut node, _) = RosNode::start("sononav_foxglove", RosArgs::from_env()?, &())?;
     let mut bridged: BTreeMap<String, Bridged> = BTreeMap::new();
     let mut unknown: BTreeSet<String> = BTreeSet::new();
@@ -132,13 +155,14 @@ async fn bridge_live(ctx: &Arc<Context>, only: &[String], mut shutdown: Shutdown
     loop {
         tokio::select! {
             _ = tick.tick() => {}
+            _ = wake.notified() => {}
             _ = shutdown.recv() => break,
         }
         let types: BTreeMap<String, String> = bridged.iter().map(|(t, b)| (t.clone(), b.type_name.clone())).collect();
         let (add, withdraw) = plan(&node.discovered_topics(), &types, only);
         for topic in withdraw {
             if let Some(b) = bridged.remove(&topic) {
-                b.task.abort();
+                b.task.inspect(|t| t.abort());
                 b.channel.close();
                 eprintln!("foxglove: withdrew {topic}");
             }
@@ -150,15 +174,26 @@ async fn bridge_live(ctx: &Arc<Context>, only: &[String], mut shutdown: Shutdown
                 }
                 continue;
             };
-            let sub = node.raw_subscription(&topic, &type_name, profile(qos_for(&topic)))?;
             let channel = channel(ctx, &topic, &type_name, &schema)?;
             eprintln!("foxglove: advertised {topic} ({type_name})");
-            let task = forward(sub, channel.clone());
-            bridged.insert(topic, Bridged { type_name, channel, task });
+            bridged.insert(topic, Bridged { type_name, channel, task: None });
+        }
+        for (topic, b) in &mut bridged {
+            match (&b.task, b.channel.has_sinks()) {
+                (None, true) => {
+                    let sub = node.raw_subscription(topic, &b.type_name, profile(qos_for(topic)))?;
+                    b.task = Some(forward(sub, b.channel.clone()));
+                }
+                (Some(t), false) => {
+                    t.abort();
+                    b.task = None;
+                }
+                _ => {}
+            }
         }
     }
     for b in bridged.into_values() {
-        b.task.abort();
+        b.task.inspect(|t| t.abort());
     }
     Ok(())
 }

@@ -398,6 +398,7 @@ mod tests {
             "view_recognizer",
             "coordinator",
             "recorder",
+            "foxglove",
         ] {
             assert!(names.contains(&want), "{want} missing from {names:?}");
         }

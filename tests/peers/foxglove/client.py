@@ -4,7 +4,8 @@ speaks it): the `websockets` package for the socket, `mcap-ros2-support` to deco
 with the schema the server advertised. Prints one JSON line per event:
 
     {"event": "advertised", "channels": [{topic, encoding, schemaName, schemaEncoding}, ...]}
-    {"event": "summary", "topics": {topic: {n, errors, first, last, log_time_ns: [first, last]}}}
+    {"event": "summary", "topics": {topic: {n, errors, first, last, log_time_ns: [first, last]}},
+     "advertised": [{topic, encoding, schemaName, schemaEncoding}, ...]}
 
     client.py URL --topics /us/image /tf [--count N] [--timeout S] [--all] [--total N]
 
@@ -101,8 +102,9 @@ async def run(url, topics, count, timeout, subscribe_all, total):
                 break
             if total and sum(v["n"] for v in stats.values()) >= total:
                 break
-    emit({"event": "summary", "topics": stats,
-          "advertised": sorted({c["topic"] for c in channels.values()})})
+    emit({"event": "summary", "topics": stats, "advertised": sorted(
+        ({k: c.get(k) for k in ("topic", "encoding", "schemaName", "schemaEncoding")} for c in channels.values()),
+        key=lambda c: c["topic"])})
 
 
 def main():
