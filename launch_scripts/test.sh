@@ -15,9 +15,12 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-60}"
 export SONONAV_SHARED_DATA="${SONONAV_SHARED_DATA:-$ROOT/../shared/data}"
 export PATH="$ROOT/.venv/bin:$PATH"
 
-echo "[test] cargo fmt --check"
+# Each phase says when it starts, in seconds since this script did (where CI time goes).
+phase() { echo "[test +${SECONDS}s] $*"; }
+phase "set-up done"
+phase "cargo fmt --check"
 cargo fmt --all -- --check
-echo "[test] cargo clippy --all-targets -- -D warnings"
+phase "cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 # `cargo test --workspace` builds every package's binaries, which the integration tests start,
 # before it runs any test. A separate `cargo build --bins` compiled them all a second time:
@@ -26,10 +29,12 @@ cargo clippy --workspace --all-targets --quiet -- -D warnings
 # tests mostly wait on the clock): the same 270 tests in 305 s against 377 s here (2 cores,
 # BENCHMARKS.md "Test suite"). It does not run doctests, so those follow.
 if cargo nextest --version >/dev/null 2>&1; then
-    echo "[test] cargo nextest run (then the doctests)"
+    phase "cargo nextest run (builds the tests, then runs them; then the doctests)"
     cargo nextest run --workspace --no-fail-fast --final-status-level slow "$@"
+    phase "cargo test --doc"
     cargo test --workspace --doc --quiet
 else
-    echo "[test] cargo test (cargo-nextest not installed)"
+    phase "cargo test (cargo-nextest not installed)"
     cargo test --workspace --no-fail-fast "$@"
 fi
+phase "all passed"
