@@ -14,6 +14,10 @@ export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-60}"
 export SONONAV_SHARED_DATA="${SONONAV_SHARED_DATA:-$ROOT/../shared/data}"
 export PATH="$ROOT/.venv/bin:$PATH"
+# A clean CI build gains nothing from incremental caches and pays for writing them.
+if [ -n "${CI:-}" ]; then
+    export CARGO_INCREMENTAL=0
+fi
 
 # Each phase says when it starts, in seconds since this script did (where CI time goes).
 phase() { echo "[test +${SECONDS}s] $*"; }
