@@ -162,7 +162,9 @@ async fn bridge_live(
         let (add, withdraw) = plan(&node.discovered_topics(), &types, only);
         for topic in withdraw {
             if let Some(b) = bridged.remove(&topic) {
-                b.task.inspect(|t| t.abort());
+                if let Some(t) = b.task {
+                    t.abort();
+                }
                 b.channel.close();
                 eprintln!("foxglove: withdrew {topic}");
             }
@@ -180,10 +182,12 @@ async fn bridge_live(
         }
         for (topic, b) in &mut bridged {
             match (&b.task, b.channel.has_sinks()) {
-                (None, true) => {
-                    let sub = node.raw_subscription(topic, &b.type_name, profile(qos_for(topic)))?;
-                    b.task = Some(forward(sub, b.channel.clone()));
-                }
+                // One topic that cannot be read must not end the view of the others: say so, and
+                // try again on the next pass.
+                (None, true) => match node.raw_subscription(topic, &b.type_name, profile(qos_for(topic))) {
+                    Ok(sub) => b.task = Some(forward(sub, b.channel.clone())),
+                    Err(e) => eprintln!("foxglove: cannot read {topic}: {e}"),
+                },
                 (Some(t), false) => {
                     t.abort();
                     b.task = None;
@@ -192,8 +196,8 @@ async fn bridge_live(
             }
         }
     }
-    for b in bridged.into_values() {
-        b.task.inspect(|t| t.abort());
+    for t in bridged.into_values().filter_map(|b| b.task) {
+        t.abort();
     }
     Ok(())
 }
