@@ -13,6 +13,8 @@
 //! - [`node`]: the node's loop without DDS (messages in, messages and action answers out)
 //!   behind an `Io` trait; `main.rs` wires it to the runtime.
 //! - [`inproc`]: the machine driven in process over a simulated probe (`rl_policy::dual`).
+//! - [`levels`]: counting vertebral levels from the sacrum on sagittal sweeps (beyond the
+//!   paper: `sononav evaluate --method rl+asr+dl+lc`).
 //!
 //! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
 //! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
@@ -42,6 +44,7 @@
 //! `max_resumes` times per goal); otherwise it is aborted with the reason.
 
 pub mod inproc;
+pub mod levels;
 pub mod node;
 pub mod patient;
 

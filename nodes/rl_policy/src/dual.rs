@@ -83,6 +83,54 @@ pub fn evaluate_view(
     })
 }
 
+/// The patients' cranial direction in the world frame: the simulated patients lie along +y.
+pub const CRANIAL: [f64; 2] = [0.0, 1.0];
+
+/// The dual-agent method with the levels counted from the sacrum (`+lc`, beyond the paper):
+/// after the search, sagittal sweeps around its end count the levels
+/// ([`coordinator::levels::count_levels`]); where a majority says the probe is at another
+/// level than the goal's, the probe is moved there by that many pitches and searches once more
+/// (the steps of both searches count). Same starts and scoring as [`evaluate_view`].
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_view_counted(
+    phantoms: &[Phantom],
+    view: StdView,
+    env_cfg: EnvConfig,
+    cfg: Config,
+    plan: &coordinator::levels::LevelPlan,
+    starts: impl Into<crate::evaluate::Starts>,
+    seed: u64,
+    agents: &mut Agents,
+) -> Result<Vec<Case>, crate::Error> {
+    let cfg = Config { step: env_cfg.step, ..cfg };
+    protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
+        let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
+        let (mut end, mut steps) = (ep.finish.final_pose, ep.finish.steps as usize);
+        if let Some(moved) = level_move(env, view, &end, plan) {
+            let again = episode(env, moved, cfg, view, agents.policy, agents.recognizer)?;
+            end = again.finish.final_pose;
+            steps += again.finish.steps as usize;
+        }
+        env.teleport(&end);
+        Ok((steps, vec![]))
+    })
+}
+
+/// Where the level count would move a search that ended at `end`, or None where it stays
+/// (the count says 0, or no sweep gave a map: then the search's own end stands).
+pub fn level_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::levels::LevelPlan) -> Option<Pose> {
+    let imaging = (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
+    let c = coordinator::levels::count_levels(view, end, CRANIAL, plan, imaging, |x, y, yaw| env.image_at(x, y, yaw))
+        .ok()?;
+    if c.levels_off == 0 {
+        return None;
+    }
+    let mut p = *end;
+    p.translation[0] += c.shift_m[0];
+    p.translation[1] += c.shift_m[1];
+    Some(env.kin.on_skin(&p))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -306,6 +306,13 @@ impl NavEnv {
         self.observation()
     }
 
+    /// The probe upright on the skin at (x, y) with yaw `yaw` (m, rad) and its image there,
+    /// leaving the episode as it was (the coordinator's level sweeps).
+    pub fn image_at(&self, x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
+        let p = self.kin.upright(x, y, yaw);
+        (p, self.slicer.slice(&p, &self.imaging))
+    }
+
     /// The x, y extent of the volume (m): the patient area random starts are drawn from.
     pub fn bounds(&self) -> ([f64; 2], [f64; 2]) {
         self.bounds

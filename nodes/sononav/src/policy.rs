@@ -321,8 +321,10 @@ impl ProtocolArgs {
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// rl, rl+asr, rl+dl, rl+asr+dl (the dual-agent method through the coordinator core), random
-    /// or supervised (random and supervised are always added as references).
+    /// rl, rl+asr, rl+dl, rl+asr+dl (the dual-agent method through the coordinator core),
+    /// rl+dl+lc, rl+asr+dl+lc (the same with the levels counted from the sacrum after the
+    /// search, beyond the paper: `coordinator::levels`), random or supervised (random and
+    /// supervised are always added as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
     #[command(flatten)]
@@ -445,7 +447,9 @@ fn eval_method(
             a.protocol.seed,
             &mut Mover::Supervised,
         ),
-        "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" => {
+        "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" | "rl+dl+lc" | "rl+asr+dl+lc" => {
+            let counted = m.ends_with("+lc");
+            let m = m.trim_end_matches("+lc");
             let asr = m.contains("asr");
             let stem = match &a.policies {
                 Some(d) => d.join(policy_name(view, asr)),
@@ -462,12 +466,28 @@ fn eval_method(
                 let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
                 let cc = coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
                 let mut agents = rl_policy::dual::Agents { policy: &mut f, recognizer: &mut r };
-                rl_policy::dual::evaluate_view(phs, view, env, cc, starts, a.protocol.seed, &mut agents)
+                if counted {
+                    let plan = coordinator::levels::LevelPlan::default();
+                    rl_policy::dual::evaluate_view_counted(
+                        phs,
+                        view,
+                        env,
+                        cc,
+                        &plan,
+                        starts,
+                        a.protocol.seed,
+                        &mut agents,
+                    )
+                } else {
+                    rl_policy::dual::evaluate_view(phs, view, env, cc, starts, a.protocol.seed, &mut agents)
+                }
             } else {
                 evaluate_view(phs, view, env, starts, a.protocol.seed, &mut Mover::Policy(&mut f))
             }
         }
-        other => bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, random or supervised"),
+        other => {
+            bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, rl+dl+lc, rl+asr+dl+lc, random or supervised")
+        }
     };
     cases.map_err(anyhow::Error::msg)
 }
