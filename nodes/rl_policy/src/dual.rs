@@ -103,17 +103,22 @@ pub fn evaluate_view_counted(
     agents: &mut Agents,
 ) -> Result<Vec<Case>, crate::Error> {
     let cfg = Config { step: env_cfg.step, ..cfg };
-    protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
+    let (mut moved_n, mut searches) = (0, 0);
+    let cases = protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
         let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
         let (mut end, mut steps) = (ep.finish.final_pose, ep.finish.steps as usize);
+        searches += 1;
         if let Some(moved) = level_move(env, view, &end, plan) {
+            moved_n += 1;
             let again = episode(env, moved, cfg, view, agents.policy, agents.recognizer)?;
             end = again.finish.final_pose;
             steps += again.finish.steps as usize;
         }
         env.teleport(&end);
         Ok((steps, vec![]))
-    })
+    })?;
+    eprintln!("level count, {}: moved {moved_n} of {searches} searches to another level", view.name());
+    Ok(cases)
 }
 
 /// Where the level count would move a search that ended at `end`, or None where it stays

@@ -60,10 +60,26 @@ impl Source {
                 .progress_chars("=> "),
         );
         bar.set_message(format!("{} {}", self.model, split.name()));
+        // Without a terminal the bar is hidden: a line per volume, so a log shows the wait
+        // (a v2 volume not yet cached takes about 30 s to make).
+        let lines = !std::io::IsTerminal::is_terminal(&std::io::stderr());
+        let n = specs.len();
         let mut out = vec![];
-        for s in specs {
+        for (i, s) in specs.into_iter().enumerate() {
+            let t = std::time::Instant::now();
             out.push(Phantom::generate_cached(&s, &self.cache).map_err(anyhow::Error::msg)?);
             bar.inc(1);
+            if lines {
+                eprintln!(
+                    "loaded {} {} volume {}/{n} (subject {} session {}) in {:.1} s",
+                    self.model,
+                    split.name(),
+                    i + 1,
+                    s.subject,
+                    s.session,
+                    t.elapsed().as_secs_f64()
+                );
+            }
         }
         bar.finish_and_clear();
         Ok(out)
