@@ -141,6 +141,13 @@ impl Survey {
         p: &BoneParams,
     ) -> Result<(), LevelError> {
         let rows = bone_rows(image, width, height, pixel_m, p)?;
+        self.add_rows(pose, &rows, height, pixel_m);
+        Ok(())
+    }
+
+    /// [`Survey::add`] with the image's [`bone_rows`] already found.
+    fn add_rows(&mut self, pose: &Pose, rows: &[Option<usize>], height: usize, pixel_m: f64) {
+        let width = rows.len();
         // Each column is counted at the depth of its bone, or mid-depth where there is none.
         for (c, r) in rows.iter().enumerate() {
             let y = (c as f64 - (width as f64 - 1.0) / 2.0) * pixel_m;
@@ -149,7 +156,6 @@ impl Survey {
             let s = self.along_mm(w[0], w[1]).floor() as i64;
             self.count(s, r.map(|_| w[2] * 1000.0));
         }
-        Ok(())
     }
 
     fn count(&mut self, s: i64, bone_z: Option<f64>) {
@@ -392,17 +398,10 @@ pub fn survey(
                 break;
             }
         }
-        sv.add(&pose, &img, width, height, pixel_m, &plan.bone)?;
+        sv.add_rows(&pose, &rows, height, pixel_m);
     }
     let map = sv.levels(&plan.levels)?;
     Ok((sv, map))
-}
-
-/// How far (mm along the survey axis) to move a probe at `along_mm` so that it sits at the
-/// goal's level: a whole number of local pitches, or None where it already does.
-pub fn correction(map: &LevelMap, along_mm: f64, goal_index: f64) -> Option<f64> {
-    let (n, shift) = levels_off(map, along_mm, goal_index);
-    (n != 0).then_some(shift)
 }
 
 /// How many levels (cranial positive) a probe at `along_mm` is from the goal's, and the move
