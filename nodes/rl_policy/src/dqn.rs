@@ -124,7 +124,8 @@ impl DqnConfig {
     /// map, so that it trains on CPU cores: all 25 training volumes, 2 000 supervised and
     /// 50 000 self-generated updates (a run of many hours, resumed across days), and the
     /// supervised policy's labels on every state the run visits kept for the whole run
-    /// (`aggregate`, DAgger) beside the TD loss. Departs from the paper there; see
+    /// (`aggregate`, DAgger) beside the TD loss, and fixed-turn labels above 45° of
+    /// orientation error (`turn_above_deg`). Departs from the paper there; see
     /// models/rl_policy/README.md.
     pub fn cpu(asr: bool) -> DqnConfig {
         DqnConfig {
@@ -135,6 +136,9 @@ impl DqnConfig {
             // what the expert taught; the reservoir keeps a uniform sample of all of it.
             aggregate: 20_000,
             aggregate_weight: 1.0,
+            // Without it the v2 runs oscillate RZ+/RZ− far from the view's orientation
+            // (93 % rotations at update 5 000, as v1's PSL did): one way round, as v1's PSL.
+            turn_above_deg: 45.0,
             volumes: 25,
             log_every: 500,
             ..DqnConfig::cpu_v1(asr)
