@@ -98,6 +98,8 @@ pub struct LevelMap {
     pub windows_mm: Vec<f64>,
     /// The bone segments found (start, end), caudal first; the first is the sacrum.
     pub segments: Vec<(f64, f64)>,
+    /// The pitch (mm) the missed windows were put back with and the index extrapolates with.
+    pub pitch_mm: f64,
 }
 
 /// Why a survey gave no level map.
@@ -198,8 +200,11 @@ impl Survey {
     /// no more than `deep_mm` below the highest bone within `envelope_mm` of it: through an
     /// interlaminar window the beam reaches deeper bone or none. Runs of such bins (gaps up to
     /// `merge_mm` closed, runs under `min_mm` dropped) are the segments; two windows closer than
-    /// `min_pitch_mm` are one. The sacrum is the caudal-most segment: the survey must begin
-    /// caudal to it, where the paramedian line has left the sacral plate.
+    /// `min_pitch_mm` are one. The sacrum is the caudal-most segment that does not lie more
+    /// than `max_sacrum_drop_mm` below the next: the survey must begin caudal to it, where the
+    /// paramedian line has left the sacral plate. Where two windows are more than
+    /// `fill_above` pitches apart, the windows missed between them are put back evenly (the
+    /// pitch: the median spacing within `pitch_band` of `prior_pitch_mm`, else the prior).
     pub fn levels(&self, p: &LevelParams) -> Result<LevelMap, LevelError> {
         let prof = self.profile();
         let h: Vec<Option<f64>> = prof.iter().map(|&(_, f, z)| (f >= p.min_fraction).then_some(z)).collect();
@@ -223,6 +228,15 @@ impl Survey {
             }
         }
         segs.retain(|(a, b)| b - a >= p.min_mm);
+        // Bone far below the bone cranial to it at the caudal end is not the sacrum's plate
+        // (the pelvis, or the sacrum's deep part where the probe tilts over the buttocks).
+        let height = |(a, b): (f64, f64)| {
+            let z: Vec<f64> = prof.iter().filter(|q| q.0 > a && q.0 < b && q.2.is_finite()).map(|q| q.2).collect();
+            z.iter().sum::<f64>() / z.len().max(1) as f64
+        };
+        while segs.len() >= 2 && height(segs[0]) < height(segs[1]) - p.max_sacrum_drop_mm {
+            segs.remove(0);
+        }
         // Windows closer than a pitch are one: join the segments around the nearer of them.
         let mut i = 1;
         while i + 1 < segs.len() {
@@ -242,11 +256,30 @@ impl Survey {
             }
         }
         let Some(&(_, top)) = segs.first() else { return Err(LevelError::NoSacrum) };
-        let windows_mm: Vec<f64> = segs.windows(2).map(|w| 0.5 * (w[0].1 + w[1].0)).collect();
-        if windows_mm.is_empty() {
+        let found: Vec<f64> = segs.windows(2).map(|w| 0.5 * (w[0].1 + w[1].0)).collect();
+        if found.is_empty() {
             return Err(LevelError::NoWindow);
         }
-        Ok(LevelMap { sacrum_top_mm: top, windows_mm, segments: segs })
+        // The pitch: the median spacing of the windows found that could be one pitch, else
+        // the prior. Over the facet columns and where laminae overlap, a window shows no
+        // deeper bone: a spacing of several pitches has windows missed in it, put back evenly.
+        let mut one: Vec<f64> = found
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|d| (p.prior_pitch_mm * p.pitch_band[0]..=p.prior_pitch_mm * p.pitch_band[1]).contains(d))
+            .collect();
+        one.sort_by(f64::total_cmp);
+        let pitch = one.get(one.len() / 2).copied().unwrap_or(p.prior_pitch_mm);
+        let mut windows_mm = vec![found[0]];
+        for w in found.windows(2) {
+            let d = w[1] - w[0];
+            if d > p.fill_above * pitch {
+                let n = (d / pitch).round().max(1.0) as usize;
+                windows_mm.extend((1..n).map(|k| w[0] + d * k as f64 / n as f64));
+            }
+            windows_mm.push(w[1]);
+        }
+        Ok(LevelMap { sacrum_top_mm: top, windows_mm, segments: segs, pitch_mm: pitch })
     }
 }
 
@@ -260,17 +293,32 @@ pub struct LevelParams {
     pub merge_mm: f64,
     pub min_mm: f64,
     pub min_pitch_mm: f64,
+    /// A caudal-most segment whose bone lies more than this below the next segment's is
+    /// dropped: the sacrum's plate is not far below L5's lamina.
+    pub max_sacrum_drop_mm: f64,
+    /// The pitch (mm) where the map shows none of its own, and the spacing (in pitches) above
+    /// which windows were missed.
+    pub prior_pitch_mm: f64,
+    pub fill_above: f64,
+    /// Spacings within this band of the prior (as fractions of it) are taken for one pitch.
+    pub pitch_band: [f64; 2],
 }
 
 impl Default for LevelParams {
     fn default() -> Self {
+        // Chosen on the 25 v2 training volumes against the anatomy's own windows
+        // (`cargo run --release -p rl_policy --example level_truth -- train`).
         LevelParams {
-            min_fraction: 0.5,
+            min_fraction: 0.25,
             envelope_mm: 6.0,
             deep_mm: 10.0,
             merge_mm: 3.0,
             min_mm: 4.0,
             min_pitch_mm: 18.0,
+            max_sacrum_drop_mm: 35.0,
+            prior_pitch_mm: 35.0,
+            fill_above: 1.6,
+            pitch_band: [0.8, 1.25],
         }
     }
 }
@@ -281,7 +329,13 @@ impl LevelMap {
     pub fn window_index(&self, s: f64) -> f64 {
         let w = &self.windows_mm;
         if w.len() == 1 {
-            return if s <= w[0] { (s - w[0]) / (w[0] - self.sacrum_top_mm).max(1.0) } else { 0.0 };
+            return if s <= w[0] {
+                (s - w[0]) / (w[0] - self.sacrum_top_mm).max(1.0)
+            } else if self.pitch_mm.is_finite() {
+                (s - w[0]) / self.pitch_mm
+            } else {
+                0.0
+            };
         }
         let i = w.windows(2).position(|p| s < p[1]).unwrap_or(w.len() - 2);
         let (a, b) = (w[i], w[i + 1]);
@@ -292,7 +346,7 @@ impl LevelMap {
     pub fn position(&self, k: f64) -> f64 {
         let w = &self.windows_mm;
         if w.len() == 1 {
-            return w[0];
+            return w[0] + if k > 0.0 && self.pitch_mm.is_finite() { k * self.pitch_mm } else { 0.0 };
         }
         let i = (k.floor().max(0.0) as usize).min(w.len() - 2);
         w[i] + (k - i as f64) * (w[i + 1] - w[i])
@@ -334,7 +388,7 @@ impl Default for LevelPlan {
             tsp_lateral_mm: 10.0,
             lines_mm: [-4.0, 0.0, 4.0],
             tsp_lines_mm: [-24.0, -20.0, 0.0, 4.0],
-            goal_index: [2.0, 2.0, 2.2],
+            goal_index: [2.0, 2.15, 2.2],
             bone: BoneParams::default(),
             levels: LevelParams::default(),
         }
@@ -601,6 +655,61 @@ mod tests {
         .unwrap();
         // TSP's goal index is 2.2: a probe over the L2/L3 window (index 3) is one level up.
         assert_eq!(c.levels_off, 1, "{c:?}");
+    }
+
+    /// [`depth_mm`] with two faults of real sweeps: the L3/L4 window shows bone at the
+    /// laminae's depth (as over a facet column), and a short bone fragment lies 20 mm deeper
+    /// than the sacrum just caudal to it.
+    fn hard_image_at(x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
+        let p = probe(x, y, yaw);
+        let mut img = vec![0u8; W * W];
+        for c in 0..W {
+            let w = p.transform_point([0.0, (c as f64 - (W as f64 - 1.0) / 2.0) * PX, 0.0]);
+            let y = w[1] * 1000.0;
+            let d = match y {
+                y if (-10.0..0.0).contains(&y) => Some(45.0),
+                y if (-136.0..-128.0).contains(&y) => Some(60.0),
+                y => depth_mm(y),
+            };
+            let bone = d.map(|d| (d / 0.5) as usize);
+            for r in 0..W {
+                let tex = ((r * 7919 + c * 104_729) % 41) as u8;
+                img[r * W + c] = match bone {
+                    Some(b) if r >= b && r < b + 3 => 230,
+                    Some(b) if r >= b + 3 => 10 + tex / 4,
+                    _ => 70 + tex,
+                };
+            }
+        }
+        (p, img)
+    }
+
+    #[test]
+    fn a_missed_window_is_put_back_and_a_deep_fragment_is_not_the_sacrum() {
+        let mut plan = LevelPlan::default();
+        plan.levels.max_sacrum_drop_mm = 15.0;
+        let (_, map) = survey([0.0, 1.0], [0.0, 0.0], 0.0, &plan, (W, W, PX), hard_image_at).unwrap();
+        assert!((map.sacrum_top_mm + 80.0).abs() <= 2.0, "{map:?}");
+        assert!((map.pitch_mm - 35.0).abs() <= 2.0, "{map:?}");
+        assert!(map.windows_mm.len() >= 4, "{map:?}");
+        for (k, (got, want)) in map.windows_mm.iter().zip(&true_windows()).enumerate() {
+            assert!((got - want).abs() <= 3.0, "window {k}: {got} mm, truth {want} mm ({map:?})");
+        }
+        // Without the two rules the count is off: the fragment is taken for the sacrum (one
+        // window too many caudally) and L3/L4 is missing (one too few above it).
+        plan.levels.max_sacrum_drop_mm = f64::INFINITY;
+        plan.levels.fill_above = f64::INFINITY;
+        let (_, raw) = survey([0.0, 1.0], [0.0, 0.0], 0.0, &plan, (W, W, PX), hard_image_at).unwrap();
+        assert!(raw.sacrum_top_mm < -125.0, "{raw:?}");
+        assert!(!raw.windows_mm.iter().any(|w| (w + 5.0).abs() <= 3.0), "{raw:?}");
+    }
+
+    #[test]
+    fn one_window_extrapolates_with_the_pitch() {
+        let map = LevelMap { sacrum_top_mm: -80.0, windows_mm: vec![-75.0], segments: vec![], pitch_mm: 35.0 };
+        assert!((map.window_index(-5.0) - 2.0).abs() < 1e-12);
+        assert!((map.position(2.0) + 5.0).abs() < 1e-12);
+        assert!(map.window_index(-78.0) < 0.0 && map.position(0.0) == -75.0);
     }
 
     #[test]

@@ -4,8 +4,8 @@
 //!
 //! `cargo run --release -p rl_policy --example level_probe -- [train|intra|inter|select|population]`
 //! (v2 volumes from `data/cache`, made there on first use). For trying thresholds without a
-//! rebuild: DEEP, ENVW (the map's `deep_mm`, `envelope_mm`), TO, FROM, STOP (the sweep's
-//! `to_mm`, `from_mm`, `stop_after_mm`), FRAC (`min_fraction`).
+//! rebuild: DEEP, ENVW (the map's `deep_mm`, `envelope_mm`); `level_truth` has more knobs and
+//! compares each sweep with the anatomy's own windows.
 use coordinator::levels::{LevelPlan, count_levels, survey, survey_line};
 use sim_probe::benchmark::{Split, volumes_of};
 use sim_probe::{ImagingParams, Phantom, PhantomModel, PhantomSize, ProbeKinematics, Slicer, StdView};

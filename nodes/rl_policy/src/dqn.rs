@@ -1101,6 +1101,11 @@ mod tests {
         DqnConfig::cpu(false).validate().unwrap();
         DqnConfig::cpu_v1(true).validate().unwrap();
         assert_eq!((DqnConfig::cpu(true).volumes, DqnConfig::cpu_v1(true).volumes), (25, 10));
+        // The paper's labels in `paper` and `cpu-v1`; one way round above 45° in `cpu`.
+        assert_eq!(
+            [DqnConfig::paper(true), DqnConfig::cpu_v1(true), DqnConfig::cpu(true)].map(|c| c.turn_above_deg),
+            [0.0, 0.0, 45.0]
+        );
         let mut bad = tiny();
         bad.net.input = 75;
         assert!(bad.validate().unwrap_err().to_string().contains("observation size"));
