@@ -201,7 +201,8 @@ impl Survey {
     /// interlaminar window the beam reaches deeper bone or none. Runs of such bins (gaps up to
     /// `merge_mm` closed, runs under `min_mm` dropped) are the segments; two windows closer than
     /// `min_pitch_mm` are one. The sacrum is the caudal-most segment that does not lie more
-    /// than `max_sacrum_drop_mm` below the next: the survey must begin caudal to it, where the
+    /// than `max_sacrum_drop_mm` below the next and is not a piece shorter than `fragment_mm`
+    /// with nothing seen beyond it: the survey must begin caudal to it, where the
     /// paramedian line has left the sacral plate. Where two windows are more than
     /// `fill_above` pitches apart, the windows missed between them are put back evenly (the
     /// pitch: the median spacing within `pitch_band` of `prior_pitch_mm`, else the prior).
@@ -234,7 +235,15 @@ impl Survey {
             let z: Vec<f64> = prof.iter().filter(|q| q.0 > a && q.0 < b && q.2.is_finite()).map(|q| q.2).collect();
             z.iter().sum::<f64>() / z.len().max(1) as f64
         };
-        while segs.len() >= 2 && height(segs[0]) < height(segs[1]) - p.max_sacrum_drop_mm {
+        // Nor is a short piece of bone that the beam saw nothing beyond, caudal to it.
+        let empty = |a: f64, b: f64| {
+            let f: Vec<f64> = prof.iter().filter(|q| q.0 > a && q.0 < b).map(|q| q.1).collect();
+            f.iter().sum::<f64>() < 0.1 * f.len() as f64
+        };
+        while segs.len() >= 2
+            && (height(segs[0]) < height(segs[1]) - p.max_sacrum_drop_mm
+                || (segs[0].1 - segs[0].0 < p.fragment_mm && empty(segs[0].1, segs[1].0)))
+        {
             segs.remove(0);
         }
         // Windows closer than a pitch are one: join the segments around the nearer of them.
@@ -296,6 +305,9 @@ pub struct LevelParams {
     /// A caudal-most segment whose bone lies more than this below the next segment's is
     /// dropped: the sacrum's plate is not far below L5's lamina.
     pub max_sacrum_drop_mm: f64,
+    /// … and so is a caudal-most segment shorter than this with no bone between it and the
+    /// next (a fragment the beam meets past the sacrum's edge).
+    pub fragment_mm: f64,
     /// The pitch (mm) where the map shows none of its own, and the spacing (in pitches) above
     /// which windows were missed.
     pub prior_pitch_mm: f64,
@@ -316,6 +328,7 @@ impl Default for LevelParams {
             min_mm: 4.0,
             min_pitch_mm: 18.0,
             max_sacrum_drop_mm: 35.0,
+            fragment_mm: 10.0,
             prior_pitch_mm: 35.0,
             fill_above: 1.6,
             pitch_band: [0.8, 1.25],
@@ -658,9 +671,9 @@ mod tests {
     }
 
     /// [`depth_mm`] with two faults of real sweeps: the L3/L4 window shows bone at the
-    /// laminae's depth (as over a facet column), and a short bone fragment lies 20 mm deeper
-    /// than the sacrum just caudal to it.
-    fn hard_image_at(x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
+    /// laminae's depth (as over a facet column), and a short bone fragment lies at
+    /// `fragment_mm` depth just caudal to the sacrum, with nothing between them.
+    fn hard_image_at(fragment_mm: f64, x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
         let p = probe(x, y, yaw);
         let mut img = vec![0u8; W * W];
         for c in 0..W {
@@ -668,7 +681,7 @@ mod tests {
             let y = w[1] * 1000.0;
             let d = match y {
                 y if (-10.0..0.0).contains(&y) => Some(45.0),
-                y if (-136.0..-128.0).contains(&y) => Some(60.0),
+                y if (-136.0..-128.0).contains(&y) => Some(fragment_mm),
                 y => depth_mm(y),
             };
             let bone = d.map(|d| (d / 0.5) as usize);
@@ -685,23 +698,30 @@ mod tests {
     }
 
     #[test]
-    fn a_missed_window_is_put_back_and_a_deep_fragment_is_not_the_sacrum() {
-        let mut plan = LevelPlan::default();
-        plan.levels.max_sacrum_drop_mm = 15.0;
-        let (_, map) = survey([0.0, 1.0], [0.0, 0.0], 0.0, &plan, (W, W, PX), hard_image_at).unwrap();
-        assert!((map.sacrum_top_mm + 80.0).abs() <= 2.0, "{map:?}");
-        assert!((map.pitch_mm - 35.0).abs() <= 2.0, "{map:?}");
-        assert!(map.windows_mm.len() >= 4, "{map:?}");
-        for (k, (got, want)) in map.windows_mm.iter().zip(&true_windows()).enumerate() {
-            assert!((got - want).abs() <= 3.0, "window {k}: {got} mm, truth {want} mm ({map:?})");
+    fn a_missed_window_is_put_back_and_a_fragment_is_not_the_sacrum() {
+        // A fragment 20 mm deeper than the sacrum (the drop rule, at 15 mm here, as the image
+        // is too shallow for the default's 35), and one as deep as the sacrum (the short-piece rule).
+        let mut deep = LevelPlan::default();
+        (deep.levels.max_sacrum_drop_mm, deep.levels.fragment_mm) = (15.0, 0.0);
+        for (depth, plan) in [(60.0, deep), (40.0, LevelPlan::default())] {
+            let at = |x, y, yaw| hard_image_at(depth, x, y, yaw);
+            let (_, map) = survey([0.0, 1.0], [0.0, 0.0], 0.0, &plan, (W, W, PX), at).unwrap();
+            assert!((map.sacrum_top_mm + 80.0).abs() <= 2.0, "fragment at {depth} mm: {map:?}");
+            assert!((map.pitch_mm - 35.0).abs() <= 2.0, "{map:?}");
+            assert!(map.windows_mm.len() >= 4, "{map:?}");
+            for (k, (got, want)) in map.windows_mm.iter().zip(&true_windows()).enumerate() {
+                assert!((got - want).abs() <= 3.0, "window {k}: {got} mm, truth {want} mm ({map:?})");
+            }
+            // Without the rules the count is off: the fragment is taken for the sacrum (one
+            // window too many caudally) and L3/L4 is missing (one too few above it).
+            let mut raw = plan;
+            raw.levels.max_sacrum_drop_mm = f64::INFINITY;
+            raw.levels.fragment_mm = 0.0;
+            raw.levels.fill_above = f64::INFINITY;
+            let (_, raw) = survey([0.0, 1.0], [0.0, 0.0], 0.0, &raw, (W, W, PX), at).unwrap();
+            assert!(raw.sacrum_top_mm < -125.0, "fragment at {depth} mm: {raw:?}");
+            assert!(!raw.windows_mm.iter().any(|w| (w + 5.0).abs() <= 3.0), "{raw:?}");
         }
-        // Without the two rules the count is off: the fragment is taken for the sacrum (one
-        // window too many caudally) and L3/L4 is missing (one too few above it).
-        plan.levels.max_sacrum_drop_mm = f64::INFINITY;
-        plan.levels.fill_above = f64::INFINITY;
-        let (_, raw) = survey([0.0, 1.0], [0.0, 0.0], 0.0, &plan, (W, W, PX), hard_image_at).unwrap();
-        assert!(raw.sacrum_top_mm < -125.0, "{raw:?}");
-        assert!(!raw.windows_mm.iter().any(|w| (w + 5.0).abs() <= 3.0), "{raw:?}");
     }
 
     #[test]

@@ -34,6 +34,9 @@ fn main() {
     if let Some(v) = knob("BANDLO") {
         plan.levels.pitch_band[0] = v;
     }
+    if let Some(v) = knob("FRAG") {
+        plan.levels.fragment_mm = v;
+    }
     if let Some(v) = knob("MINMM") {
         plan.levels.min_mm = v;
     }
