@@ -69,9 +69,10 @@ pub struct TrainArgs {
     /// Augmentation: the largest gain change, as a fraction (cpu preset: 0.3).
     #[arg(long)]
     pub gain_jitter: Option<f64>,
-    /// Training subjects held out to validate on, comma-separated, or `none` to validate on
-    /// new sessions of the training subjects (the intra-subject volumes) (cpu preset: 11,12,13;
-    /// paper preset: none).
+    /// Training subjects held out to validate on, comma-separated; `none` to validate on new
+    /// sessions of the training subjects (the intra-subject volumes); or `select` to train on
+    /// all 14 training subjects and validate on the 8 held-out subjects policies are chosen on
+    /// (cpu preset: 11,12,13; paper preset: none).
     #[arg(long)]
     pub holdout_subjects: Option<String>,
     /// Keep the last epoch instead of the best validation epoch (the cpu preset keeps the best).
@@ -235,7 +236,8 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
         cfg.gain_jitter = j;
     }
     if let Some(h) = &a.holdout_subjects {
-        cfg.holdout_subjects = parse_subjects(h)?;
+        cfg.validate_on_select = h == "select";
+        cfg.holdout_subjects = if cfg.validate_on_select { vec![] } else { parse_subjects(h)? };
     }
     if a.keep_last {
         cfg.keep_best = false;
@@ -251,7 +253,11 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     let all = dataset_with(Split::Train, &a.data, cfg.background_cap, &protocol)?;
     // The benchmark's unseen subjects stay for the test; validation is on held-out training
     // subjects, or else on new sessions of the training subjects.
-    let (train_set, val, val_name) = if cfg.holdout_subjects.is_empty() {
+    let (train_set, val, val_name) = if cfg.validate_on_select {
+        let v = dataset(Split::Select, &a.data, cfg.background_cap)?;
+        eprintln!("validation: the 8 held-out select subjects, {}", counts(&v));
+        (all, v, "select: 8 held-out subjects".to_string())
+    } else if cfg.holdout_subjects.is_empty() {
         (all, dataset(Split::Intra, &a.data, cfg.background_cap)?, "intra: new sessions".to_string())
     } else {
         let subject: Vec<u32> = sim_probe::benchmark::volumes(Split::Train, a.data.seed, a.data.size()?)

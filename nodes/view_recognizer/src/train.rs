@@ -50,6 +50,10 @@ pub struct TrainConfig {
     /// sessions of the training subjects). Unseen subjects are what the test set measures.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub holdout_subjects: Vec<u32>,
+    /// Validate on the benchmark's 8 held-out subjects that snapshots are chosen on
+    /// (`Split::Select`, never trained or tested on), and train on all 14 training subjects.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub validate_on_select: bool,
     /// Ship the epoch with the best validation macro F1 instead of the last one.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub keep_best: bool,
@@ -78,6 +82,7 @@ impl TrainConfig {
             weight_decay: 0.0,
             seed: 0,
             holdout_subjects: vec![],
+            validate_on_select: false,
             keep_best: false,
             patience: None,
             hard_negatives: 0,
@@ -102,6 +107,7 @@ impl TrainConfig {
             // the training subjects as validation, F1 there kept rising while the net learnt
             // the subjects (README of models/view_recognizer).
             holdout_subjects: HOLDOUT_SUBJECTS.to_vec(),
+            validate_on_select: false,
             keep_best: true,
             patience: Some(4),
             hard_negatives: 0,
@@ -502,8 +508,10 @@ mod tests {
         assert!(!text.contains("holdout") && !text.contains("keep_best"), "defaults are not written");
         let back: TrainConfig = serde_yaml::from_str(&text).expect("loads");
         assert_eq!(back, old);
+        assert!(!text.contains("validate_on_select"));
         old.holdout_subjects = vec![11];
         old.keep_best = true;
+        old.validate_on_select = true;
         let back: TrainConfig = serde_yaml::from_str(&serde_yaml::to_string(&old).expect("yaml")).expect("loads");
         assert_eq!(back, old);
     }
