@@ -85,6 +85,10 @@ pub struct TrainArgs {
     /// pitch up and down the spine and (PSL, PSAP) the other side's site (default 0, the paper).
     #[arg(long, value_name = "N")]
     pub hard_negatives: Option<usize>,
+    /// After training, choose the background logit offset on the validation set
+    /// (`view_recognizer::train::calibrate_background`) and store it with the model.
+    #[arg(long)]
+    pub calibrate: bool,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -113,6 +117,11 @@ pub struct EvalArgs {
     /// protocol's positive threshold, 0.5) and the rest, and score each part.
     #[arg(long)]
     pub look_alikes: bool,
+    /// First choose the net's background logit offset on this split (e.g. select: the 8
+    /// held-out subjects, never trained or tested on), then score with it; with --out the
+    /// calibrated weights are written there too (model.{yaml,safetensors}).
+    #[arg(long, value_name = "SPLIT")]
+    pub calibrate_on: Option<String>,
     #[command(flatten)]
     pub data: DataArgs,
 }
@@ -248,6 +257,7 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(n) = a.hard_negatives {
         cfg.hard_negatives = n;
     }
+    cfg.calibrate_background |= a.calibrate;
     cfg.validate().map_err(anyhow::Error::msg)?;
     let protocol = Protocol { hard_negatives: cfg.hard_negatives, ..Protocol::default() };
     let all = dataset_with(Split::Train, &a.data, cfg.background_cap, &protocol)?;
@@ -299,7 +309,26 @@ pub fn evaluate_cmd(a: EvalArgs) -> anyhow::Result<()> {
         bail!("--setting train: evaluate on intra or inter");
     }
     let stem = a.weights.clone().unwrap_or_else(|| train::shipped(train::DEFAULT_WEIGHTS));
-    let net = Net::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
+    let mut net = Net::load(&stem, tch::Device::cuda_if_available()).map_err(anyhow::Error::msg)?;
+    if let Some(c) = &a.calibrate_on {
+        let on: Split = c.parse().map_err(anyhow::Error::msg)?;
+        if on == split || matches!(on, Split::Intra | Split::Inter | Split::Population) {
+            bail!("--calibrate-on {c}: calibrate on held-out data (select or val), not on a test set");
+        }
+        let cal = train::calibrate_background(&net, &dataset(on, &a.data, Some(TEST_BACKGROUND_CAP))?);
+        eprintln!(
+            "background logit offset {:+.2} chosen on {} (macro F1 there {:.3} → {:.3})",
+            cal.offset,
+            on.name(),
+            cal.f1_before,
+            cal.f1_after
+        );
+        net.config.background_logit = cal.offset;
+        if let Some(out) = &a.out {
+            std::fs::create_dir_all(out)?;
+            net.save(&out.join("model")).map_err(anyhow::Error::msg)?;
+        }
+    }
     let test = dataset(split, &a.data, Some(TEST_BACKGROUND_CAP))?;
     let c = train::confusion(&net, &test);
     report(&c, &format!("{} test set, {} (MSF {})", split.name(), stem.display(), net.config.msf), a.out.as_deref())?;
@@ -515,8 +544,11 @@ pub fn bench(weights: Option<PathBuf>, reps: usize, threads: i32) -> anyhow::Res
     tch::set_num_threads(threads);
     let stem = weights.unwrap_or_else(|| train::shipped(train::DEFAULT_WEIGHTS));
     let ours = Net::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
-    let vgg = Net::new(ModelConfig { arch: Arch::Vgg16, input: 150, msf: true, width: 0, grid: 1 }, tch::Device::Cpu)
-        .map_err(anyhow::Error::msg)?;
+    let vgg = Net::new(
+        ModelConfig { arch: Arch::Vgg16, input: 150, msf: true, width: 0, grid: 1, background_logit: 0.0 },
+        tch::Device::Cpu,
+    )
+    .map_err(anyhow::Error::msg)?;
     let ph = sim_probe::Phantom::generate(&sim_probe::PhantomSpec { size: PhantomSize::Small, ..Default::default() })
         .map_err(anyhow::Error::msg)?;
     let imaging = ImagingParams::default();

@@ -32,6 +32,15 @@ pub struct ModelConfig {
     /// does). Ignored for VGG-16.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub grid: i64,
+    /// Added to the background logit at inference ([`Net::probabilities`], so the node and
+    /// the coordinator too): a prior correction for the class weights of training, chosen on
+    /// held-out subjects afterwards ([`crate::train::calibrate_background`]); 0 = none.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub background_logit: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 fn one() -> i64 {
@@ -171,7 +180,16 @@ impl Net {
 
     /// Class probabilities (softmax), eval mode, no gradient: N × 4.
     pub fn probabilities(&self, xs: &Tensor) -> Tensor {
-        tch::no_grad(|| self.forward_t(xs, false).softmax(-1, Kind::Float))
+        tch::no_grad(|| {
+            let logits = self.forward_t(xs, false);
+            let b = self.config.background_logit;
+            let logits = if b == 0.0 {
+                logits
+            } else {
+                logits + Tensor::from_slice(&[0.0f32, 0.0, 0.0, b as f32]).to_device(xs.device())
+            };
+            logits.softmax(-1, Kind::Float)
+        })
     }
 
     pub fn parameters(&self) -> i64 {
@@ -215,7 +233,7 @@ mod tests {
 
     #[test]
     fn shapes_and_a_save_load_round_trip() {
-        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 8, grid: 1 };
+        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 8, grid: 1, background_logit: 0.0 };
         let net = Net::new(cfg.clone(), Device::Cpu).unwrap();
         let x = Tensor::rand([2, 3, 48, 48], (Kind::Float, Device::Cpu));
         let p = net.probabilities(&x);
@@ -239,7 +257,7 @@ mod tests {
 
     #[test]
     fn a_pooling_grid_keeps_a_map_per_cell_and_old_configs_pool_globally() {
-        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 4, grid: 3 };
+        let cfg = ModelConfig { arch: Arch::Small, input: 48, msf: true, width: 4, grid: 3, background_logit: 0.0 };
         let net = Net::new(cfg.clone(), Device::Cpu).unwrap();
         // 4 · width channels in the last block, 3 × 3 cells each.
         assert_eq!(net.vs.variables()["head.weight"].size(), [4, 16 * 9]);
@@ -255,8 +273,11 @@ mod tests {
 
     #[test]
     fn vgg16_has_torchvisions_layer_names() {
-        let net =
-            Net::new(ModelConfig { arch: Arch::Vgg16, input: 32, msf: true, width: 0, grid: 1 }, Device::Cpu).unwrap();
+        let net = Net::new(
+            ModelConfig { arch: Arch::Vgg16, input: 32, msf: true, width: 0, grid: 1, background_logit: 0.0 },
+            Device::Cpu,
+        )
+        .unwrap();
         let names: Vec<String> = net.vs.variables().into_keys().collect();
         for n in ["features.0.weight", "features.28.bias", "classifier.0.weight", "classifier.3.weight", "head.weight"]
         {

@@ -83,9 +83,11 @@ mod tests {
 
     #[test]
     fn bad_images_are_dropped_with_a_reason_and_good_ones_keep_their_stamp() {
-        let net =
-            Net::new(ModelConfig { arch: Arch::Small, input: 32, msf: true, width: 4, grid: 1 }, tch::Device::Cpu)
-                .unwrap();
+        let net = Net::new(
+            ModelConfig { arch: Arch::Small, input: 32, msf: true, width: 4, grid: 1, background_logit: 0.0 },
+            tch::Device::Cpu,
+        )
+        .unwrap();
         let mut rec = Recognizer::new(net, 150);
         let good = Image::mono8(header(5), 150, 150, vec![100; 150 * 150]);
         let mut wrong_size = Image::mono8(header(6), 100, 150, vec![0; 100 * 150]);

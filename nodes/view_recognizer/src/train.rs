@@ -54,6 +54,10 @@ pub struct TrainConfig {
     /// (`Split::Select`, never trained or tested on), and train on all 14 training subjects.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub validate_on_select: bool,
+    /// After training, choose the background logit offset ([`calibrate_background`]) on the
+    /// validation set and store it with the model.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub calibrate_background: bool,
     /// Ship the epoch with the best validation macro F1 instead of the last one.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub keep_best: bool,
@@ -70,7 +74,7 @@ impl TrainConfig {
     /// The paper's setting (DESIGN.md §7): VGG-16, SGD, batch 16, 50 epochs, lr 1e-4. A GPU job.
     pub fn paper(msf: bool) -> TrainConfig {
         TrainConfig {
-            model: ModelConfig { arch: Arch::Vgg16, input: 150, msf, width: 0, grid: 1 },
+            model: ModelConfig { arch: Arch::Vgg16, input: 150, msf, width: 0, grid: 1, background_logit: 0.0 },
             epochs: 50,
             batch: 16,
             lr: 1e-4,
@@ -83,6 +87,7 @@ impl TrainConfig {
             seed: 0,
             holdout_subjects: vec![],
             validate_on_select: false,
+            calibrate_background: false,
             keep_best: false,
             patience: None,
             hard_negatives: 0,
@@ -92,7 +97,7 @@ impl TrainConfig {
     /// The small backbone at 75 × 75 with Adam: trains on two CPU cores in minutes.
     pub fn cpu(msf: bool) -> TrainConfig {
         TrainConfig {
-            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16, grid: 4 },
+            model: ModelConfig { arch: Arch::Small, input: 75, msf, width: 16, grid: 4, background_logit: 0.0 },
             epochs: 16,
             batch: 32,
             lr: 1e-3,
@@ -108,6 +113,7 @@ impl TrainConfig {
             // the subjects (README of models/view_recognizer).
             holdout_subjects: HOLDOUT_SUBJECTS.to_vec(),
             validate_on_select: false,
+            calibrate_background: false,
             keep_best: true,
             patience: Some(4),
             hard_negatives: 0,
@@ -379,8 +385,64 @@ pub fn train(
             eprintln!("kept epoch {e} of {} (best validation macro F1 {f:.3})", cfg.epochs);
         }
     }
+    if cfg.calibrate_background && !val.is_empty() {
+        let c = calibrate_background(&net, val);
+        net.config.background_logit = c.offset;
+        if progress {
+            eprintln!(
+                "background logit offset {:+.2} (validation macro F1 {:.3} → {:.3})",
+                c.offset, c.f1_before, c.f1_after
+            );
+        }
+    }
     net.save(&out.join("model"))?;
     Ok((net, logs))
+}
+
+/// What [`calibrate_background`] chose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Calibration {
+    /// The net's new background logit offset (its old one plus the step chosen).
+    pub offset: f64,
+    pub f1_before: f64,
+    pub f1_after: f64,
+}
+
+/// The background logit offset that maximises macro F1 on `val`, a held-out set: the class
+/// weights of training trade precision for recall, and held-out subjects show where that
+/// trade should sit. Steps of 0.25 from −4 to +8 added to the net's own offset; among equal
+/// F1s the smallest step wins.
+pub fn calibrate_background(net: &Net, val: &Dataset) -> Calibration {
+    let device = net.vs.device();
+    let all: Vec<usize> = (0..val.len()).collect();
+    let mut logp: Vec<[f64; 4]> = Vec::with_capacity(val.len());
+    for chunk in all.chunks(64) {
+        let (xs, _) = batch(val, chunk, &net.config, None, device);
+        let p = net.probabilities(&xs).clamp_min(1e-12).log().to_device(Device::Cpu).to_kind(tch::Kind::Double);
+        let v = Vec::<f64>::try_from(p.view([-1])).expect("N × 4 log-probabilities");
+        logp.extend(v.chunks(4).map(|r| [r[0], r[1], r[2], r[3]]));
+    }
+    let f1_at = |b: f64| {
+        let mut c = Confusion::default();
+        for (t, l) in val.labels.iter().zip(&logp) {
+            let k = (0..4).max_by(|&i, &j| {
+                let (a, z) = (l[i] + if i == 3 { b } else { 0.0 }, l[j] + if j == 3 { b } else { 0.0 });
+                a.total_cmp(&z).then(j.cmp(&i))
+            });
+            c.add(*t, Class::from_index(k.expect("4 classes")).expect("4 classes"));
+        }
+        c.macro_scores().f1
+    };
+    let f1_before = f1_at(0.0);
+    let (mut step, mut f1_after) = (0.0f64, f1_before);
+    for k in -16..=32 {
+        let b = k as f64 * 0.25;
+        let f = f1_at(b);
+        if f > f1_after || (f == f1_after && b.abs() < step.abs()) {
+            (step, f1_after) = (b, f);
+        }
+    }
+    Calibration { offset: net.config.background_logit + step, f1_before, f1_after }
 }
 
 /// The shipped weights that the node, `evaluate-recognizer`, the `+dl` methods and the
@@ -422,7 +484,7 @@ mod tests {
 
     fn tiny(keep_best: bool) -> TrainConfig {
         TrainConfig {
-            model: ModelConfig { arch: Arch::Small, input: 16, msf: false, width: 4, grid: 1 },
+            model: ModelConfig { arch: Arch::Small, input: 16, msf: false, width: 4, grid: 1, background_logit: 0.0 },
             epochs: 4,
             batch: 8,
             lr: 3e-3,
@@ -431,6 +493,33 @@ mod tests {
             hard_negatives: 0,
             ..TrainConfig::cpu(false)
         }
+    }
+
+    #[test]
+    fn calibration_undoes_a_bias_against_background_and_is_stored_with_the_model() {
+        tch::set_num_threads(1);
+        let (train_set, val) = (bars(24, 1), bars(8, 2));
+        let dir = std::env::temp_dir().join(format!("sononav_calibrate_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = TrainConfig { calibrate_background: true, epochs: 8, ..tiny(false) };
+        let (mut net, _) = train(&cfg, &train_set, &val, &dir, false, None, false).expect("trains");
+        // What training chose is what the saved model loads with, and it scores the same.
+        let saved = Net::load(&dir.join("model"), Device::Cpu).expect("loads");
+        assert_eq!(saved.config.background_logit, net.config.background_logit);
+        let good = confusion(&net, &val).macro_scores().f1;
+        assert!(good > 0.9, "the bars are easy: F1 {good}");
+        // A net pushed hard against background calls backgrounds views; calibrating on
+        // held-out data takes the push back out, and never makes F1 worse.
+        let base = net.config.background_logit;
+        net.config.background_logit = base - 4.0;
+        let biased = confusion(&net, &val);
+        assert!(biased.macro_scores().f1 < good - 0.05, "the push must hurt: {}", biased.macro_scores().f1);
+        let c = calibrate_background(&net, &val);
+        assert!(c.f1_after > c.f1_before && (c.f1_before - biased.macro_scores().f1).abs() < 1e-12, "{c:?}");
+        assert!(c.offset > base - 4.0, "{c:?}");
+        net.config.background_logit = c.offset;
+        assert!((confusion(&net, &val).macro_scores().f1 - c.f1_after).abs() < 1e-12);
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
