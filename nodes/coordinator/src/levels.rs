@@ -578,10 +578,15 @@ mod tests {
     /// The image of an upright sagittal probe over [`depth_mm`] (flat skin at z = 0): tissue
     /// with a fixed texture, a bright echo at the bone and a shadow under it.
     fn image(p: &Pose) -> Vec<u8> {
+        image_over(p, depth_mm)
+    }
+
+    /// The same over any bone depth profile (mm along world y → mm deep).
+    fn image_over(p: &Pose, depth: impl Fn(f64) -> Option<f64>) -> Vec<u8> {
         let mut img = vec![0u8; W * W];
         for c in 0..W {
             let w = p.transform_point([0.0, (c as f64 - (W as f64 - 1.0) / 2.0) * PX, 0.0]);
-            let bone = depth_mm(w[1] * 1000.0).map(|d| (d / 0.5) as usize);
+            let bone = depth(w[1] * 1000.0).map(|d| (d / 0.5) as usize);
             for r in 0..W {
                 let tex = ((r * 7919 + c * 104_729) % 41) as u8;
                 img[r * W + c] = match bone {
@@ -675,25 +680,11 @@ mod tests {
     /// `fragment_mm` depth just caudal to the sacrum, with nothing between them.
     fn hard_image_at(fragment_mm: f64, x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
         let p = probe(x, y, yaw);
-        let mut img = vec![0u8; W * W];
-        for c in 0..W {
-            let w = p.transform_point([0.0, (c as f64 - (W as f64 - 1.0) / 2.0) * PX, 0.0]);
-            let y = w[1] * 1000.0;
-            let d = match y {
-                y if (-10.0..0.0).contains(&y) => Some(45.0),
-                y if (-136.0..-128.0).contains(&y) => Some(fragment_mm),
-                y => depth_mm(y),
-            };
-            let bone = d.map(|d| (d / 0.5) as usize);
-            for r in 0..W {
-                let tex = ((r * 7919 + c * 104_729) % 41) as u8;
-                img[r * W + c] = match bone {
-                    Some(b) if r >= b && r < b + 3 => 230,
-                    Some(b) if r >= b + 3 => 10 + tex / 4,
-                    _ => 70 + tex,
-                };
-            }
-        }
+        let img = image_over(&p, |y| match y {
+            y if (-10.0..0.0).contains(&y) => Some(45.0),
+            y if (-136.0..-128.0).contains(&y) => Some(fragment_mm),
+            y => depth_mm(y),
+        });
         (p, img)
     }
 

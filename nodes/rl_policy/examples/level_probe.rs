@@ -7,8 +7,10 @@
 //! rebuild: DEEP, ENVW (the map's `deep_mm`, `envelope_mm`); `level_truth` has more knobs and
 //! compares each sweep with the anatomy's own windows.
 use coordinator::levels::{LevelPlan, count_levels, survey, survey_line};
-use sim_probe::benchmark::{Split, volumes_of};
-use sim_probe::{ImagingParams, Phantom, PhantomModel, PhantomSize, ProbeKinematics, Slicer, StdView};
+use sim_probe::benchmark::Split;
+
+mod levels_common;
+use sim_probe::{ImagingParams, Slicer, StdView};
 
 fn main() {
     let split: Split = std::env::args().nth(1).unwrap_or("train".into()).parse().expect("a split");
@@ -27,14 +29,10 @@ fn main() {
     let mut right_off = [0; 3];
     let mut total = 0;
     println!("| volume | PSL votes | PSAP votes | TSP votes |\n|---|---|---|---|");
-    for spec in volumes_of(PhantomModel::V2, split, 0, PhantomSize::Full) {
-        let ph = Phantom::generate_cached(&spec, std::path::Path::new("data/cache")).expect("v2 volume");
-        let kin = ProbeKinematics::new(ph.skin.clone());
+    for pt in levels_common::patients(split) {
+        let (spec, ph, kin) = (&pt.spec, &pt.ph, &pt.kin);
         let slicer = Slicer::new(&ph.volume);
-        let image_at = |x: f64, y: f64, yaw: f64| {
-            let p = kin.upright(x, y, yaw);
-            (p, slicer.slice(&p, &params))
-        };
+        let image_at = pt.imager(&slicer, &params);
         total += 1;
         let mut line = format!("| subject {} session {} |", spec.subject, spec.session);
         for (vi, view) in StdView::ALL.into_iter().enumerate() {
@@ -45,12 +43,9 @@ fn main() {
                 idx[vi].push(map.window_index(sv.along_mm(goal.translation[0], goal.translation[1])));
             }
             let body = ph.body.as_ref().expect("a v2 patient");
-            let side = [1.0, -1.0]
-                .into_iter()
-                .find(|&sd| sim_probe::v2::view_pose(body, &kin, view, spec.target_level, sd).distance(&goal).0 < 1e-6)
-                .unwrap_or(1.0);
+            let side = pt.goal_side(view);
             for (dl, want) in [(1i8, -1i64), (-1, 1)] {
-                let p = sim_probe::v2::view_pose(body, &kin, view, (spec.target_level as i8 + dl) as u8, side);
+                let p = sim_probe::v2::view_pose(body, kin, view, (spec.target_level as i8 + dl) as u8, side);
                 if count_levels(view, &p, [0.0, 1.0], &plan, imaging, image_at).is_ok_and(|c| c.levels_off == want) {
                     right_off[vi] += 1;
                 }

@@ -6,8 +6,10 @@
 //! A found window matches a true one within 8 mm. Per line it counts: the L5/S1 window found
 //! (the count's anchor), true windows missed, windows found where there is none.
 use coordinator::levels::{LevelPlan, survey, survey_line};
-use sim_probe::benchmark::{Split, volumes_of};
-use sim_probe::{ImagingParams, Phantom, PhantomModel, PhantomSize, ProbeKinematics, Slicer, StdView};
+use sim_probe::benchmark::Split;
+
+mod levels_common;
+use sim_probe::{ImagingParams, Slicer, StdView};
 
 fn main() {
     let split: Split = std::env::args().nth(1).unwrap_or("train".into()).parse().expect("a split");
@@ -15,53 +17,33 @@ fn main() {
     let params = ImagingParams::default();
     let mut plan = LevelPlan::default();
     // Knobs for trying thresholds without a rebuild.
-    let knob = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
-    if let Some(v) = knob("FRAC") {
-        plan.levels.min_fraction = v;
-    }
-    if let Some(v) = knob("DEEP") {
-        plan.levels.deep_mm = v;
-    }
-    if let Some(v) = knob("DROP") {
-        plan.levels.max_sacrum_drop_mm = v;
-    }
-    if let Some(v) = knob("FILL") {
-        plan.levels.fill_above = v;
-    }
-    if let Some(v) = knob("PITCH") {
-        plan.levels.prior_pitch_mm = v;
-    }
-    if let Some(v) = knob("BANDLO") {
-        plan.levels.pitch_band[0] = v;
-    }
-    if let Some(v) = knob("FRAG") {
-        plan.levels.fragment_mm = v;
-    }
-    if let Some(v) = knob("MINMM") {
-        plan.levels.min_mm = v;
-    }
-    if let Some(v) = knob("ENVW") {
-        plan.levels.envelope_mm = v;
-    }
+    let knob = |k: &str, v: &mut f64| {
+        if let Some(x) = std::env::var(k).ok().and_then(|x| x.parse::<f64>().ok()) {
+            *v = x;
+        }
+    };
+    let l = &mut plan.levels;
+    knob("FRAC", &mut l.min_fraction);
+    knob("DEEP", &mut l.deep_mm);
+    knob("DROP", &mut l.max_sacrum_drop_mm);
+    knob("FRAG", &mut l.fragment_mm);
+    knob("FILL", &mut l.fill_above);
+    knob("PITCH", &mut l.prior_pitch_mm);
+    knob("BANDLO", &mut l.pitch_band[0]);
+    knob("MINMM", &mut l.min_mm);
+    knob("ENVW", &mut l.envelope_mm);
     let imaging = (params.width, params.height, params.pixel_m);
     // Per view: lines, anchor found, true windows in the sweep, missed, spurious, index right.
     let mut tally = [[0usize; 6]; 3];
     let mut errs: [std::collections::BTreeMap<i64, usize>; 3] = Default::default();
-    for spec in volumes_of(PhantomModel::V2, split, 0, PhantomSize::Full) {
-        let ph = Phantom::generate_cached(&spec, std::path::Path::new("data/cache")).expect("v2 volume");
-        let kin = ProbeKinematics::new(ph.skin.clone());
+    for pt in levels_common::patients(split) {
+        let (spec, ph) = (&pt.spec, &pt.ph);
         let slicer = Slicer::new(&ph.volume);
-        let image_at = |x: f64, y: f64, yaw: f64| {
-            let p = kin.upright(x, y, yaw);
-            (p, slicer.slice(&p, &params))
-        };
+        let image_at = pt.imager(&slicer, &params);
         let body = ph.body.as_ref().expect("a v2 patient");
         for (vi, view) in StdView::ALL.into_iter().enumerate() {
             let goal = ph.view(view);
-            let side = [1.0, -1.0]
-                .into_iter()
-                .find(|&sd| sim_probe::v2::view_pose(body, &kin, view, spec.target_level, sd).distance(&goal).0 < 1e-6)
-                .unwrap_or(1.0);
+            let side = pt.goal_side(view);
             let (axis, origin, yaw) = survey_line(view, &goal, [0.0, 1.0], &plan);
             let lines: &[f64] = if view == StdView::Tsp { &plan.tsp_lines_mm } else { &plan.lines_mm };
             for &off in lines {
