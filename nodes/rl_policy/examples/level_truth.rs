@@ -5,7 +5,7 @@
 //! `cargo run --release -p rl_policy --example level_truth -- [train|inter|…] [VERBOSE]`
 //! A found window matches a true one within 8 mm. Per line it counts: the L5/S1 window found
 //! (the count's anchor), true windows missed, windows found where there is none.
-use coordinator::levels::{LevelPlan, survey, survey_line};
+use coordinator::levels::{LevelMap, LevelPlan, survey, survey_line};
 use sim_probe::benchmark::Split;
 
 mod levels_common;
@@ -15,23 +15,7 @@ fn main() {
     let split: Split = std::env::args().nth(1).unwrap_or("train".into()).parse().expect("a split");
     let verbose = std::env::args().nth(2).is_some();
     let params = ImagingParams::default();
-    let mut plan = LevelPlan::default();
-    // Knobs for trying thresholds without a rebuild.
-    let knob = |k: &str, v: &mut f64| {
-        if let Some(x) = std::env::var(k).ok().and_then(|x| x.parse::<f64>().ok()) {
-            *v = x;
-        }
-    };
-    let l = &mut plan.levels;
-    knob("FRAC", &mut l.min_fraction);
-    knob("DEEP", &mut l.deep_mm);
-    knob("DROP", &mut l.max_sacrum_drop_mm);
-    knob("FRAG", &mut l.fragment_mm);
-    knob("FILL", &mut l.fill_above);
-    knob("PITCH", &mut l.prior_pitch_mm);
-    knob("BANDLO", &mut l.pitch_band[0]);
-    knob("MINMM", &mut l.min_mm);
-    knob("ENVW", &mut l.envelope_mm);
+    let plan = plan_from_env();
     let imaging = (params.width, params.height, params.pixel_m);
     // Per view: lines, anchor found, true windows in the sweep, missed, spurious, index right.
     let mut tally = [[0usize; 6]; 3];
@@ -81,39 +65,7 @@ fn main() {
                     .map(|(k, &t)| format!("{:+.1}", map.window_index(t) - k as f64))
                     .collect();
                 if std::env::var("GAPS").is_ok() {
-                    // Every gap between found segments: width, centre, nearest true window.
-                    for (k, w) in map.segments.windows(2).enumerate() {
-                        let c = 0.5 * (w[0].1 + w[1].0);
-                        let (j, d) = truth
-                            .iter()
-                            .enumerate()
-                            .map(|(j, t)| (j, c - t))
-                            .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
-                            .expect("6 windows");
-                        // Inside the gap: mean bone fraction, and the mean bone height relative to
-                        // the segments' bone on either side (mm; NaN where none).
-                        let inside: Vec<&(f64, f64, f64)> =
-                            prof.iter().filter(|p| p.0 > w[0].1 && p.0 < w[1].0).collect();
-                        let frac = inside.iter().map(|p| p.1).sum::<f64>() / inside.len().max(1) as f64;
-                        let edge = |a: f64, b: f64| {
-                            let v: Vec<f64> =
-                                prof.iter().filter(|p| p.0 > a && p.0 < b && p.2.is_finite()).map(|p| p.2).collect();
-                            v.iter().sum::<f64>() / v.len().max(1) as f64
-                        };
-                        let rim = 0.5 * (edge(w[0].1 - 4.0, w[0].1) + edge(w[1].0, w[1].0 + 4.0));
-                        let deep: Vec<f64> = inside.iter().filter(|p| p.2.is_finite()).map(|p| rim - p.2).collect();
-                        let drop = deep.iter().sum::<f64>() / deep.len().max(1) as f64;
-                        let len = |sg: (f64, f64)| sg.1 - sg.0;
-                        eprintln!(
-                            "GAP {} {} {off} {k} {:.1} {c:.1} {j} {d:.1} {frac:.2} {drop:.1} {:.1} {:.1} {:.1}",
-                            view.name(),
-                            spec.subject,
-                            w[1].0 - w[0].1,
-                            len(w[0]),
-                            len(w[1]),
-                            edge(w[1].0, w[1].0 + 4.0) - edge(w[0].1 - 4.0, w[0].1)
-                        );
-                    }
+                    dump_gaps(view, spec.subject, off, &map, &prof, &truth);
                 }
                 let t = &mut tally[vi];
                 t[0] += 1;
@@ -153,5 +105,62 @@ fn main() {
     }
     for (vi, view) in StdView::ALL.into_iter().enumerate() {
         println!("{}: count error at the goal (levels: lines) {:?}", view.name(), errs[vi]);
+    }
+}
+
+fn plan_from_env() -> LevelPlan {
+    let mut plan = LevelPlan::default();
+    // Knobs for trying thresholds without a rebuild.
+    let knob = |k: &str, v: &mut f64| {
+        if let Some(x) = std::env::var(k).ok().and_then(|x| x.parse::<f64>().ok()) {
+            *v = x;
+        }
+    };
+    let l = &mut plan.levels;
+    knob("FRAC", &mut l.min_fraction);
+    knob("DEEP", &mut l.deep_mm);
+    knob("DROP", &mut l.max_sacrum_drop_mm);
+    knob("FRAG", &mut l.fragment_mm);
+    knob("FILL", &mut l.fill_above);
+    knob("PITCH", &mut l.prior_pitch_mm);
+    knob("BANDLO", &mut l.pitch_band[0]);
+    knob("MINMM", &mut l.min_mm);
+    knob("ENVW", &mut l.envelope_mm);
+    plan
+}
+
+/// Every gap between found segments (stderr, `GAP view subject line k width centre nearest
+/// true window, offset, bone fraction inside, depth below the rims, segment lengths, step`).
+fn dump_gaps(view: StdView, subject: u32, off: f64, map: &LevelMap, prof: &[(f64, f64, f64)], truth: &[f64]) {
+    // Width, centre and the nearest true window of each.
+    for (k, w) in map.segments.windows(2).enumerate() {
+        let c = 0.5 * (w[0].1 + w[1].0);
+        let (j, d) = truth
+            .iter()
+            .enumerate()
+            .map(|(j, t)| (j, c - t))
+            .min_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+            .expect("6 windows");
+        // Inside the gap: mean bone fraction, and the mean bone height relative to
+        // the segments' bone on either side (mm; NaN where none).
+        let inside: Vec<&(f64, f64, f64)> = prof.iter().filter(|p| p.0 > w[0].1 && p.0 < w[1].0).collect();
+        let frac = inside.iter().map(|p| p.1).sum::<f64>() / inside.len().max(1) as f64;
+        let edge = |a: f64, b: f64| {
+            let v: Vec<f64> = prof.iter().filter(|p| p.0 > a && p.0 < b && p.2.is_finite()).map(|p| p.2).collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        let rim = 0.5 * (edge(w[0].1 - 4.0, w[0].1) + edge(w[1].0, w[1].0 + 4.0));
+        let deep: Vec<f64> = inside.iter().filter(|p| p.2.is_finite()).map(|p| rim - p.2).collect();
+        let drop = deep.iter().sum::<f64>() / deep.len().max(1) as f64;
+        let len = |sg: (f64, f64)| sg.1 - sg.0;
+        eprintln!(
+            "GAP {} {} {off} {k} {:.1} {c:.1} {j} {d:.1} {frac:.2} {drop:.1} {:.1} {:.1} {:.1}",
+            view.name(),
+            subject,
+            w[1].0 - w[0].1,
+            len(w[0]),
+            len(w[1]),
+            edge(w[1].0, w[1].0 + 4.0) - edge(w[0].1 - 4.0, w[0].1)
+        );
     }
 }

@@ -378,6 +378,20 @@ pub fn train(
         std::fs::write(&state_path, serde_yaml::to_string(&st)?).map_err(crate::Error::io(&state_path))?;
         logs.push(log);
     }
+    finish(&mut net, cfg, best, val, out, progress)?;
+    Ok((net, logs))
+}
+
+/// The end of a run: the best epoch back (with `keep_best`), the background offset chosen
+/// (with `calibrate_background`), and `model.{safetensors,yaml}` written.
+fn finish(
+    net: &mut Net,
+    cfg: &TrainConfig,
+    best: Option<(usize, f64)>,
+    val: &Dataset,
+    out: &Path,
+    progress: bool,
+) -> Result<(), crate::Error> {
     if let Some((e, f)) = best.filter(|_| cfg.keep_best) {
         let w = out.join("best.safetensors");
         net.vs.load(&w).map_err(|e| crate::Error::file(&w)(e.to_string()))?;
@@ -386,7 +400,7 @@ pub fn train(
         }
     }
     if cfg.calibrate_background && !val.is_empty() {
-        let c = calibrate_background(&net, val);
+        let c = calibrate_background(net, val);
         net.config.background_logit = c.offset;
         if progress {
             eprintln!(
@@ -395,8 +409,7 @@ pub fn train(
             );
         }
     }
-    net.save(&out.join("model"))?;
-    Ok((net, logs))
+    net.save(&out.join("model"))
 }
 
 /// What [`calibrate_background`] chose.
