@@ -344,10 +344,8 @@ impl LevelMap {
         if w.len() == 1 {
             return if s <= w[0] {
                 (s - w[0]) / (w[0] - self.sacrum_top_mm).max(1.0)
-            } else if self.pitch_mm.is_finite() {
-                (s - w[0]) / self.pitch_mm
             } else {
-                0.0
+                (s - w[0]) / self.pitch_mm
             };
         }
         let i = w.windows(2).position(|p| s < p[1]).unwrap_or(w.len() - 2);
@@ -359,7 +357,7 @@ impl LevelMap {
     pub fn position(&self, k: f64) -> f64 {
         let w = &self.windows_mm;
         if w.len() == 1 {
-            return w[0] + if k > 0.0 && self.pitch_mm.is_finite() { k * self.pitch_mm } else { 0.0 };
+            return w[0] + k.max(0.0) * self.pitch_mm;
         }
         let i = (k.floor().max(0.0) as usize).min(w.len() - 2);
         w[i] + (k - i as f64) * (w[i + 1] - w[i])
