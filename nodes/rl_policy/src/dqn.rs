@@ -6,7 +6,7 @@
 use crate::ckpt::{CkptError, Reader, Writer};
 use crate::env::{EnvConfig, FRAMES, MAX_PREV_ACTIONS, NavEnv, split_observation};
 use crate::replay::{Aggregate, Prevs, Replay};
-use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, prev_onehot, to_input};
+use crate::sonoqnet::{FrozenQNet, NetConfig, SonoQNet, prev_onehot, side_input, to_inputs};
 use scan_model::Rng;
 use serde::{Deserialize, Serialize};
 use sim_probe::{Action, Phantom, StdView};
@@ -149,7 +149,7 @@ impl DqnConfig {
     /// volumes, 8 000 updates, no aggregated expert states.
     pub fn cpu_v1(asr: bool) -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 75, width: 8, coord: false, prev_action: false, prev_actions: 1 },
+            net: NetConfig { input: 75, width: 8, coord: false, prev_action: false, prev_actions: 1, heading: false },
             env: EnvConfig { asr, obs_size: 75, confidence_downsample: 2, ..Default::default() },
             replay: 30_000,
             batch: 32,
@@ -190,6 +190,9 @@ impl DqnConfig {
         }
         if self.net.prev_action != self.env.prev_action || self.net.prev_actions != self.env.prev_actions {
             return Err(crate::Error::Config("net.prev_action(s) and env.prev_action(s) must agree".into()));
+        }
+        if self.net.heading != self.env.heading {
+            return Err(crate::Error::Config("net.heading and env.heading must agree".into()));
         }
         if self.replay < self.batch || self.batch == 0 || self.update_every == 0 || self.target_every == 0 {
             return Err(crate::Error::Config("replay ≥ batch ≥ 1, update_every ≥ 1, target_every ≥ 1".into()));
@@ -267,21 +270,23 @@ struct State {
 /// Greedy action of one observation (frames, then the previous-action bytes where the
 /// environment appends them).
 pub fn greedy(net: &SonoQNet, obs: &[u8], device: Device) -> (usize, Vec<f32>) {
-    let s = net.config.input;
-    let (x, prev) = observation_input(obs, s, net.config.prev_inputs(), device);
-    argmax_q(tch::no_grad(|| net.forward_t(&x, prev.as_ref(), false)))
+    let (x, side) = observation_input(obs, &net.config, device);
+    argmax_q(tch::no_grad(|| net.forward_t(&x, side.as_ref(), false)))
 }
 
-/// One observation as the net's inputs: the frames (1 × 4 × S × S) and, for a net that reads
-/// `k` > 0 previous actions, their one-hot blocks from the trailing bytes (missing bytes count
-/// as none; extra ones, for a net that reads fewer, are ignored).
-fn observation_input(obs: &[u8], s: usize, k: usize, device: Device) -> (Tensor, Option<Tensor>) {
-    let (frames, mut prevs) = split_observation(obs, s);
+/// One observation as the net's inputs: the images (1 × 4 × S × S) and the side input: for a
+/// net that reads `k` > 0 previous actions, their one-hot blocks from the trailing bytes
+/// (missing bytes count as none; extra ones, for a net that reads fewer, are ignored), and
+/// for a `heading` net the newest frame's heading.
+fn observation_input(obs: &[u8], net: &NetConfig, device: Device) -> (Tensor, Option<Tensor>) {
+    let k = net.prev_inputs();
+    let (frames, mut prevs) = split_observation(obs, net.frame_len());
     let prev = (k > 0).then(|| {
         prevs.resize(k, None);
         prev_onehot(&prevs, k, device)
     });
-    (to_input(frames, 1, s, device), prev)
+    let (x, heading) = to_inputs(frames, 1, net, device);
+    (x, side_input(prev, heading))
 }
 
 /// The first `k` of each row's previous actions, row after row (for [`prev_onehot`]).
@@ -586,7 +591,7 @@ impl<'a> Run<'a> {
         target_vs.copy(&vs).map_err(crate::Error::from)?;
         let adam = Adam::new(&vs);
         let envs: Vec<NavEnv> = phantoms.iter().map(|p| NavEnv::new(p, view, cfg.env)).collect::<Result<_, _>>()?;
-        let frame_len = cfg.env.obs_size * cfg.env.obs_size;
+        let frame_len = cfg.env.frame_len();
         let stepper = if cfg.envs > 1 && cfg.env.asr && cfg.env.confidence_downsample == 1 {
             Some(crate::env::BatchStepper::new()?)
         } else {
@@ -702,7 +707,7 @@ impl<'a> Run<'a> {
     /// One round: every episode takes a step; the updates this makes due go to `due`.
     fn act(&mut self) -> Result<(), crate::Error> {
         let cfg = self.cfg;
-        let frame_len = cfg.env.obs_size * cfg.env.obs_size;
+        let frame_len = cfg.env.frame_len();
         let supervised = self.st.update < cfg.supervised_updates;
         self.eps = if supervised { 0.0 } else { cfg.eps_at(self.st.self_steps) };
         let mut choices = Vec::with_capacity(self.actors.len());
@@ -771,11 +776,11 @@ impl<'a> Run<'a> {
     /// expert states' term), the target refresh, snapshots and, when due, a log row.
     fn update(&mut self, opts: &TrainOptions) -> Result<Option<LogRow>, crate::Error> {
         let cfg = self.cfg;
-        let (device, n, s) = (self.device, cfg.batch, cfg.env.obs_size);
+        let (device, n) = (self.device, cfg.batch);
         let lr = cfg.lr_at(self.st.update);
         let b = self.replay.sample(n, &mut self.rng);
-        let x = to_input(&b.obs, n, s, device);
-        let x2 = to_input(&b.next, n, s, device);
+        let (x, h) = to_inputs(&b.obs, n, &cfg.net, device);
+        let (x2, h2) = to_inputs(&b.next, n, &cfg.net, device);
         let acts = Tensor::from_slice(&b.actions).to_device(device).unsqueeze(1);
         let r = Tensor::from_slice(&b.rewards).to_device(device);
         let d = Tensor::from_slice(&b.done).to_device(device);
@@ -794,6 +799,7 @@ impl<'a> Run<'a> {
         } else {
             (None, None)
         };
+        let (p, p2) = (side_input(p, h), side_input(p2, h2));
         let q_next = tch::no_grad(|| self.target.forward_t(&x2, p2.as_ref(), false).max_dim(1, false).0);
         let y = r + (1.0 - d) * cfg.gamma * q_next;
         let q_all = self.net.forward_t(&x, p.as_ref(), true);
@@ -812,8 +818,9 @@ impl<'a> Run<'a> {
             && agg.len() >= n
         {
             let (states, prevs, experts) = agg.sample(n, &mut self.rng);
-            let xa = to_input(&states, n, s, device);
+            let (xa, ha) = to_inputs(&states, n, &cfg.net, device);
             let pa = cfg.net.prev_action.then(|| prev_onehot(&first_k(prevs.into_iter(), k), k, device));
+            let pa = side_input(pa, ha);
             let qa = self.net.forward_t(&xa, pa.as_ref(), true);
             let ea = Tensor::from_slice(&experts).to_device(device);
             loss += cfg.aggregate_weight * large_margin(&qa, &ea, cfg.margin);
@@ -926,7 +933,7 @@ impl<'a> Run<'a> {
         self.target_vs.load(dir.join("target.safetensors")).map_err(|e| at(&e))?;
         let bytes = std::fs::read(dir.join("state.bin")).map_err(|e| at(&e))?;
         let mut r = Reader::new(&bytes).map_err(|e| at(&e))?;
-        let frame_len = self.cfg.env.obs_size * self.cfg.env.obs_size;
+        let frame_len = self.cfg.env.frame_len();
         let mut body = || -> Result<u64, CkptError> {
             self.rng = Rng::from_state(r.u64("random stream")?);
             let adam_t = r.u64("optimiser step")?;
@@ -1033,17 +1040,21 @@ impl Policy {
     /// `prev_action` net, the previous actions' bytes, most recent first (`env::NO_ACTION`
     /// for none; a net ignores those it does not take, and reads missing ones as none).
     pub fn act(&self, obs: &[u8]) -> (usize, Vec<f32>) {
-        let s = self.meta.net.input;
-        let device = self.vs.device();
-        let (x, prev) = observation_input(obs, s, self.meta.net.prev_inputs(), device);
-        argmax_q(self.frozen.forward(&x, prev.as_ref()))
+        let (x, side) = observation_input(obs, &self.meta.net, self.vs.device());
+        argmax_q(self.frozen.forward(&x, side.as_ref()))
     }
 
     /// The environment settings this policy's observations need (its input size and, for a
     /// `prev_action` net, the previous-action bytes) on top of `env`.
     pub fn env_config(&self, env: EnvConfig) -> EnvConfig {
         let n = &self.meta.net;
-        EnvConfig { obs_size: n.input, prev_action: n.prev_action, prev_actions: n.prev_actions, ..env }
+        EnvConfig {
+            obs_size: n.input,
+            prev_action: n.prev_action,
+            prev_actions: n.prev_actions,
+            heading: n.heading,
+            ..env
+        }
     }
 }
 
@@ -1053,7 +1064,7 @@ mod tests {
 
     fn tiny() -> DqnConfig {
         DqnConfig {
-            net: NetConfig { input: 30, width: 2, coord: false, prev_action: false, prev_actions: 1 },
+            net: NetConfig { input: 30, width: 2, coord: false, prev_action: false, prev_actions: 1, heading: false },
             env: EnvConfig {
                 asr: true,
                 obs_size: 30,
@@ -1305,7 +1316,8 @@ mod tests {
     fn n_updates_stop_resume_m_is_one_run_of_n_plus_m_byte_for_byte() {
         let (ph, dir) = small_phantom_and_dir("dqn_resume");
         // Two episodes side by side, short ones (restarts on the way), the aggregated expert
-        // states and previous actions with dropout: every piece of state a checkpoint holds.
+        // states, previous actions with dropout and heading bytes in the frames: every piece
+        // of state a checkpoint holds.
         let mut cfg = tiny();
         cfg.env.step.max_steps = 5;
         cfg.volumes = 2;
@@ -1318,6 +1330,8 @@ mod tests {
         cfg.net.prev_action = true;
         cfg.env.prev_action = true;
         cfg.prev_dropout = 0.5;
+        cfg.net.heading = true;
+        cfg.env.heading = true;
         let phs = vec![ph.clone(), ph];
         let once = dir.join("once");
         let opts = TrainOptions { checkpoint_every: 4, ..Default::default() };

@@ -24,11 +24,12 @@ pub const NO_ACTION: u8 = 255;
 /// At most this many previous actions: one per move between the stacked frames.
 pub const MAX_PREV_ACTIONS: usize = FRAMES - 1;
 
-/// Splits an observation into its frames (`FRAMES × size × size` bytes) and the previous
-/// actions of its trailing bytes, most recent first (None for [`NO_ACTION`]; empty where the
-/// observation has no such bytes).
-pub fn split_observation(obs: &[u8], size: usize) -> (&[u8], Vec<Option<usize>>) {
-    let n = FRAMES * size * size;
+/// Splits an observation into its frames (`FRAMES × frame_len` bytes: `size × size`, plus
+/// the heading byte with [`EnvConfig::heading`]) and the previous actions of its trailing
+/// bytes, most recent first (None for [`NO_ACTION`]; empty where the observation has no such
+/// bytes).
+pub fn split_observation(obs: &[u8], frame_len: usize) -> (&[u8], Vec<Option<usize>>) {
+    let n = FRAMES * frame_len;
     match obs.len().checked_sub(n) {
         Some(k) if k <= MAX_PREV_ACTIONS => {
             (&obs[..n], obs[n..].iter().map(|&b| (b < 10).then_some(b as usize)).collect())
@@ -65,6 +66,11 @@ pub struct EnvConfig {
     /// (1 … [`MAX_PREV_ACTIONS`]).
     #[serde(skip_serializing_if = "is_one")]
     pub prev_actions: usize,
+    /// Each frame carries one more byte: the probe's heading when it was taken
+    /// ([`heading_byte`], from the robot's kinematics), for a net made with
+    /// `NetConfig::heading`; a departure from DESIGN.md §5 (models/rl_policy/README.md).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub heading: bool,
 }
 
 pub(crate) fn is_one(k: &usize) -> bool {
@@ -85,11 +91,17 @@ impl Default for EnvConfig {
             confidence_downsample: 1,
             prev_action: false,
             prev_actions: 1,
+            heading: false,
         }
     }
 }
 
 impl EnvConfig {
+    /// Bytes of one stacked frame: the image, and the heading byte with `heading`.
+    pub fn frame_len(&self) -> usize {
+        self.obs_size * self.obs_size + self.heading as usize
+    }
+
     pub fn validate(&self) -> Result<(), crate::Error> {
         if self.obs_size == 0 || 150 % self.obs_size != 0 {
             return Err(crate::Error::Config(format!("obs_size {} must divide 150", self.obs_size)));
@@ -106,6 +118,18 @@ impl EnvConfig {
         }
         Ok(())
     }
+}
+
+/// The probe's heading as one byte: the angle of its +x axis (the elevational normal)
+/// about world +z, in 256ths of a turn (1.4°), 0 along world +x. The patient lies along the
+/// bed, so in the robot's base frame this says roughly how far the probe is turned from the
+/// spine, which the image alone leaves ambiguous (models/rl_policy/README.md, "The sign of the
+/// turn"). `offset_rad` is the patient's heading in the base frame (0 in the simulation).
+pub fn heading_byte(world_from_probe: &Pose, offset_rad: f64) -> u8 {
+    let r = &world_from_probe.rotation.0;
+    let psi = r[1][0].atan2(r[0][0]) - offset_rad;
+    let turns = psi / std::f64::consts::TAU;
+    ((turns - turns.floor()) * 256.0).round() as u32 as u8
 }
 
 /// A `size × size` box-filtered (rounded mean) copy of a square `src` image of `side` pixels
@@ -349,9 +373,14 @@ impl NavEnv {
         &self.map
     }
 
-    /// The current image at the observation size (box filter).
+    /// The current image at the observation size (box filter), and with `heading` the
+    /// probe's heading byte after it.
     fn obs_frame(&self) -> Vec<u8> {
-        box_downsample(&self.image, 150, 150, self.cfg.obs_size)
+        let mut f = box_downsample(&self.image, 150, 150, self.cfg.obs_size);
+        if self.cfg.heading {
+            f.push(heading_byte(&self.pose, 0.0));
+        }
+        f
     }
 
     /// The stacked observation, FRAMES × obs_size × obs_size, oldest first; with
@@ -462,7 +491,7 @@ impl NavEnv {
         if n != FRAMES {
             return Err(CkptError::Mismatch { what: "env frames", got: n as u64, want: FRAMES as u64 });
         }
-        let len = self.cfg.obs_size * self.cfg.obs_size;
+        let len = self.cfg.frame_len();
         let frames = (0..n).map(|_| r.bytes_of(len, "env frame").map(<[u8]>::to_vec)).collect::<Result<_, _>>()?;
         if !pose.translation.iter().chain(pose.rotation.0.iter().flatten()).all(|v| v.is_finite()) {
             return Err(CkptError::Invalid("env pose"));
@@ -922,9 +951,9 @@ mod tests {
         let g = e.goal;
         let o = e.reset_at(g);
         assert_eq!(o.len(), n + 1);
-        assert_eq!(split_observation(&o, 30), (&o[..n], vec![None]));
+        assert_eq!(split_observation(&o, 900), (&o[..n], vec![None]));
         let (o, _) = e.step(Action::ALL[7]);
-        assert_eq!(split_observation(&o, 30).1, vec![Some(7)]);
+        assert_eq!(split_observation(&o, 900).1, vec![Some(7)]);
         e.set_prev_action(Some(Action::ALL[2]));
         let o = e.teleport(&e.pose());
         assert_eq!(o[n], 2);
@@ -933,7 +962,43 @@ mod tests {
         let mut plain = NavEnv::new(phantom(), StdView::Psl, EnvConfig { prev_action: false, ..cfg }).unwrap();
         let o = plain.reset_at(g);
         assert_eq!(o.len(), n);
-        assert_eq!(split_observation(&o, 30), (&o[..], vec![]));
+        assert_eq!(split_observation(&o, 900), (&o[..], vec![]));
+    }
+
+    #[test]
+    fn each_frame_carries_the_heading_it_was_taken_at() {
+        // The byte against the closed form: a turn of ψ about world z is round(ψ/2π·256).
+        let up = |deg: f64| {
+            let (s, c) = deg.to_radians().sin_cos();
+            Pose {
+                rotation: sim_probe::geom::Mat3([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]),
+                translation: [0.0; 3],
+            }
+        };
+        for (deg, b) in [(0.0, 0u8), (90.0, 64), (180.0, 128), (-90.0, 192), (359.0, 255), (-0.5, 0), (45.0, 32)] {
+            assert_eq!(heading_byte(&up(deg), 0.0), b, "{deg}°");
+        }
+        assert_eq!(heading_byte(&up(100.0), 10f64.to_radians()), 64, "the patient's heading is taken off");
+        let cfg = EnvConfig { asr: false, obs_size: 30, heading: true, ..Default::default() };
+        assert_eq!(cfg.frame_len(), 901);
+        let mut e = NavEnv::new(phantom(), StdView::Psl, cfg).unwrap();
+        let o = e.reset_at(e.goal);
+        assert_eq!(o.len(), FRAMES * 901);
+        let h0 = heading_byte(&e.pose(), 0.0);
+        assert!((0..FRAMES).all(|i| o[i * 901 + 900] == h0));
+        // Two turns of 5° each: the newest frames say so, the oldest still say where it was.
+        e.step(Action::RotZPos);
+        let (o, _) = e.step(Action::RotZPos);
+        let h2 = heading_byte(&e.pose(), 0.0);
+        assert_eq!(o[3 * 901 + 900], h2);
+        assert_eq!(o[900], h0);
+        let d = (h2 as i32 - h0 as i32).rem_euclid(256).min((h0 as i32 - h2 as i32).rem_euclid(256));
+        assert!((6..=8).contains(&d), "10° is about 7/256 of a turn, got {d}");
+        // The image bytes are the plain environment's.
+        let mut plain = NavEnv::new(phantom(), StdView::Psl, EnvConfig { heading: false, ..cfg }).unwrap();
+        let p = plain.reset_at(e.goal);
+        let o = e.reset_at(e.goal);
+        assert_eq!(&o[..900], &p[..900]);
     }
 
     #[test]
@@ -942,9 +1007,9 @@ mod tests {
         let mut e = NavEnv::new(phantom(), StdView::Psl, cfg).unwrap();
         let n = FRAMES * 30 * 30;
         let g = e.goal;
-        assert_eq!(split_observation(&e.reset_at(g), 30).1, vec![None; 3]);
+        assert_eq!(split_observation(&e.reset_at(g), 900).1, vec![None; 3]);
         let (o, _) = e.step(Action::ALL[4]);
-        assert_eq!(split_observation(&o, 30).1, vec![Some(4), None, None]);
+        assert_eq!(split_observation(&o, 900).1, vec![Some(4), None, None]);
         e.step(Action::ALL[1]);
         let (o, _) = e.step(Action::ALL[9]);
         assert_eq!(&o[n..], &[9, 1, 4]);

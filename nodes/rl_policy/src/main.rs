@@ -2,13 +2,15 @@
 //! chosen action, the image stamp). `/scan/status` from the coordinator picks the view's policy
 //! and names each step's decision image, which enters the frame stack. Parameters: policy
 //! (stem with `{view}`; default the shipped cpu policies with the shadow reward), views, view,
-//! topics, stack_every_image, threads.
+//! topics, stack_every_image, threads; for policies made with `--heading`, pose_topic and
+//! patient_heading_deg (the probe's heading from /probe/pose is an input of theirs).
 
 use anyhow::Context;
 use rl_policy::dqn::Policy;
 use rl_policy::node::PolicyNode;
 use scan_model::StdView;
 use serde::{Deserialize, Serialize};
+use sononav_msgs::geometry_msgs::PoseStamped;
 use sononav_msgs::sensor_msgs::Image;
 use sononav_msgs::sononav_msgs::{NavigationQ, ScanStatus};
 use sononav_runtime::{Inputs, RosArgs, RosNode, qos};
@@ -26,6 +28,11 @@ struct Config {
     image_topic: String,
     q_topic: String,
     status_topic: String,
+    /// The probe's pose (`world_from_probe`), read by policies made with `--heading`.
+    pose_topic: String,
+    /// The patient's heading in the robot's base frame (°, about +z; 0: the spine along the
+    /// simulation's), taken off the probe's heading for `--heading` policies.
+    patient_heading_deg: f64,
     /// Stack every image (a plain image stream, no coordinator) instead of the coordinator's
     /// decision images.
     stack_every_image: bool,
@@ -41,6 +48,8 @@ impl Default for Config {
             image_topic: "/us/image".into(),
             q_topic: "/nav/q_values".into(),
             status_topic: "/scan/status".into(),
+            pose_topic: "/probe/pose".into(),
+            patient_heading_deg: 0.0,
             stack_every_image: false,
             threads: 1,
         }
@@ -76,11 +85,24 @@ async fn main() -> anyhow::Result<()> {
         "the policies of {:?} have different input sizes; load policies of one preset",
         cfg.views
     );
+    let heading = policies[&active].meta.net.heading;
+    anyhow::ensure!(
+        policies.values().all(|p| p.meta.net.heading == heading),
+        "some policies of {:?} read the probe's heading and some do not; load policies of one kind",
+        cfg.views
+    );
     let mut core = PolicyNode::new(size, cfg.stack_every_image)
         .with_prev_actions(policies.values().map(|p| p.meta.net.prev_inputs()).max().unwrap_or(0));
+    if heading {
+        anyhow::ensure!(cfg.patient_heading_deg.is_finite(), "patient_heading_deg must be finite");
+        core = core.with_heading(cfg.patient_heading_deg.to_radians());
+    }
     let mut inputs = Inputs::new()?
         .topic(node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?, In::Image)
         .topic(node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?, In::Status);
+    if heading {
+        inputs = inputs.topic(node.subscription::<PoseStamped>(&cfg.pose_topic, qos::reliable())?, In::Pose);
+    }
     let out = node.publisher::<NavigationQ>(&cfg.q_topic, qos::reliable())?;
     tracing::info!("{} → {}, active view {}", cfg.image_topic, out.topic(), active.name());
     while let Some(input) = inputs.recv().await {
@@ -92,6 +114,10 @@ async fn main() -> anyhow::Result<()> {
                     Err(e) => tracing::warn!("dropped image stamped {} ns: {e}", img.header.stamp.to_nanos()),
                 }
             }
+            In::Pose(p) => match scan_model::msg::from_msg(&p.pose) {
+                Ok(pose) => core.set_pose(pose),
+                Err(e) => tracing::warn!("dropped probe pose: {e}"),
+            },
             In::Status(s) => {
                 if let Ok(v) = s.view.parse::<StdView>()
                     && v != active
@@ -124,5 +150,6 @@ async fn main() -> anyhow::Result<()> {
 /// The node's inputs.
 enum In {
     Image(Image),
+    Pose(PoseStamped),
     Status(ScanStatus),
 }

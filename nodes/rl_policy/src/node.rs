@@ -17,6 +17,8 @@ pub enum DropReason {
     OutOfOrder(i64),
     #[error(transparent)]
     Image(#[from] ImageError),
+    #[error("the policy reads the probe's heading, and no probe pose has come yet (/probe/pose)")]
+    NoPose,
 }
 
 /// How many recent frames wait to be committed by stamp.
@@ -38,6 +40,10 @@ pub struct PolicyNode {
     /// first) to each observation.
     prev_actions: usize,
     prevs: VecDeque<u8>,
+    /// For a `heading` policy: the patient's heading in the base frame (rad); each frame
+    /// carries the heading byte of the latest probe pose.
+    heading: Option<f64>,
+    pose: Option<scan_model::Pose>,
 }
 
 impl PolicyNode {
@@ -52,7 +58,21 @@ impl PolicyNode {
             auto_commit,
             prev_actions: 0,
             prevs: VecDeque::new(),
+            heading: None,
+            pose: None,
         }
+    }
+
+    /// Frames carry the probe's heading byte (`env::heading_byte`), as a `heading` policy
+    /// reads them, with the patient's heading `offset_rad` in the base frame taken off.
+    pub fn with_heading(mut self, offset_rad: f64) -> Self {
+        self.heading = Some(offset_rad);
+        self
+    }
+
+    /// The latest probe pose (`world_from_probe`), for the heading of the next images.
+    pub fn set_pose(&mut self, pose: scan_model::Pose) {
+        self.pose = Some(pose);
     }
 
     /// Observations end with `k` previous actions' bytes, as a `prev_action` policy reads
@@ -105,8 +125,14 @@ impl PolicyNode {
         if self.last_stamp.is_some_and(|s| stamp < s) {
             return Err(DropReason::OutOfOrder(stamp));
         }
+        let heading = match (self.heading, &self.pose) {
+            (None, _) => None,
+            (Some(off), Some(p)) => Some(crate::env::heading_byte(p, off)),
+            (Some(_), None) => return Err(DropReason::NoPose),
+        };
         self.last_stamp = Some(stamp);
-        let f = crate::env::box_downsample(&img.data, 150, img.step as usize, self.size);
+        let mut f = crate::env::box_downsample(&img.data, 150, img.step as usize, self.size);
+        f.extend(heading);
         let pad = self.history.front().unwrap_or(&f);
         let mut obs = Vec::with_capacity(crate::env::FRAMES * f.len());
         for _ in self.history.len()..crate::env::FRAMES - 1 {
@@ -247,6 +273,39 @@ mod tests {
             tails,
             [vec![NO, NO, NO], vec![3, NO, NO], vec![3, NO, NO], vec![5, 3, NO], vec![1, 5, 3], vec![NO, NO, NO]]
         );
+    }
+
+    #[test]
+    fn heading_frames_carry_the_heading_of_the_latest_pose() {
+        let turned = |deg: f64| {
+            let (s, c) = deg.to_radians().sin_cos();
+            scan_model::Pose {
+                rotation: scan_model::geom::Mat3([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]),
+                translation: [0.1, 0.2, 0.3],
+            }
+        };
+        let mut node = PolicyNode::new(75, true).with_heading(0.0).with_prev_actions(1);
+        let fl = 75 * 75 + 1;
+        let mut seen = vec![];
+        let mut q = |obs: &[u8]| {
+            assert_eq!(obs.len(), 4 * fl + 1);
+            seen.push(((0..4).map(|k| obs[k * fl + fl - 1]).collect::<Vec<u8>>(), obs[3 * fl]));
+            vec![0.0; 10]
+        };
+        assert!(matches!(node.process(&img(1, 10), &mut q), Err(DropReason::NoPose)));
+        node.set_pose(turned(90.0));
+        node.process(&img(2, 20), &mut q).unwrap();
+        node.set_pose(turned(180.0));
+        node.process(&img(3, 30), &mut q).unwrap();
+        // The image bytes are unchanged; the heading byte follows each frame's pose.
+        assert_eq!(seen, [(vec![64, 64, 64, 64], 20), (vec![64, 64, 64, 128], 30)]);
+        let mut off = PolicyNode::new(75, true).with_heading(90f64.to_radians());
+        off.set_pose(turned(90.0));
+        off.process(&img(1, 1), &mut |o: &[u8]| {
+            assert_eq!(o[4 * fl - 1], 0, "the patient's heading is taken off");
+            vec![0.0; 10]
+        })
+        .unwrap();
     }
 
     #[test]

@@ -36,6 +36,12 @@ pub struct NetConfig {
     /// and only the actions tell the two apart (models/rl_policy/README.md).
     #[serde(default = "one", skip_serializing_if = "crate::env::is_one")]
     pub prev_actions: usize,
+    /// The probe's heading (sin ψ, cos ψ of the newest frame's heading byte,
+    /// `env::heading_byte`) as an input, added to the adaptation layer through a 2 → 64
+    /// linear map; a departure from DESIGN.md §5. The image leaves the sign of the turn to
+    /// the view ambiguous, and the robot's kinematics knows it (models/rl_policy/README.md).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub heading: bool,
 }
 
 fn one() -> usize {
@@ -44,7 +50,15 @@ fn one() -> usize {
 
 impl NetConfig {
     pub fn paper() -> NetConfig {
-        NetConfig { input: 150, width: 16, coord: false, prev_action: false, prev_actions: 1 }
+        NetConfig { input: 150, width: 16, coord: false, prev_action: false, prev_actions: 1, heading: false }
+    }
+    /// Bytes of one stacked frame (the image, and the heading byte with `heading`).
+    pub fn frame_len(&self) -> usize {
+        self.input * self.input + self.heading as usize
+    }
+    /// Width of the side input (`prev_action`'s one-hot blocks, then `heading`'s sin, cos).
+    pub fn side_inputs(&self) -> usize {
+        10 * self.prev_inputs() + 2 * self.heading as usize
     }
     /// The number of previous actions the net reads (0 without `prev_action`).
     pub fn prev_inputs(&self) -> usize {
@@ -73,6 +87,8 @@ pub struct SonoQNet {
     adapt: (nn::Conv2D, nn::BatchNorm),
     /// 10·k → 64 (no bias) for `prev_action`.
     prev: Option<Tensor>,
+    /// 2 → 64 (no bias) for `heading`.
+    heading: Option<Tensor>,
     score: (nn::Conv2D, nn::BatchNorm),
 }
 
@@ -99,13 +115,16 @@ impl SonoQNet {
         let adapt = conv(&h / 0, c_in, 64, 1);
         let k = 10 * config.prev_inputs() as i64;
         let prev = config.prev_action.then(|| (&h / "prev").var("weight", &[64, k], nn::init::DEFAULT_KAIMING_UNIFORM));
+        let heading =
+            config.heading.then(|| (&h / "heading").var("weight", &[64, 2], nn::init::DEFAULT_KAIMING_UNIFORM));
         let score = conv(&h / 1, 64, 10, 1);
-        Ok(SonoQNet { config, layers, adapt, prev, score })
+        Ok(SonoQNet { config, layers, adapt, prev, heading, score })
     }
 
-    /// Q-values N × 10 of images N × 4 × S × S in [0, 1]; `prev` (N × 10·k one-hot previous
-    /// actions, see [`prev_onehot`]) is read by a `prev_action` net and ignored otherwise.
-    pub fn forward_t(&self, xs: &Tensor, prev: Option<&Tensor>, train: bool) -> Tensor {
+    /// Q-values N × 10 of images N × 4 × S × S in [0, 1]; `side` (N × `side_inputs()`: the
+    /// one-hot previous actions of [`prev_onehot`], then the heading's sin, cos; see
+    /// [`to_inputs`]) is read by a `prev_action` or `heading` net and ignored otherwise.
+    pub fn forward_t(&self, xs: &Tensor, side: Option<&Tensor>, train: bool) -> Tensor {
         let mut x = with_coord(xs - 0.5, self.config.coord);
         for l in &self.layers {
             x = match l {
@@ -114,8 +133,8 @@ impl SonoQNet {
             };
         }
         let mut x = x.apply(&self.adapt.0);
-        if let Some(w) = &self.prev {
-            x += prev_term(prev, w, xs.size()[0]);
+        if let Some(w) = side_weight(self.prev.as_ref(), self.heading.as_ref()) {
+            x += side_term(side, &w, xs.size()[0]);
         }
         let x = x.apply_t(&self.adapt.1, train).relu();
         x.apply(&self.score.0).apply_t(&self.score.1, train).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
@@ -142,13 +161,14 @@ impl SonoQNet {
                 (w.detach().contiguous(), shift.detach().contiguous())
             };
             let adapt = fold(&self.adapt);
-            // The BN scale of the adaptation layer applies to the previous-action term too.
-            let prev = self.prev.as_ref().map(|w| (w * bn_scale(&self.adapt.1).view([-1, 1])).detach().contiguous());
+            // The BN scale of the adaptation layer applies to the side term too.
+            let side = side_weight(self.prev.as_ref(), self.heading.as_ref())
+                .map(|w| (w * bn_scale(&self.adapt.1).view([-1, 1])).detach().contiguous());
             FrozenQNet {
                 config: self.config,
                 layers: self.layers.iter().map(|l| l.as_ref().map(fold)).collect(),
                 adapt,
-                prev,
+                side,
                 score: fold(&self.score),
             }
         })
@@ -172,15 +192,15 @@ pub struct FrozenQNet {
     /// (weight O × I × k × k, bias O) per convolution; None = max-pool.
     layers: Vec<Option<(Tensor, Tensor)>>,
     adapt: (Tensor, Tensor),
-    /// 64 × 10, BN-scaled, for `prev_action`.
-    prev: Option<Tensor>,
+    /// 64 × `side_inputs()`, BN-scaled, for `prev_action` and `heading`.
+    side: Option<Tensor>,
     score: (Tensor, Tensor),
 }
 
 impl FrozenQNet {
-    /// Q-values N × 10 of images N × 4 × S × S in [0, 1] (`prev` as in
+    /// Q-values N × 10 of images N × 4 × S × S in [0, 1] (`side` as in
     /// [`SonoQNet::forward_t`]).
-    pub fn forward(&self, xs: &Tensor, prev: Option<&Tensor>) -> Tensor {
+    pub fn forward(&self, xs: &Tensor, side: Option<&Tensor>) -> Tensor {
         tch::no_grad(|| {
             let conv =
                 |x: &Tensor, (w, b): &(Tensor, Tensor), pad: i64| x.conv2d(w, Some(b), [1, 1], [pad, pad], [1, 1], 1);
@@ -192,8 +212,8 @@ impl FrozenQNet {
                 };
             }
             let mut x = conv(&x, &self.adapt, 0);
-            if let Some(w) = &self.prev {
-                x += prev_term(prev, w, xs.size()[0]);
+            if let Some(w) = &self.side {
+                x += side_term(side, w, xs.size()[0]);
             }
             let x = x.relu_();
             conv(&x, &self.score, 0).mean_dim(&[2i64, 3][..], false, tch::Kind::Float)
@@ -201,9 +221,18 @@ impl FrozenQNet {
     }
 }
 
-/// The previous-action term N × 64 × 1 × 1 of a `prev_action` net (zeros where `prev` is
-/// missing, as at an episode start).
-fn prev_term(prev: Option<&Tensor>, w: &Tensor, n: i64) -> Tensor {
+/// The side weight 64 × `side_inputs()`: the previous-action map, then the heading's.
+fn side_weight(prev: Option<&Tensor>, heading: Option<&Tensor>) -> Option<Tensor> {
+    match (prev, heading) {
+        (Some(p), Some(h)) => Some(Tensor::cat(&[p, h], 1)),
+        (Some(w), None) | (None, Some(w)) => Some(w.shallow_clone()),
+        (None, None) => None,
+    }
+}
+
+/// The side term N × 64 × 1 × 1 of a `prev_action` or `heading` net (zeros where `side` is
+/// missing).
+fn side_term(prev: Option<&Tensor>, w: &Tensor, n: i64) -> Tensor {
     match prev {
         Some(p) => p.matmul(&w.tr()).view([n, -1, 1, 1]),
         None => Tensor::zeros([n, w.size()[0], 1, 1], (tch::Kind::Float, w.device())),
@@ -237,6 +266,35 @@ fn with_coord(x: Tensor, coord: bool) -> Tensor {
 /// The same N × C × H × W tensor with NHWC strides, which torch's convolutions then keep.
 fn channels_last(x: &Tensor) -> Tensor {
     x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+}
+
+/// N observations' frames (u8, N × 4 × `cfg.frame_len()`, each frame its image and, for a
+/// `heading` net, its heading byte) → the images N × 4 × S × S in [0, 1] and, for a
+/// `heading` net, N × 2 (sin ψ, cos ψ) of each observation's newest frame.
+pub fn to_inputs(frames: &[u8], n: usize, cfg: &NetConfig, device: Device) -> (Tensor, Option<Tensor>) {
+    if !cfg.heading {
+        return (to_input(frames, n, cfg.input, device), None);
+    }
+    let (fl, s2) = (cfg.frame_len(), cfg.input * cfg.input);
+    assert_eq!(frames.len(), n * 4 * fl, "observations must be N × 4 frames of {fl} bytes");
+    let mut images = Vec::with_capacity(n * 4 * s2);
+    let mut hd = Vec::with_capacity(2 * n);
+    for obs in frames.chunks_exact(4 * fl) {
+        obs.chunks_exact(fl).for_each(|f| images.extend_from_slice(&f[..s2]));
+        let psi = obs[4 * fl - 1] as f64 / 256.0 * std::f64::consts::TAU;
+        hd.extend([psi.sin() as f32, psi.cos() as f32]);
+    }
+    let h = Tensor::from_slice(&hd).view([n as i64, 2]).to_device(device);
+    (to_input(&images, n, cfg.input, device), Some(h))
+}
+
+/// The side input of [`SonoQNet::forward_t`]: the previous actions' one-hot blocks, then
+/// the heading's (sin, cos), whichever the net reads.
+pub fn side_input(prev: Option<Tensor>, heading: Option<Tensor>) -> Option<Tensor> {
+    match (prev, heading) {
+        (Some(p), Some(h)) => Some(Tensor::cat(&[p, h], 1)),
+        (p, h) => p.or(h),
+    }
 }
 
 /// Images (u8, N × 4 × S × S flattened) → a float tensor in [0, 1] on `device`.
@@ -279,28 +337,36 @@ mod tests {
 
     #[test]
     fn frozen_net_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(false, false, 1);
+        frozen_matches_eval_mode(false, false, 1, false);
     }
 
     #[test]
     fn frozen_net_with_the_column_channel_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(true, false, 1);
+        frozen_matches_eval_mode(true, false, 1, false);
     }
 
     #[test]
     fn frozen_net_with_the_previous_action_gives_the_q_values_of_the_eval_mode_net() {
-        frozen_matches_eval_mode(false, true, 1);
-        frozen_matches_eval_mode(false, true, 3);
+        frozen_matches_eval_mode(false, true, 1, false);
+        frozen_matches_eval_mode(false, true, 3, false);
     }
 
-    fn frozen_matches_eval_mode(coord: bool, prev_action: bool, k: usize) {
+    #[test]
+    fn frozen_net_with_the_heading_gives_the_q_values_of_the_eval_mode_net() {
+        frozen_matches_eval_mode(false, false, 1, true);
+        frozen_matches_eval_mode(false, true, 3, true);
+    }
+
+    fn frozen_matches_eval_mode(coord: bool, prev_action: bool, k: usize, heading: bool) {
         tch::manual_seed(3);
         let vs = nn::VarStore::new(Device::Cpu);
-        let cfg = NetConfig { input: 48, width: 4, coord, prev_action, prev_actions: k };
+        let cfg = NetConfig { input: 48, width: 4, coord, prev_action, prev_actions: k, heading };
         let net = SonoQNet::new(&vs.root(), cfg).unwrap();
+        let heads = |n: usize| heading.then(|| Tensor::rand([n as i64, 2], (tch::Kind::Float, Device::Cpu)));
         let prevs = |n: usize| {
             let p: Vec<Option<usize>> = (0..n * k).map(|i| if i % 4 == 0 { None } else { Some(i % 10) }).collect();
-            prev_onehot(&p, k, Device::Cpu)
+            let side = side_input(prev_action.then(|| prev_onehot(&p, k, Device::Cpu)), heads(n));
+            side.unwrap_or_else(|| prev_onehot(&p, k, Device::Cpu))
         };
         assert_eq!(vs.variables()["features.0.conv.weight"].size(), [4, 4 + coord as i64, 3, 3]);
         // A few train-mode passes move the BN statistics and some affine parameters away from
@@ -321,7 +387,16 @@ mod tests {
         let tol = 1e-5 * f64::try_from(want.abs().max()).unwrap().max(1.0);
         let d = f64::try_from((&got - &want).abs().max()).unwrap();
         assert!(d <= tol, "frozen and eval-mode Q-values differ by {d} (tolerance {tol})");
-        if prev_action {
+        if heading {
+            assert_eq!(vs.variables()["adaptation.heading.weight"].size(), [64, 2]);
+            assert_eq!(p.size(), [3, cfg.side_inputs() as i64]);
+            // The heading alone moves the Q-values.
+            let p2 = p.copy();
+            let _ = p2.narrow(1, cfg.side_inputs() as i64 - 2, 2).fill_(0.7);
+            let moved = f64::try_from((net.freeze().forward(&x, Some(&p2)) - &got).abs().max()).unwrap();
+            assert!(moved > 1e-4, "the heading had no effect ({moved})");
+        }
+        if prev_action && !heading {
             // The previous action changes the Q-values; a missing one is the zero vector.
             assert_eq!(vs.variables()["adaptation.prev.weight"].size(), [64, 10 * k as i64]);
             // Each block counts: changing only the oldest action moves the Q-values.
@@ -337,6 +412,32 @@ mod tests {
             let b = net.freeze().forward(&x, None);
             assert_eq!(f64::try_from((a - b).abs().max()).unwrap(), 0.0);
         }
+    }
+
+    #[test]
+    fn heading_frames_split_into_images_and_the_newest_frames_heading() {
+        let cfg = NetConfig { input: 16, width: 2, coord: false, prev_action: false, prev_actions: 1, heading: true };
+        let fl = cfg.frame_len();
+        assert_eq!(fl, 257);
+        // Two observations; frame j of observation i is filled with 10·i + j, heading byte 64·j.
+        let mut obs = vec![];
+        for i in 0..2u8 {
+            for j in 0..4u8 {
+                obs.extend(std::iter::repeat_n(10 * i + j, 256));
+                obs.push(if i == 1 && j == 3 { 128 } else { 64 * j });
+            }
+        }
+        let (x, h) = to_inputs(&obs, 2, &cfg, Device::Cpu);
+        assert_eq!(x.size(), [2, 4, 16, 16]);
+        let px = |i: i64, j: i64| f64::try_from(x.get(i).get(j).get(5).get(7)).unwrap() * 255.0;
+        assert!((px(1, 2) - 12.0).abs() < 1e-3 && (px(0, 3) - 3.0).abs() < 1e-3);
+        let h: Vec<f32> = Vec::try_from(h.unwrap().view([-1])).unwrap();
+        // Newest frames: 192/256 of a turn (270°) and 128/256 (180°).
+        let want = [-1.0f32, 0.0, 0.0, -1.0];
+        assert!(h.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-6), "{h:?}");
+        // A plain net reads the same bytes as it always did.
+        let plain = NetConfig { heading: false, ..cfg };
+        assert!(to_inputs(&obs[..2 * 4 * 256], 2, &plain, Device::Cpu).1.is_none());
     }
 
     #[test]

@@ -65,7 +65,7 @@ fn a_short_run_beats_random_actions() {
         ..Default::default()
     };
     let cfg = DqnConfig {
-        net: NetConfig { input: 30, width: 4, coord: false, prev_action: false, prev_actions: 1 },
+        net: NetConfig { input: 30, width: 4, coord: false, prev_action: false, prev_actions: 1, heading: false },
         env: env_cfg,
         replay: 4_000,
         batch: 16,

@@ -129,6 +129,11 @@ pub struct TrainArgs {
     /// 3 is one action per move between the 4 frames (see models/rl_policy/README.md).
     #[arg(long, value_name = "K")]
     pub prev_actions: Option<usize>,
+    /// Give the network the probe's heading from the robot's kinematics (sin, cos of its turn
+    /// about world z) as an input beside the images (a departure from the paper's net, see
+    /// models/rl_policy/README.md).
+    #[arg(long)]
+    pub heading: bool,
     /// With --prev-action: the fraction of each batch whose previous action is hidden from
     /// the net in an update (0 … 1; default 0).
     #[arg(long)]
@@ -207,6 +212,8 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
         cfg.net.prev_actions = k;
         cfg.env.prev_actions = k;
     }
+    cfg.net.heading |= a.heading;
+    cfg.env.heading = cfg.net.heading;
     if let Some(p) = a.prev_dropout {
         cfg.prev_dropout = p;
     }
