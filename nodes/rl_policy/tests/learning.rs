@@ -54,9 +54,9 @@ fn agreement(env: &mut NavEnv, starts: u64, mut pick: impl FnMut(&[u8]) -> usize
     (same as f64 / n as f64, *hist.iter().max().unwrap() as f64 / n as f64)
 }
 
-#[test]
-fn a_short_run_beats_random_actions() {
-    let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+/// The short run's settings: 30 × 30 images, a net of width 4, 800 supervised updates and
+/// 100 self-generated ones on the small phantom.
+fn short_run() -> DqnConfig {
     let env_cfg = EnvConfig {
         asr: true,
         obs_size: 30,
@@ -64,7 +64,7 @@ fn a_short_run_beats_random_actions() {
         step: scan_model::StepConfig { max_steps: 40, ..Default::default() },
         ..Default::default()
     };
-    let cfg = DqnConfig {
+    DqnConfig {
         net: NetConfig { input: 30, width: 4, coord: false, prev_action: false, prev_actions: 1, heading: false },
         env: env_cfg,
         replay: 4_000,
@@ -90,7 +90,14 @@ fn a_short_run_beats_random_actions() {
         // LEARN_SEED=N checks another seed (5–8 all pass, 2026-12-20).
         seed: std::env::var("LEARN_SEED").map_or(5, |s| s.parse().unwrap()),
         log_every: 100,
-    };
+    }
+}
+
+#[test]
+fn a_short_run_beats_random_actions() {
+    let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+    let cfg = short_run();
+    let env_cfg = cfg.env;
     let dir = std::env::temp_dir().join(format!("dqn_learns_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &Default::default()).unwrap();
@@ -108,5 +115,51 @@ fn a_short_run_beats_random_actions() {
     // passed by the seed's luck); imitating the expert on its own states does not.
     assert!(agree > constant + 0.1, "agreement {agree:.3} vs the best constant action's {constant:.3}");
     assert!(trained.1 < random.1, "final distance: trained {trained:.2?} vs random {random:.2?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_heading_net_turns_the_short_way_by_the_heading() {
+    let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+    let mut cfg = short_run();
+    cfg.net.heading = true;
+    cfg.env.heading = true;
+    let dir = std::env::temp_dir().join(format!("dqn_heading_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &Default::default()).unwrap();
+    let policy = Policy::load(&dir.join("policy"), tch::Device::Cpu).unwrap();
+    assert!(policy.meta.net.heading);
+    let mut env = NavEnv::new(&ph, StdView::Psl, EnvConfig { stop_at_goal: false, ..cfg.env }).unwrap();
+    let goal = env.goal;
+    let fl = cfg.env.frame_len();
+    // At the goal turned by ±ψ: the short way back is the other sign (the supervised policy's
+    // turn, the truth here). Which of RZ+ / RZ− does the net rank higher?
+    let turn = |q: &[f32]| if q[Action::RotZPos.index()] > q[Action::RotZNeg.index()] { 1 } else { -1 };
+    let (mut right, mut followed, mut n) = (0, 0, 0);
+    for deg in [20.0, 35.0, 50.0, 65.0, 80.0, 100.0, 120.0, 140.0] {
+        let obs: Vec<Vec<u8>> = [deg, -deg]
+            .iter()
+            .map(|&d: &f64| env.reset_at(goal.compose(&Action::RotZPos.transform(0.0, d.to_radians()))))
+            .collect();
+        for (i, o) in obs.iter().enumerate() {
+            env.reset_at(goal.compose(&Action::RotZPos.transform(0.0, [deg, -deg][i].to_radians())));
+            let want = match env.supervised_action() {
+                Action::RotZPos => 1,
+                Action::RotZNeg => -1,
+                other => panic!("the supervised policy turns first at {deg}°, not {other:?}"),
+            };
+            right += usize::from(turn(&policy.act(o).1) == want);
+            // The same images with the other pose's heading bytes: the turn should follow them.
+            let mut swapped = o.clone();
+            for f in 0..4 {
+                swapped[f * fl + fl - 1] = obs[1 - i][f * fl + fl - 1];
+            }
+            followed += usize::from(turn(&policy.act(&swapped).1) == -want);
+            n += 1;
+        }
+    }
+    eprintln!("short turn {right}/{n}; with the other heading, the other turn {followed}/{n}");
+    assert!(right * 10 >= n * 9, "the heading net turned the short way {right}/{n} times");
+    assert!(followed * 4 >= n * 3, "the turn followed the heading {followed}/{n} times");
     std::fs::remove_dir_all(&dir).ok();
 }
