@@ -191,6 +191,58 @@ pub fn outcome_markdown(method: &str, cases: &[Case]) -> String {
     t
 }
 
+/// Orientation-error bands (°) of [`turn_markdown`].
+pub const TURN_BANDS: [(f64, f64); 5] = [(0.0, 5.0), (5.0, 15.0), (15.0, 45.0), (45.0, 90.0), (90.0, 180.1)];
+
+/// Per view and band of orientation error before the step: the steps, the share where the
+/// mover took the supervised policy's action, the share it turned (RZ±), and, of the steps
+/// where the supervised policy turns, the share the mover turned the same way (which way to
+/// turn is what an image leaves ambiguous). From the traces; methods without them (the +dl
+/// ones, through the coordinator) give an empty string.
+pub fn turn_markdown(method: &str, cases: &[Case]) -> String {
+    let turn = |a: Action| match a {
+        Action::RotZPos => 1,
+        Action::RotZNeg => -1,
+        _ => 0,
+    };
+    let mut t = String::new();
+    for v in StdView::ALL {
+        let steps: Vec<&TraceStep> = cases.iter().filter(|c| c.view == v).flat_map(|c| &c.trace).collect();
+        if steps.is_empty() {
+            continue;
+        }
+        if t.is_empty() {
+            t = format!(
+                "| {method} | orientation error (°) | steps | supervised action | RZ± | where the supervised policy turns: the same way |\n|---|---|---|---|---|---|\n"
+            );
+        }
+        for (lo, hi) in TURN_BANDS {
+            let b: Vec<&&TraceStep> = steps.iter().filter(|s| (lo..hi).contains(&s.theta_deg)).collect();
+            if b.is_empty() {
+                continue;
+            }
+            let share = |n: usize, of: usize| {
+                if of == 0 { "–".to_string() } else { format!("{:.0} %", 100.0 * n as f64 / of as f64) }
+            };
+            let same = b.iter().filter(|s| s.action == s.supervised).count();
+            let turns = b.iter().filter(|s| turn(s.action) != 0).count();
+            let sup_turns: Vec<_> = b.iter().filter(|s| turn(s.supervised) != 0).collect();
+            let same_way = sup_turns.iter().filter(|s| turn(s.action) == turn(s.supervised)).count();
+            t += &format!(
+                "| {} | {lo:.0}–{:.0} | {} | {} | {} | {} of {} |\n",
+                v.name(),
+                hi.floor(),
+                b.len(),
+                share(same, b.len()),
+                share(turns, b.len()),
+                share(same_way, sup_turns.len()),
+                sup_turns.len()
+            );
+        }
+    }
+    t
+}
+
 /// The random source of the starts for volume `v` and `view`: every method draws the same.
 pub fn starts_rng(seed: u64, v: usize, view: StdView) -> Rng {
     Rng::new(seed ^ (v as u64 * 7919) ^ view as u64)
@@ -357,6 +409,50 @@ mod tests {
         let (m, s) = mean_std(&[1.0, 2.0, 3.0, 4.0]);
         assert!((m - 2.5).abs() < 1e-12 && (s - 1.25f64.sqrt()).abs() < 1e-12);
         assert!(mean_std(&[]).0.is_nan());
+    }
+
+    #[test]
+    fn the_turn_table_counts_steps_by_band_and_the_sign_of_the_turn() {
+        let st = |theta_deg: f64, action: Action, supervised: Action| TraceStep {
+            d_mm: 10.0,
+            theta_deg,
+            step_mm: 5.0,
+            action,
+            supervised,
+        };
+        use Action::{RotZNeg as N, RotZPos as P, TransXPos as X};
+        let trace = vec![
+            // 15–45°: the supervised policy turns in all four; the mover twice the same way,
+            // once the other way, once not at all.
+            st(20.0, P, P),
+            st(30.0, P, N),
+            st(40.0, N, N),
+            st(44.9, X, P),
+            // 0–5°: one step, the supervised action, no turn.
+            st(1.0, X, X),
+            // 90–180° (180° included).
+            st(180.0, P, N),
+        ];
+        let case = Case {
+            volume: 0,
+            view: StdView::Tsp,
+            d_mm: 1.0,
+            theta_deg: 1.0,
+            ssim: 0.5,
+            steps: trace.len(),
+            start_d_mm: 30.0,
+            start_theta_deg: 90.0,
+            offset: Offset { lateral_mm: 0.0, along_mm: 0.0, yaw_deg: 0.0 },
+            outcome: EndClass::Reached,
+            trace,
+        };
+        let t = turn_markdown("rl+asr", &[case.clone()]);
+        assert!(t.contains("| TSP | 15–45 | 4 | 50 % | 75 % | 50 % of 4 |"), "{t}");
+        assert!(t.contains("| TSP | 0–5 | 1 | 100 % | 0 % | – of 0 |"), "{t}");
+        assert!(t.contains("| TSP | 90–180 | 1 | 0 % | 100 % | 0 % of 1 |"), "{t}");
+        assert!(!t.contains("5–15") && !t.contains("PSL"), "empty bands and views are left out: {t}");
+        // No traces (the coordinator's methods): nothing.
+        assert_eq!(turn_markdown("rl+asr+dl", &[Case { trace: vec![], ..case }]), "");
     }
 
     #[test]

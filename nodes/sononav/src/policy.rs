@@ -427,6 +427,16 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         table += &rl_policy::evaluate::outcome_markdown(m, cases);
         table += "\n";
     }
+    let turns: String = all_cases
+        .iter()
+        .map(|(m, c)| rl_policy::evaluate::turn_markdown(m, c))
+        .filter(|t| !t.is_empty())
+        .map(|t| t + "\n")
+        .collect();
+    if !turns.is_empty() {
+        table += "Where the policy leaves the supervised path, by the orientation error before each step (the supervised policy turns the short way):\n\n";
+        table += &turns;
+    }
     println!(
         "## Table III protocol, {setting} setting ({} volumes × {} starts per view{})\n",
         phs.len(),
