@@ -446,7 +446,7 @@ mod tests {
             outcome: EndClass::Reached,
             trace,
         };
-        let t = turn_markdown("rl+asr", &[case.clone()]);
+        let t = turn_markdown("rl+asr", std::slice::from_ref(&case));
         assert!(t.contains("| TSP | 15–45 | 4 | 50 % | 75 % | 50 % of 4 |"), "{t}");
         assert!(t.contains("| TSP | 0–5 | 1 | 100 % | 0 % | – of 0 |"), "{t}");
         assert!(t.contains("| TSP | 90–180 | 1 | 0 % | 100 % | 0 % of 1 |"), "{t}");
