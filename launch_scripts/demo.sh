@@ -16,7 +16,9 @@
 # Output: data/demo/ (results.yaml, psl.png, psap.png, tsp.png, scan.mcap, launch.log).
 # Environment: ROS_DOMAIN_ID (default 42), SONONAV_DEMO_OUT, SONONAV_MAX_STEPS (default 120),
 # SONONAV_DEMO_SUBJECT (default 17), SONONAV_DEMO_SEED (the starts; default 0),
-# SONONAV_DEMO_REPEAT (rounds of the three views; default 1).
+# SONONAV_DEMO_REPEAT (rounds of the three views; default 1), SONONAV_DEMO_MODEL (the virtual
+# patient, v1 or v2; default v1), SONONAV_POLICY (policy stem with {view}; default the shipped
+# policies) and SONONAV_RECOGNIZER (recognizer stem; default the shipped cpu_nomsf).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -37,10 +39,12 @@ cargo build --workspace --bins --quiet
 BIN="$ROOT/target/debug"
 
 SUBJECT="${SONONAV_DEMO_SUBJECT:-17}"
+MODEL="${SONONAV_DEMO_MODEL:-v1}"
 PH="$OUT/phantom_subject$SUBJECT"
+[ "$MODEL" = v1 ] || PH="$OUT/phantom_${MODEL}_subject$SUBJECT"
 if [ ! -f "$PH/phantom.mha" ]; then
-    say "generating the demo's patient (subject $SUBJECT)"
-    "$BIN/sononav" phantom --subject "$SUBJECT" --out "$PH"
+    say "generating the demo's patient (subject $SUBJECT, $MODEL)"
+    "$BIN/sononav" phantom --model "$MODEL" --subject "$SUBJECT" --out "$PH"
 fi
 export SONONAV_PHANTOM="$PH/phantom.mha"
 export SONONAV_VIEWS="$PH/views.yaml"
