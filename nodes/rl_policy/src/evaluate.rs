@@ -205,6 +205,9 @@ pub fn turn_markdown(method: &str, cases: &[Case]) -> String {
         Action::RotZNeg => -1,
         _ => 0,
     };
+    let share = |n: usize, of: usize| {
+        if of == 0 { "–".to_string() } else { format!("{:.0} %", 100.0 * n as f64 / of as f64) }
+    };
     let mut t = String::new();
     for v in StdView::ALL {
         let steps: Vec<&TraceStep> = cases.iter().filter(|c| c.view == v).flat_map(|c| &c.trace).collect();
@@ -221,9 +224,6 @@ pub fn turn_markdown(method: &str, cases: &[Case]) -> String {
             if b.is_empty() {
                 continue;
             }
-            let share = |n: usize, of: usize| {
-                if of == 0 { "–".to_string() } else { format!("{:.0} %", 100.0 * n as f64 / of as f64) }
-            };
             let same = b.iter().filter(|s| s.action == s.supervised).count();
             let turns = b.iter().filter(|s| turn(s.action) != 0).count();
             let sup_turns: Vec<_> = b.iter().filter(|s| turn(s.supervised) != 0).collect();

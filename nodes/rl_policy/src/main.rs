@@ -93,14 +93,12 @@ async fn main() -> anyhow::Result<()> {
     );
     let mut core = PolicyNode::new(size, cfg.stack_every_image)
         .with_prev_actions(policies.values().map(|p| p.meta.net.prev_inputs()).max().unwrap_or(0));
-    if heading {
-        anyhow::ensure!(cfg.patient_heading_deg.is_finite(), "patient_heading_deg must be finite");
-        core = core.with_heading(cfg.patient_heading_deg.to_radians());
-    }
     let mut inputs = Inputs::new()?
         .topic(node.subscription::<Image>(&cfg.image_topic, qos::sensor_data())?, In::Image)
         .topic(node.subscription::<ScanStatus>(&cfg.status_topic, qos::reliable())?, In::Status);
     if heading {
+        anyhow::ensure!(cfg.patient_heading_deg.is_finite(), "patient_heading_deg must be finite");
+        core = core.with_heading(cfg.patient_heading_deg.to_radians());
         inputs = inputs.topic(node.subscription::<PoseStamped>(&cfg.pose_topic, qos::reliable())?, In::Pose);
     }
     let out = node.publisher::<NavigationQ>(&cfg.q_topic, qos::reliable())?;

@@ -223,11 +223,7 @@ impl FrozenQNet {
 
 /// The side weight 64 × `side_inputs()`: the previous-action map, then the heading's.
 fn side_weight(prev: Option<&Tensor>, heading: Option<&Tensor>) -> Option<Tensor> {
-    match (prev, heading) {
-        (Some(p), Some(h)) => Some(Tensor::cat(&[p, h], 1)),
-        (Some(w), None) | (None, Some(w)) => Some(w.shallow_clone()),
-        (None, None) => None,
-    }
+    side_input(prev.map(Tensor::shallow_clone), heading.map(Tensor::shallow_clone))
 }
 
 /// The side term N × 64 × 1 × 1 of a `prev_action` or `heading` net (zeros where `side` is
@@ -275,17 +271,12 @@ pub fn to_inputs(frames: &[u8], n: usize, cfg: &NetConfig, device: Device) -> (T
     if !cfg.heading {
         return (to_input(frames, n, cfg.input, device), None);
     }
-    let (fl, s2) = (cfg.frame_len(), cfg.input * cfg.input);
-    assert_eq!(frames.len(), n * 4 * fl, "observations must be N × 4 frames of {fl} bytes");
-    let mut images = Vec::with_capacity(n * 4 * s2);
-    let mut hd = Vec::with_capacity(2 * n);
-    for obs in frames.chunks_exact(4 * fl) {
-        obs.chunks_exact(fl).for_each(|f| images.extend_from_slice(&f[..s2]));
-        let psi = obs[4 * fl - 1] as f64 / 256.0 * std::f64::consts::TAU;
-        hd.extend([psi.sin() as f32, psi.cos() as f32]);
-    }
-    let h = Tensor::from_slice(&hd).view([n as i64, 2]).to_device(device);
-    (to_input(&images, n, cfg.input, device), Some(h))
+    let (fl, s) = (cfg.frame_len() as i64, cfg.input as i64);
+    assert_eq!(frames.len() as i64, n as i64 * 4 * fl, "observations must be N × 4 frames of {fl} bytes");
+    let t = Tensor::from_slice(frames).view([n as i64, 4, fl]).to_device(device);
+    let images = t.narrow(2, 0, s * s).reshape([n as i64, 4, s, s]).to_kind(tch::Kind::Float) / 255.0;
+    let psi = t.select(1, 3).select(1, fl - 1).to_kind(tch::Kind::Double) * (std::f64::consts::TAU / 256.0);
+    (images, Some(Tensor::stack(&[psi.sin(), psi.cos()], 1).to_kind(tch::Kind::Float)))
 }
 
 /// The side input of [`SonoQNet::forward_t`]: the previous actions' one-hot blocks, then

@@ -137,22 +137,26 @@ fn a_heading_net_turns_the_short_way_by_the_heading() {
     let turn = |q: &[f32]| if q[Action::RotZPos.index()] > q[Action::RotZNeg.index()] { 1 } else { -1 };
     let (mut right, mut followed, mut n) = (0, 0, 0);
     for deg in [20.0, 35.0, 50.0, 65.0, 80.0, 100.0, 120.0, 140.0] {
-        let obs: Vec<Vec<u8>> = [deg, -deg]
+        // Each pose's observation and the supervised policy's turn there.
+        let at: Vec<(Vec<u8>, i32)> = [deg, -deg]
             .iter()
-            .map(|&d: &f64| env.reset_at(goal.compose(&Action::RotZPos.transform(0.0, d.to_radians()))))
+            .map(|&d: &f64| {
+                let o = env.reset_at(goal.compose(&Action::RotZPos.transform(0.0, d.to_radians())));
+                let want = match env.supervised_action() {
+                    Action::RotZPos => 1,
+                    Action::RotZNeg => -1,
+                    other => panic!("the supervised policy turns first at {d}°, not {other:?}"),
+                };
+                (o, want)
+            })
             .collect();
-        for (i, o) in obs.iter().enumerate() {
-            env.reset_at(goal.compose(&Action::RotZPos.transform(0.0, [deg, -deg][i].to_radians())));
-            let want = match env.supervised_action() {
-                Action::RotZPos => 1,
-                Action::RotZNeg => -1,
-                other => panic!("the supervised policy turns first at {deg}°, not {other:?}"),
-            };
+        for (i, (o, want)) in at.iter().enumerate() {
+            let want = *want;
             right += usize::from(turn(&policy.act(o).1) == want);
             // The same images with the other pose's heading bytes: the turn should follow them.
             let mut swapped = o.clone();
             for f in 0..4 {
-                swapped[f * fl + fl - 1] = obs[1 - i][f * fl + fl - 1];
+                swapped[f * fl + fl - 1] = at[1 - i].0[f * fl + fl - 1];
             }
             followed += usize::from(turn(&policy.act(&swapped).1) == -want);
             n += 1;
