@@ -124,6 +124,10 @@ fn a_heading_net_turns_the_short_way_by_the_heading() {
     let mut cfg = short_run();
     cfg.net.heading = true;
     cfg.env.heading = true;
+    // The turn is learnt in the supervised phase; a shorter run keeps the suite's time (it
+    // runs beside the other learning test).
+    cfg.supervised_updates = 300;
+    cfg.updates = 20;
     let dir = std::env::temp_dir().join(format!("dqn_heading_{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     train(&cfg, StdView::Psl, std::slice::from_ref(&ph), &dir, &Default::default()).unwrap();
