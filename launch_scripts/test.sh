@@ -14,6 +14,10 @@ export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-60}"
 export SONONAV_SHARED_DATA="${SONONAV_SHARED_DATA:-$ROOT/../shared/data}"
 export PATH="$ROOT/.venv/bin:$PATH"
+# One libtorch (OpenMP) thread per test process: nextest runs a test per core, and two
+# processes each spinning two OpenMP threads on 2 cores made the two learning tests 339 s
+# side by side against 39 s with one thread each (12 s and 27 s alone).
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 # A clean CI build gains nothing from incremental caches and pays for writing them.
 if [ -n "${CI:-}" ]; then
     export CARGO_INCREMENTAL=0
