@@ -5,11 +5,13 @@
 # and resumes from there exactly: run this script again after a stop (or a reboot) and it goes
 # on where it was, with the binary it started with (a hard link in the run's folder).
 #
-#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading]     (default: psl psap tsp)
+#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment]   (default: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
 # --heading: the net also reads the probe's heading from the robot's kinematics, and learns
 # the supervised policy's own turns (`--turn-above 0`): the heading says which way is shorter.
+# --augment: each training episode is seen through a random look (zoom, depth shift, gain,
+# gamma); runs go to <view>_<asr|noasr>[_heading]_aug/.
 #
 # Stop a run with `kill <pid>` (pids in runs/v2_cpu/*/pid): SIGTERM makes it finish the update in
 # progress and write a checkpoint. After a harder stop (SIGKILL, power) at most the updates since its last
@@ -19,11 +21,13 @@ cd "$(dirname "$0")/.."
 views=()
 asr=asr
 suffix=
+aug=
 extra=()
 for a in "$@"; do
   case "$a" in
     --no-asr) asr=noasr; extra+=(--no-asr) ;;
-    --heading) suffix=_heading; extra+=(--heading --turn-above 0) ;;
+    --heading) suffix=_heading$aug; extra+=(--heading --turn-above 0) ;;
+    --augment) aug=_aug; suffix=$suffix$aug; extra+=(--augment) ;;
     *) views+=("$a") ;;
   esac
 done

@@ -1316,8 +1316,8 @@ mod tests {
     fn n_updates_stop_resume_m_is_one_run_of_n_plus_m_byte_for_byte() {
         let (ph, dir) = small_phantom_and_dir("dqn_resume");
         // Two episodes side by side, short ones (restarts on the way), the aggregated expert
-        // states, previous actions with dropout and heading bytes in the frames: every piece
-        // of state a checkpoint holds.
+        // states, previous actions with dropout, heading bytes in the frames and each
+        // episode's augmented look: every piece of state a checkpoint holds.
         let mut cfg = tiny();
         cfg.env.step.max_steps = 5;
         cfg.volumes = 2;
@@ -1332,6 +1332,7 @@ mod tests {
         cfg.prev_dropout = 0.5;
         cfg.net.heading = true;
         cfg.env.heading = true;
+        cfg.env.augment = true;
         let phs = vec![ph.clone(), ph];
         let once = dir.join("once");
         let opts = TrainOptions { checkpoint_every: 4, ..Default::default() };

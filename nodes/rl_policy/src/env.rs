@@ -9,6 +9,7 @@
 
 use confidence_map::fast::FastConfidence;
 use confidence_map::{ConfidenceSolver, Params as ConfParams, roi};
+use scan_model::rng::mix;
 use scan_model::{Action, HierarchicalStep, Outcome, Pose, ProbeKinematics, Rng, StdView, StepChange, StepConfig};
 use serde::{Deserialize, Serialize};
 use sim_probe::phantom::Phantom;
@@ -71,6 +72,67 @@ pub struct EnvConfig {
     /// `NetConfig::heading`; a departure from DESIGN.md §5 (models/rl_policy/README.md).
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub heading: bool,
+    /// Training only: each episode's observations are seen through a random [`Look`] (zoom,
+    /// depth shift, gain, gamma), as if another subject's anatomy and another machine's
+    /// settings; the reward still comes from the true image. A departure from DESIGN.md §5:
+    /// on the v2 patients the policies fit their 14 training subjects and not unseen ones
+    /// (models/rl_policy/README.md, "Training subjects against unseen ones").
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub augment: bool,
+}
+
+/// How one episode's observations look under `EnvConfig::augment`: the image zoomed by
+/// `zoom` about the top centre (the transducer), shifted down by `shift_px` (150-pixel
+/// grid), then each intensity v becomes 255·min(1, gain·v/255)^gamma.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Look {
+    pub zoom: f64,
+    pub shift_px: f64,
+    pub gain: f64,
+    pub gamma: f64,
+}
+
+impl Look {
+    pub const IDENTITY: Look = Look { zoom: 1.0, shift_px: 0.0, gain: 1.0, gamma: 1.0 };
+
+    /// A random look: zoom 0.9–1.1 (the subjects' size factor spans 0.86–1.14), shift ±10
+    /// pixels (±7 mm: the lamina depth spans 38–52 mm), gain 0.8–1.25, gamma 0.8–1.25.
+    pub fn random(rng: &mut Rng) -> Look {
+        let log_uniform = |rng: &mut Rng, hi: f64| (rng.range(-1.0, 1.0) * f64::ln(hi)).exp();
+        Look {
+            zoom: rng.range(0.9, 1.1),
+            shift_px: rng.range(-10.0, 10.0),
+            gain: log_uniform(rng, 1.25),
+            gamma: log_uniform(rng, 1.25),
+        }
+    }
+
+    /// `src` (side × side) as this look shows it: bilinear resampling, zeros outside.
+    pub fn apply(&self, src: &[u8], side: usize) -> Vec<u8> {
+        let lut: Vec<f32> =
+            (0..256).map(|v| (255.0 * (self.gain * v as f64 / 255.0).min(1.0).powf(self.gamma)) as f32).collect();
+        let cx = (side as f64 - 1.0) / 2.0;
+        let at = |x: isize, y: isize| -> f32 {
+            if x < 0 || y < 0 || x >= side as isize || y >= side as isize {
+                0.0
+            } else {
+                lut[src[y as usize * side + x as usize] as usize]
+            }
+        };
+        let mut out = vec![0u8; side * side];
+        for (y, row) in out.chunks_exact_mut(side).enumerate() {
+            let sy = (y as f64 - self.shift_px) / self.zoom;
+            let (y0, fy) = (sy.floor() as isize, (sy - sy.floor()) as f32);
+            for (x, o) in row.iter_mut().enumerate() {
+                let sx = cx + (x as f64 - cx) / self.zoom;
+                let (x0, fx) = (sx.floor() as isize, (sx - sx.floor()) as f32);
+                let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+                let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+                *o = (top * (1.0 - fy) + bottom * fy).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        out
+    }
 }
 
 pub(crate) fn is_one(k: &usize) -> bool {
@@ -92,6 +154,7 @@ impl Default for EnvConfig {
             prev_action: false,
             prev_actions: 1,
             heading: false,
+            augment: false,
         }
     }
 }
@@ -222,6 +285,8 @@ pub struct NavEnv {
     prevs: [Option<Action>; MAX_PREV_ACTIONS],
     /// x, y ranges of the volume (m).
     bounds: ([f64; 2], [f64; 2]),
+    /// This episode's look (`EnvConfig::augment`; the identity otherwise).
+    look: Look,
 }
 
 enum ConfidenceState {
@@ -267,6 +332,7 @@ impl NavEnv {
             c_prev: f64::NAN,
             prevs: [None; MAX_PREV_ACTIONS],
             bounds,
+            look: Look::IDENTITY,
         })
     }
 
@@ -297,6 +363,11 @@ impl NavEnv {
         self.step.restart();
         self.step.note(&self.pose);
         self.prevs = [None; MAX_PREV_ACTIONS];
+        if self.cfg.augment {
+            // Drawn from the start pose, so the trainer's random streams stay as without it.
+            let bits = self.pose.translation.iter().fold(0x10c4u64, |h, v| mix(h ^ v.to_bits()));
+            self.look = Look::random(&mut Rng::new(bits));
+        }
         self.render();
         self.c_prev = self.confidence();
         let f = self.obs_frame();
@@ -376,7 +447,11 @@ impl NavEnv {
     /// The current image at the observation size (box filter), and with `heading` the
     /// probe's heading byte after it.
     fn obs_frame(&self) -> Vec<u8> {
-        let mut f = box_downsample(&self.image, 150, 150, self.cfg.obs_size);
+        let mut f = if self.cfg.augment {
+            box_downsample(&self.look.apply(&self.image, 150), 150, 150, self.cfg.obs_size)
+        } else {
+            box_downsample(&self.image, 150, 150, self.cfg.obs_size)
+        };
         if self.cfg.heading {
             f.push(heading_byte(&self.pose, 0.0));
         }
@@ -451,6 +526,10 @@ impl NavEnv {
         }
         w.usize(self.frames.len());
         self.frames.iter().for_each(|f| w.bytes(f));
+        if self.cfg.augment {
+            let Look { zoom, shift_px, gain, gamma } = self.look;
+            [zoom, shift_px, gain, gamma].into_iter().for_each(|v| w.f64(v));
+        }
     }
 
     /// Restores what [`NavEnv::write_state`] wrote; the image is rendered again from the pose
@@ -493,10 +572,24 @@ impl NavEnv {
         }
         let len = self.cfg.frame_len();
         let frames = (0..n).map(|_| r.bytes_of(len, "env frame").map(<[u8]>::to_vec)).collect::<Result<_, _>>()?;
+        let look = if self.cfg.augment {
+            let mut v = [0.0; 4];
+            for x in &mut v {
+                *x = r.f64("env look")?;
+            }
+            let [zoom, shift_px, gain, gamma] = v;
+            if !(v.iter().all(|x| x.is_finite()) && zoom > 0.0 && gain > 0.0 && gamma > 0.0) {
+                return Err(CkptError::Invalid("env look"));
+            }
+            Look { zoom, shift_px, gain, gamma }
+        } else {
+            Look::IDENTITY
+        };
         if !pose.translation.iter().chain(pose.rotation.0.iter().flatten()).all(|v| v.is_finite()) {
             return Err(CkptError::Invalid("env pose"));
         }
         self.pose = pose;
+        self.look = look;
         self.steps = steps;
         self.step.restore(d_step_mm, th_step_deg, &h);
         self.c_prev = c_prev;
@@ -963,6 +1056,64 @@ mod tests {
         let o = plain.reset_at(g);
         assert_eq!(o.len(), n);
         assert_eq!(split_observation(&o, 900), (&o[..], vec![]));
+    }
+
+    #[test]
+    fn a_look_zooms_about_the_transducer_shifts_and_maps_intensities_in_closed_form() {
+        let side = 9;
+        let src: Vec<u8> = (0..side * side).map(|i| (i * 3 % 256) as u8).collect();
+        assert_eq!(Look::IDENTITY.apply(&src, side), src);
+        // A shift of 2 rows: row y shows row y − 2, and the top two rows are outside (0).
+        let down = Look { shift_px: 2.0, ..Look::IDENTITY }.apply(&src, side);
+        assert!(down[..2 * side].iter().all(|&v| v == 0));
+        assert_eq!(&down[2 * side..], &src[..(side - 2) * side]);
+        // Zoom 2 about the top centre: (x, y) shows (4 + (x − 4)/2, y/2); even offsets are pixels.
+        let z = Look { zoom: 2.0, ..Look::IDENTITY }.apply(&src, side);
+        for (x, y) in [(4, 0), (6, 2), (2, 4), (8, 8), (0, 6)] {
+            let sx = (4 + (x as isize - 4) / 2) as usize;
+            assert_eq!(z[y * side + x], src[(y / 2) * side + sx], "({x}, {y})");
+        }
+        // Gain and gamma: 255·min(1, g·v/255)^γ.
+        let flat = vec![100u8; side * side];
+        let l = Look { gain: 1.2, gamma: 0.8, ..Look::IDENTITY };
+        let want = (255.0 * (1.2f64 * 100.0 / 255.0).powf(0.8)).round() as u8;
+        assert!(l.apply(&flat, side).iter().all(|&v| v == want));
+        assert!(Look { gain: 3.0, ..Look::IDENTITY }.apply(&flat, side).iter().all(|&v| v == 255));
+        // Random looks stay in their ranges and differ.
+        let mut r = Rng::new(3);
+        let looks: Vec<Look> = (0..200).map(|_| Look::random(&mut r)).collect();
+        for l in &looks {
+            assert!((0.9..=1.1).contains(&l.zoom) && l.shift_px.abs() <= 10.0, "{l:?}");
+            assert!((0.8..=1.25).contains(&l.gain) && (0.8..=1.25).contains(&l.gamma), "{l:?}");
+        }
+        assert!(looks.windows(2).all(|w| w[0] != w[1]));
+    }
+
+    #[test]
+    fn an_augmented_episode_sees_another_look_and_earns_the_same_rewards() {
+        let cfg = EnvConfig { asr: true, obs_size: 30, confidence_downsample: 2, ..Default::default() };
+        let mut plain = NavEnv::new(phantom(), StdView::Psl, cfg).unwrap();
+        let mut aug = NavEnv::new(phantom(), StdView::Psl, EnvConfig { augment: true, ..cfg }).unwrap();
+        let mut rng = Rng::new(11);
+        let mut seen = vec![];
+        for _ in 0..4 {
+            let start = plain.random_start(&mut rng);
+            let (o1, o2) = (plain.reset_at(start), aug.reset_at(start));
+            assert_eq!(o1.len(), o2.len());
+            assert_ne!(o1, o2, "the look changes the observation");
+            // The same start gives the same look again (drawn from the pose).
+            let look = aug.look;
+            aug.reset_at(start);
+            assert_eq!(aug.look, look);
+            seen.push(look);
+            for a in [Action::TransXPos, Action::RotZNeg, Action::TransYNeg] {
+                let ((_, i1), (_, i2)) = (plain.step(a), aug.step(a));
+                assert_eq!(i1, i2, "the reward comes from the true image");
+            }
+        }
+        assert!(seen.windows(2).all(|w| w[0] != w[1]), "each start its own look: {seen:?}");
+        // Off, the look is the identity (evaluation and the node never augment).
+        assert_eq!(plain.look, Look::IDENTITY);
     }
 
     #[test]

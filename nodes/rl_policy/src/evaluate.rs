@@ -28,6 +28,8 @@ pub struct Case {
     /// Errors of the start pose: where an episode began, for reading failures by start.
     pub start_d_mm: f64,
     pub start_theta_deg: f64,
+    /// The start pose's offset from the goal in the anatomy's frame (which side it came from).
+    pub start_offset: Offset,
     /// The final pose's offset from the goal in the anatomy's frame.
     pub offset: Offset,
     /// Why the episode ended where it did.
@@ -167,14 +169,27 @@ pub fn outcome_on(ph: &Phantom, view: StdView, p: &sim_probe::Pose) -> (Offset, 
     (off, classify(off, d * 1000.0, t.to_degrees(), mid, ph.anatomy.pitch))
 }
 
-/// The outcome classes per view: counts and shares, one table per method.
+/// The median of `v` (NaN when empty).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => f64::NAN,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The outcome classes per view: counts and shares, one table per method; then the median
+/// signed final offset in the anatomy's frame, which shows a drift all cases share (a mean
+/// error hides its sign).
 pub fn outcome_markdown(method: &str, cases: &[Case]) -> String {
     let mut t = format!("| {method} | cases |");
     for o in EndClass::ALL {
         t += &format!(" {} |", o.name());
     }
+    t += " median lateral (mm) | median along, cranial + (mm) | median yaw (°) |";
     t += "\n|---|---|";
-    t += &"---|".repeat(EndClass::ALL.len());
+    t += &"---|".repeat(EndClass::ALL.len() + 3);
     t += "\n";
     for v in StdView::ALL {
         let c: Vec<&Case> = cases.iter().filter(|c| c.view == v).collect();
@@ -186,7 +201,8 @@ pub fn outcome_markdown(method: &str, cases: &[Case]) -> String {
             let n = c.iter().filter(|c| c.outcome == o).count();
             t += &format!(" {n} ({:.0} %) |", 100.0 * n as f64 / c.len() as f64);
         }
-        t += "\n";
+        let med = |f: fn(&Offset) -> f64| median(c.iter().map(|c| f(&c.offset)).collect());
+        t += &format!(" {:+.1} | {:+.1} | {:+.1} |\n", med(|o| o.lateral_mm), med(|o| o.along_mm), med(|o| o.yaw_deg));
     }
     t
 }
@@ -294,6 +310,7 @@ pub fn protocol(
                 }
             };
             let (d0, t0) = start.distance(&env.goal);
+            let start_offset = anatomy_offset(ph, &env.goal, &start);
             let (steps, trace) = episode(&mut env, start, &mut act_rng)?;
             let (d, t) = env.pose().distance(&env.goal);
             let ssim = sim_probe::ssim::ssim(&reference, env.image(), 150, 150);
@@ -307,6 +324,7 @@ pub fn protocol(
                 steps,
                 start_d_mm: d0 * 1000.0,
                 start_theta_deg: t0.to_degrees(),
+                start_offset,
                 offset,
                 outcome,
                 trace,
@@ -442,6 +460,7 @@ mod tests {
             steps: trace.len(),
             start_d_mm: 30.0,
             start_theta_deg: 90.0,
+            start_offset: Offset { lateral_mm: 0.0, along_mm: 30.0, yaw_deg: 90.0 },
             offset: Offset { lateral_mm: 0.0, along_mm: 0.0, yaw_deg: 0.0 },
             outcome: EndClass::Reached,
             trace,
@@ -539,8 +558,17 @@ mod tests {
             assert_eq!(c.outcome, classify(c.offset, c.d_mm, c.theta_deg, 0.0, pitch), "{c:?}");
             let d = (c.offset.lateral_mm.powi(2) + c.offset.along_mm.powi(2)).sqrt();
             assert!(d <= c.d_mm + 1e-9, "the offset on the table is part of the distance: {c:?}");
+            let d0 = (c.start_offset.lateral_mm.powi(2) + c.start_offset.along_mm.powi(2)).sqrt();
+            assert!(d0 <= c.start_d_mm + 1e-9 && d0 > 0.0, "so is the start's: {c:?}");
         }
         let table = outcome_markdown("supervised", &sup);
         assert!(table.contains("| TSP | 2 |") && table.contains("wrong level"), "{table}");
+        // The medians of the signed offsets: three cases 4, −1, 10 mm along give +4.0.
+        let along = |a: f64| Case { offset: Offset { lateral_mm: -a, along_mm: a, yaw_deg: 0.5 }, ..sup[0].clone() };
+        let three = [along(4.0), along(-1.0), along(10.0)];
+        let table = outcome_markdown("m", &three);
+        assert!(table.contains("| -4.0 | +4.0 | +0.5 |"), "{table}");
+        assert_eq!(median(vec![3.0, 1.0, 2.0, 10.0]), 2.5);
+        assert!(median(Vec::new()).is_nan());
     }
 }

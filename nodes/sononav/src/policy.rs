@@ -134,6 +134,11 @@ pub struct TrainArgs {
     /// models/rl_policy/README.md).
     #[arg(long)]
     pub heading: bool,
+    /// Show each training episode through a random look (zoom, depth shift, gain, gamma),
+    /// for policies that carry to unseen subjects (a departure from the paper, see
+    /// models/rl_policy/README.md).
+    #[arg(long)]
+    pub augment: bool,
     /// With --prev-action: the fraction of each batch whose previous action is hidden from
     /// the net in an update (0 … 1; default 0).
     #[arg(long)]
@@ -214,6 +219,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     }
     cfg.net.heading |= a.heading;
     cfg.env.heading = cfg.net.heading;
+    cfg.env.augment |= a.augment;
     if let Some(p) = a.prev_dropout {
         cfg.prev_dropout = p;
     }
@@ -541,7 +547,7 @@ fn write_evaluation(
     // episodes (the +dl methods run through the coordinator, which keeps no trace):
     // where a policy leaves the supervised path.
     let mut csv = String::from(
-        "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg,lateral_mm,along_mm,yaw_deg,class\n",
+        "method,view,volume,start,position_mm,orientation_deg,ssim,steps,start_position_mm,start_orientation_deg,start_lateral_mm,start_along_mm,lateral_mm,along_mm,yaw_deg,class\n",
     );
     let mut steps =
         String::from("method,view,volume,start,step,position_mm,orientation_deg,step_mm,action,supervised_action\n");
@@ -551,13 +557,15 @@ fn write_evaluation(
             let k = start.entry((c.view.name(), c.volume)).or_insert(0usize);
             let (view, volume) = (c.view.name(), c.volume + skip);
             csv += &format!(
-                "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3},{:.3},{:.3},{:.3},{}\n",
+                "{m},{view},{volume},{k},{:.3},{:.3},{:.4},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{}\n",
                 c.d_mm,
                 c.theta_deg,
                 c.ssim,
                 c.steps,
                 c.start_d_mm,
                 c.start_theta_deg,
+                c.start_offset.lateral_mm,
+                c.start_offset.along_mm,
                 c.offset.lateral_mm,
                 c.offset.along_mm,
                 c.offset.yaw_deg,

@@ -1,5 +1,6 @@
 //! What the level examples share: the v2 patients of a split, their images, and which side
-//! each view's goal is on.
+//! each view's goal is on. Each example uses a part of it.
+#![allow(dead_code)]
 use sim_probe::benchmark::{Split, volumes_of};
 use sim_probe::{
     ImagingParams, Phantom, PhantomModel, PhantomSize, PhantomSpec, Pose, ProbeKinematics, Slicer, StdView,
