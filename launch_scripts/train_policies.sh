@@ -5,13 +5,16 @@
 # and resumes from there exactly: run this script again after a stop (or a reboot) and it goes
 # on where it was, with the binary it started with (a hard link in the run's folder).
 #
-#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment]   (default: psl psap tsp)
+#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N]
+#   (default views: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
 # --heading: the net also reads the probe's heading from the robot's kinematics, and learns
 # the supervised policy's own turns (`--turn-above 0`): the heading says which way is shorter.
 # --augment: each training episode is seen through a random look (zoom, depth shift, gain,
 # gamma); runs go to <view>_<asr|noasr>[_heading]_aug/.
+# --extra-subjects=N: also trains on N further subjects (one volume each, about 0.3 GB of
+# memory per volume); runs go to <view>_..._xN/.
 #
 # Stop a run with `kill <pid>` (pids in runs/v2_cpu/*/pid): SIGTERM makes it finish the update in
 # progress and write a checkpoint. After a harder stop (SIGKILL, power) at most the updates since its last
@@ -22,12 +25,14 @@ views=()
 asr=asr
 suffix=
 aug=
+more=
 extra=()
 for a in "$@"; do
   case "$a" in
     --no-asr) asr=noasr; extra+=(--no-asr) ;;
     --heading) suffix=_heading$aug; extra+=(--heading --turn-above 0) ;;
     --augment) aug=_aug; suffix=$suffix$aug; extra+=(--augment) ;;
+    --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
     *) views+=("$a") ;;
   esac
 done
@@ -35,7 +40,7 @@ done
 torch_lib=$(ls -d .venv/lib/python3*/site-packages/torch/lib | head -1)
 export LD_LIBRARY_PATH="$PWD/$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" OMP_NUM_THREADS=1
 for v in "${views[@]}"; do
-  out=runs/v2_cpu/${v}_$asr$suffix
+  out=runs/v2_cpu/${v}_$asr$suffix$more
   mkdir -p "$out"
   if [ -f "$out/pid" ] && kill -0 "$(cat "$out/pid")" 2>/dev/null; then
     echo "$v: already running (pid $(cat "$out/pid"))"; continue

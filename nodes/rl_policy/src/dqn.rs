@@ -62,6 +62,11 @@ pub struct DqnConfig {
     pub aggregate_weight: f64,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
+    /// Further training subjects beyond the paper's 14, one volume each
+    /// (`sim_probe::benchmark::Split::Extra`), trained on beside `volumes`; a departure from
+    /// the paper's data for policies that carry to unseen subjects (0 = the paper's).
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub extra_subjects: usize,
     /// Episodes run side by side, each on a volume of its own (≤ `volumes`); their steps
     /// alternate with the updates as one stream, and with the exact shadow map their maps
     /// are computed in one batch ([`crate::env::BatchStepper`]). 1 = the paper's single
@@ -114,6 +119,7 @@ impl DqnConfig {
             aggregate: 0,
             aggregate_weight: 0.0,
             volumes: 25,
+            extra_subjects: 0,
             envs: 1,
             seed: 0,
             log_every: 1000,
@@ -140,6 +146,7 @@ impl DqnConfig {
             // (93 % rotations at update 5 000, as v1's PSL did): one way round, as v1's PSL.
             turn_above_deg: 45.0,
             volumes: 25,
+            extra_subjects: 0,
             log_every: 500,
             ..DqnConfig::cpu_v1(asr)
         }
@@ -173,6 +180,7 @@ impl DqnConfig {
             aggregate: 0,
             aggregate_weight: 0.0,
             volumes: 10,
+            extra_subjects: 0,
             envs: 1,
             seed: 0,
             log_every: 250,
@@ -1091,6 +1099,7 @@ mod tests {
             aggregate: 0,
             aggregate_weight: 0.0,
             volumes: 1,
+            extra_subjects: 0,
             envs: 1,
             seed: 3,
             log_every: 4,

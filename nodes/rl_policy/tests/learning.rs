@@ -86,6 +86,7 @@ fn short_run() -> DqnConfig {
         aggregate: 2_000,
         aggregate_weight: 1.0,
         volumes: 1,
+        extra_subjects: 0,
         envs: 1,
         // LEARN_SEED=N checks another seed (5–8 all pass, 2026-12-20).
         seed: std::env::var("LEARN_SEED").map_or(5, |s| s.parse().unwrap()),

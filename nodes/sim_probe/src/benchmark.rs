@@ -24,6 +24,10 @@ pub enum Split {
     /// Subjects 1000–1023 (session 0): a population of unseen subjects, never used for
     /// training or choosing, where generalisation is measured.
     Population,
+    /// Subjects 2000–2099 (session 0): training subjects beyond the paper's 14, for a policy
+    /// trained on a larger population (`train-policy --extra-subjects N` takes the first N);
+    /// disjoint from every other split, so never used for choosing or testing.
+    Extra,
 }
 
 impl Split {
@@ -35,6 +39,7 @@ impl Split {
             Split::Val => "val",
             Split::Select => "select",
             Split::Population => "population",
+            Split::Extra => "extra",
         }
     }
 }
@@ -49,8 +54,9 @@ impl std::str::FromStr for Split {
             "val" => Ok(Split::Val),
             "select" => Ok(Split::Select),
             "population" => Ok(Split::Population),
+            "extra" => Ok(Split::Extra),
             _ => Err(crate::SimError::Invalid(format!(
-                "unknown split {s:?} (train, intra, inter, val, select or population)"
+                "unknown split {s:?} (train, intra, inter, val, select, population or extra)"
             ))),
         }
     }
@@ -62,6 +68,8 @@ pub const TRAIN_SUBJECTS: u32 = 14;
 pub const SELECT_SUBJECTS: std::ops::Range<u32> = 100..108;
 /// The unseen population ([`Split::Population`]).
 pub const POPULATION_SUBJECTS: std::ops::Range<u32> = 1000..1024;
+/// The further training subjects ([`Split::Extra`]).
+pub const EXTRA_SUBJECTS: std::ops::Range<u32> = 2000..2100;
 
 /// The volumes of one split of a model's benchmark (v2: cache them with
 /// [`crate::Phantom::generate_cached`]; the whole v2 benchmark is `sononav phantom --benchmark`).
@@ -102,6 +110,7 @@ pub fn volumes(split: Split, seed: u64, size: PhantomSize) -> Vec<PhantomSpec> {
         }
         Split::Select => v.extend(SELECT_SUBJECTS.map(|s| spec(s, 0))),
         Split::Population => v.extend(POPULATION_SUBJECTS.map(|s| spec(s, 0))),
+        Split::Extra => v.extend(EXTRA_SUBJECTS.map(|s| spec(s, 0))),
     }
     v
 }
@@ -145,7 +154,13 @@ mod tests {
         for other in [&t, &a, &e, &val] {
             assert!(subjects(&pop).is_disjoint(&subjects(other)));
         }
-        for s in ["select", "population"] {
+        // The further training subjects: one session each, disjoint from every other split.
+        let extra = volumes(Split::Extra, 7, PhantomSize::Small);
+        assert_eq!((extra.len(), subjects(&extra).len()), (100, 100));
+        for other in [&t, &a, &e, &val, &sel, &pop] {
+            assert!(subjects(&extra).is_disjoint(&subjects(other)));
+        }
+        for s in ["select", "population", "extra"] {
             assert_eq!(s.parse::<Split>().unwrap().name(), s);
         }
     }

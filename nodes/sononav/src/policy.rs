@@ -108,6 +108,11 @@ pub struct TrainArgs {
     /// Override the number of updates on the supervised policy's experience (cpu: 2000).
     #[arg(long)]
     pub supervised_updates: Option<usize>,
+    /// Also train on the first N further subjects (`extra`: subjects 2000–2099, one volume
+    /// each, never used for choosing or testing); a departure from the paper's 14 training
+    /// subjects, see models/rl_policy/README.md.
+    #[arg(long, value_name = "N")]
+    pub extra_subjects: Option<usize>,
     /// Override how many of the benchmark's 25 training volumes are used.
     #[arg(long)]
     pub volumes: Option<usize>,
@@ -204,6 +209,9 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(v) = a.volumes {
         cfg.volumes = v;
     }
+    if let Some(n) = a.extra_subjects {
+        cfg.extra_subjects = n;
+    }
     if let Some(w) = a.margin_weight {
         cfg.margin_weight = w;
     }
@@ -245,7 +253,14 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if cfg.volumes > available {
         bail!("--volumes {}: the benchmark has {available} training volumes", cfg.volumes);
     }
-    let phs = a.source.phantoms(Split::Train, a.seed, size(&a.size)?, 0, cfg.volumes)?;
+    let extra = volumes(Split::Extra, a.seed, size(&a.size)?).len();
+    if cfg.extra_subjects > extra {
+        bail!("--extra-subjects {}: the benchmark has {extra} further subjects", cfg.extra_subjects);
+    }
+    let mut phs = a.source.phantoms(Split::Train, a.seed, size(&a.size)?, 0, cfg.volumes)?;
+    if cfg.extra_subjects > 0 {
+        phs.extend(a.source.phantoms(Split::Extra, a.seed, size(&a.size)?, 0, cfg.extra_subjects)?);
+    }
     std::fs::create_dir_all(&a.out)?;
     std::fs::write(a.out.join("train_config.yaml"), serde_yaml::to_string(&cfg)?)?;
     eprintln!(

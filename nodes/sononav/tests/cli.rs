@@ -360,3 +360,38 @@ fn replay_through_the_recognizer_answers_every_image_with_its_stamp_deterministi
     assert!(!r.status.success() && err.contains("/nonexistent/w.yaml") && !err.contains("panicked"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn train_policy_takes_further_subjects_and_refuses_too_many() {
+    let dir = std::env::temp_dir().join(format!("sononav_extra_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("run");
+    let o = out.to_str().unwrap();
+    let r = sononav(&["train-policy", "--view", "psl", "--size", "small", "--extra-subjects", "101", "--out", o]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("100 further subjects"), "{err}");
+    assert!(!out.exists(), "a refused run writes nothing");
+    // One benchmark volume and one further subject: both are trained on, and the config says so.
+    let r = sononav(&[
+        "train-policy",
+        "--view",
+        "psl",
+        "--size",
+        "small",
+        "--volumes",
+        "1",
+        "--extra-subjects",
+        "1",
+        "--supervised-updates",
+        "2",
+        "--updates",
+        "2",
+        "--out",
+        o,
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success() && err.contains("on 2 volumes"), "{err}");
+    let cfg = std::fs::read_to_string(out.join("train_config.yaml")).unwrap();
+    assert!(cfg.contains("extra_subjects: 1"), "{cfg}");
+    std::fs::remove_dir_all(&dir).ok();
+}
