@@ -507,7 +507,8 @@ impl NavEnv {
     }
 
     /// Writes the episode in progress (pose, step count and sizes, convergence history,
-    /// last confidence, previous actions, frame stack) for a checkpoint.
+    /// last confidence, previous actions, frame stack and, with `augment`, the look) for a
+    /// checkpoint.
     pub fn write_state(&self, w: &mut crate::ckpt::Writer) {
         for row in self.pose.rotation.0 {
             row.iter().for_each(|&v| w.f64(v));
