@@ -16,6 +16,9 @@
 # --extra-subjects=N: also trains on N further subjects (one volume each, about 0.3 GB of
 # memory per volume); runs go to <view>_..._xN/.
 #
+# Snapshots every 500 updates (about 1 MB each): single snapshots swing by several mm, so
+# runs are compared by the mean over several (models/rl_policy/README.md).
+#
 # Stop a run with `kill <pid>` (pids in runs/v2_cpu/*/pid): SIGTERM makes it finish the update in
 # progress and write a checkpoint. After a harder stop (SIGKILL, power) at most the updates since its last
 # checkpoint are lost, and they are redone the same way.
@@ -56,7 +59,7 @@ for v in "${views[@]}"; do
     ln -f target/release/sononav "$bin" 2>/dev/null || cp target/release/sononav "$bin"
   fi
   nohup nice -n 19 "$bin" train-policy --view "$v" --preset cpu --model v2 "${extra[@]}" \
-    --snapshot-every 2500 --checkpoint-every 1000 --out "$out" "${resume[@]}" >>"$out/train.log" 2>&1 &
+    --snapshot-every 500 --checkpoint-every 1000 --out "$out" "${resume[@]}" >>"$out/train.log" 2>&1 &
   echo $! >"$out/pid"
   echo "$v: pid $!, ${resume[*]:-new run}, log $out/train.log"
 done
