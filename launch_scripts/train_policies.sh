@@ -33,8 +33,8 @@ extra=()
 for a in "$@"; do
   case "$a" in
     --no-asr) asr=noasr; extra+=(--no-asr) ;;
-    --heading) suffix=_heading$aug; extra+=(--heading --turn-above 0) ;;
-    --augment) aug=_aug; suffix=$suffix$aug; extra+=(--augment) ;;
+    --heading) suffix=_heading; extra+=(--heading --turn-above 0) ;;
+    --augment) aug=_aug; extra+=(--augment) ;;
     --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
     *) views+=("$a") ;;
   esac
@@ -43,7 +43,7 @@ done
 torch_lib=$(ls -d .venv/lib/python3*/site-packages/torch/lib | head -1)
 export LD_LIBRARY_PATH="$PWD/$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" OMP_NUM_THREADS=1
 for v in "${views[@]}"; do
-  out=runs/v2_cpu/${v}_$asr$suffix$more
+  out=runs/v2_cpu/${v}_$asr$suffix$aug$more
   mkdir -p "$out"
   if [ -f "$out/pid" ] && kill -0 "$(cat "$out/pid")" 2>/dev/null; then
     echo "$v: already running (pid $(cat "$out/pid"))"; continue

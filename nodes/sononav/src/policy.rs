@@ -253,7 +253,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     if cfg.volumes > available {
         bail!("--volumes {}: the benchmark has {available} training volumes", cfg.volumes);
     }
-    let extra = volumes(Split::Extra, a.seed, size(&a.size)?).len();
+    let extra = sim_probe::benchmark::EXTRA_SUBJECTS.len();
     if cfg.extra_subjects > extra {
         bail!("--extra-subjects {}: the benchmark has {extra} further subjects", cfg.extra_subjects);
     }
