@@ -7,6 +7,7 @@
 //! (v2 volumes from `data/cache`, made there on first use).
 use confidence_map::roi::roi_means;
 use rl_policy::env::{EnvConfig, NavEnv, view_roi};
+use rl_policy::evaluate::mean_std;
 use sim_probe::benchmark::Split;
 use sim_probe::{Pose, StdView};
 
@@ -50,16 +51,16 @@ fn main() {
         let cells: Vec<String> = (0..3)
             .map(|vi| {
                 let v = &lc[vi][k];
-                let m = v.iter().sum::<f64>() / v.len() as f64;
-                let sd = (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0).max(1.0)).sqrt();
-                format!("{m:+.3} ({:.3})", sd / (v.len() as f64).sqrt())
+                // The standard error from the population SD: σ/√(n − 1) = s/√n.
+                let (m, sd) = mean_std(v);
+                format!("{m:+.3} ({:.3})", sd / (v.len() as f64 - 1.0).max(1.0).sqrt())
             })
             .collect();
         println!("| {o:+} | {} |", cells.join(" | "));
     }
     println!();
     for (vi, view) in StdView::ALL.into_iter().enumerate() {
-        let means: Vec<f64> = lc[vi].iter().map(|v| v.iter().sum::<f64>() / v.len() as f64).collect();
+        let means: Vec<f64> = lc[vi].iter().map(|v| mean_std(v).0).collect();
         let zero = offsets.iter().position(|&o| o == 0.0).expect("0 among the offsets");
         let best = (0..means.len()).max_by(|&a, &b| means[a].total_cmp(&means[b])).expect("offsets");
         println!(
