@@ -4,7 +4,7 @@ use anyhow::{Context, bail};
 use sim_probe::benchmark::Split;
 use sim_probe::{ImagingParams, PhantomSize};
 use std::path::{Path, PathBuf};
-use view_recognizer::dataset::{Dataset, Protocol, build_split};
+use view_recognizer::dataset::{Dataset, Protocol, build_volumes};
 use view_recognizer::metrics::Confusion;
 use view_recognizer::model::Net;
 use view_recognizer::train::{self, TrainConfig};
@@ -85,6 +85,10 @@ pub struct TrainArgs {
     /// pitch up and down the spine and (PSL, PSAP) the other side's site (default 0, the paper).
     #[arg(long, value_name = "N")]
     pub hard_negatives: Option<usize>,
+    /// Also train on N further subjects, one volume each (the benchmark's `extra` split,
+    /// never tested or validated on; beyond the paper's 14). Default 0.
+    #[arg(long, value_name = "N")]
+    pub extra_subjects: Option<usize>,
     /// After training, choose the background logit offset on the validation set
     /// (`view_recognizer::train::calibrate_background`) and store it with the model.
     #[arg(long)]
@@ -141,6 +145,19 @@ pub fn dataset(split: Split, data: &DataArgs, cap: Option<usize>) -> anyhow::Res
 
 /// [`dataset`] with a protocol of its own (e.g. with hard negatives).
 pub fn dataset_with(split: Split, data: &DataArgs, cap: Option<usize>, protocol: &Protocol) -> anyhow::Result<Dataset> {
+    dataset_of(split, None, 0, data, cap, protocol)
+}
+
+/// [`dataset_with`] on the first `take` volumes of a split (all with None), whose samples
+/// get volume indices from `first_index` on.
+pub fn dataset_of(
+    split: Split,
+    take: Option<usize>,
+    first_index: u16,
+    data: &DataArgs,
+    cap: Option<usize>,
+    protocol: &Protocol,
+) -> anyhow::Result<Dataset> {
     let protocol = *protocol;
     let imaging = ImagingParams::default();
     let size = data.size()?;
@@ -150,12 +167,16 @@ pub fn dataset_with(split: Split, data: &DataArgs, cap: Option<usize>, protocol:
         sim_probe::PhantomModel::V1 => String::new(),
         m => format!("{m:?}{}", sim_probe::v2::VERSION),
     };
-    let key = format!(
+    let mut key = format!(
         "{split:?}{}{size:?}{cap:?}{}{}{model}",
         data.seed,
         serde_yaml::to_string(&protocol)?,
         serde_yaml::to_string(&imaging)?
     );
+    // Whole splits from index 0 keep the keys they had, so their cached sets stay valid.
+    if take.is_some() || first_index != 0 {
+        key += &format!("take{take:?}from{first_index}");
+    }
     let file = data.cache.join(format!(
         "{}{}_seed{}_{}_{:016x}.bin",
         if model.is_empty() { String::new() } else { format!("{}_", data.model) },
@@ -173,15 +194,20 @@ pub fn dataset_with(split: Split, data: &DataArgs, cap: Option<usize>, protocol:
             Err(e) => eprintln!("rebuilding the cache: {e}"),
         }
     }
-    let n = sim_probe::benchmark::volumes(split, data.seed, size).len();
+    let specs: Vec<_> = sim_probe::benchmark::volumes_of(patients.model, split, data.seed, size)
+        .into_iter()
+        .take(take.unwrap_or(usize::MAX))
+        .collect();
+    let n = specs.len();
     let bar = indicatif::ProgressBar::new(n as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} volumes ({eta})")?.progress_chars("=> "),
     );
     bar.set_message(format!("building the {} set", split.name()));
-    let ds =
-        build_split(split, data.seed, size, &patients, &protocol, &imaging, cap, |d, _| bar.set_position(d as u64))
-            .map_err(anyhow::Error::msg)?;
+    let ds = build_volumes(&specs, first_index, data.seed, &patients, &protocol, &imaging, cap, |d, _| {
+        bar.set_position(d as u64)
+    })
+    .map_err(anyhow::Error::msg)?;
     bar.finish_and_clear();
     std::fs::create_dir_all(&data.cache).with_context(|| format!("creating {}", data.cache.display()))?;
     ds.save(&file).with_context(|| format!("writing {}", file.display()))?;
@@ -257,10 +283,26 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(n) = a.hard_negatives {
         cfg.hard_negatives = n;
     }
+    if let Some(n) = a.extra_subjects {
+        cfg.extra_subjects = n;
+    }
+    let extra = sim_probe::benchmark::EXTRA_SUBJECTS.len();
+    if cfg.extra_subjects > extra {
+        bail!("--extra-subjects {}: the benchmark has {extra} further subjects", cfg.extra_subjects);
+    }
     cfg.calibrate_background |= a.calibrate;
     cfg.validate().map_err(anyhow::Error::msg)?;
     let protocol = Protocol { hard_negatives: cfg.hard_negatives, ..Protocol::default() };
-    let all = dataset_with(Split::Train, &a.data, cfg.background_cap, &protocol)?;
+    let mut all = dataset_with(Split::Train, &a.data, cfg.background_cap, &protocol)?;
+    // The training split's volumes are indices 0…24; the further subjects follow them, so a
+    // subject held out below is always one of the 14.
+    let n_train = sim_probe::benchmark::volumes(Split::Train, a.data.seed, a.data.size()?).len();
+    if cfg.extra_subjects > 0 {
+        let more =
+            dataset_of(Split::Extra, Some(cfg.extra_subjects), n_train as u16, &a.data, cfg.background_cap, &protocol)?;
+        eprintln!("further subjects: {} of the extra split, {}", cfg.extra_subjects, counts(&more));
+        all.append(more);
+    }
     // The benchmark's unseen subjects stay for the test; validation is on held-out training
     // subjects, or else on new sessions of the training subjects.
     let (train_set, val, val_name) = if cfg.validate_on_select {
@@ -274,7 +316,7 @@ pub fn train_cmd(a: TrainArgs) -> anyhow::Result<()> {
             .iter()
             .map(|s| s.subject)
             .collect();
-        let held = |v: u16| cfg.holdout_subjects.contains(&subject[v as usize]);
+        let held = |v: u16| subject.get(v as usize).is_some_and(|s| cfg.holdout_subjects.contains(s));
         let (t, v) = (all.select(|v| !held(v)), all.select(held));
         eprintln!("held out for validation: subjects {:?}, {}", cfg.holdout_subjects, counts(&v));
         (t, v, format!("held-out subjects {:?}", cfg.holdout_subjects))

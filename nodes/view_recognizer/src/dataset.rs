@@ -401,15 +401,37 @@ pub fn build_split(
     protocol: &Protocol,
     imaging: &ImagingParams,
     background_cap: Option<usize>,
+    progress: impl FnMut(usize, usize),
+) -> Result<Dataset, crate::Error> {
+    let specs = sim_probe::benchmark::volumes_of(patients.model, split, seed, size);
+    build_volumes(&specs, 0, seed, patients, protocol, imaging, background_cap, progress)
+}
+
+/// Builds the dataset of the given volumes; their samples get the volume indices
+/// `first_index`, `first_index + 1`, … (the index also seeds each volume's look-alike poses).
+#[allow(clippy::too_many_arguments)]
+pub fn build_volumes(
+    specs: &[sim_probe::PhantomSpec],
+    first_index: u16,
+    seed: u64,
+    patients: &Patients,
+    protocol: &Protocol,
+    imaging: &ImagingParams,
+    background_cap: Option<usize>,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Dataset, crate::Error> {
     protocol.validate()?;
     imaging.validate()?;
-    let specs = sim_probe::benchmark::volumes_of(patients.model, split, seed, size);
+    if first_index as usize + specs.len() > u16::MAX as usize + 1 {
+        return Err(crate::Error::Config(format!(
+            "{} volumes from index {first_index}: more than u16 holds",
+            specs.len()
+        )));
+    }
     let mut ds = Dataset { size: imaging.width, ..Default::default() };
     for (i, spec) in specs.iter().enumerate() {
         let ph = Phantom::generate_cached(spec, &patients.cache)?;
-        ds.append(build_volume(&ph, protocol, imaging, background_cap, i as u16, seed));
+        ds.append(build_volume(&ph, protocol, imaging, background_cap, first_index + i as u16, seed));
         progress(i + 1, specs.len());
     }
     Ok(ds)
@@ -548,6 +570,30 @@ mod tests {
         assert_eq!(c[3], 50);
         let again = build_volume(&ph, &p, &imaging, Some(50), 0, 1);
         assert_eq!(again.images, ds.images, "deterministic");
+    }
+
+    #[test]
+    fn further_volumes_are_numbered_from_their_first_index_and_built_as_alone() {
+        let specs: Vec<_> = [2000, 2001]
+            .map(|subject| sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, subject, ..Default::default() })
+            .to_vec();
+        let dir = std::env::temp_dir().join(format!("sononav_build_volumes_{}", std::process::id()));
+        let patients = Patients { cache: dir.clone(), ..Patients::default() };
+        let (p, imaging) = (Protocol::default(), ImagingParams::default());
+        let mut seen = vec![];
+        let ds = build_volumes(&specs, 25, 1, &patients, &p, &imaging, Some(10), |d, n| seen.push((d, n))).unwrap();
+        assert_eq!(seen, vec![(1, 2), (2, 2)]);
+        let mut alone = Dataset::default();
+        for (i, s) in specs.iter().enumerate() {
+            alone.append(build_volume(&Phantom::generate(s).unwrap(), &p, &imaging, Some(10), 25 + i as u16, 1));
+        }
+        assert_eq!((&ds.images, &ds.labels, &ds.volume), (&alone.images, &alone.labels, &alone.volume));
+        let mut ids = ds.volume.clone();
+        ids.dedup();
+        assert_eq!(ids, vec![25, 26]);
+        let err = build_volumes(&specs, u16::MAX, 1, &patients, &p, &imaging, None, |_, _| {}).unwrap_err();
+        assert!(err.to_string().contains("more than u16 holds"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]

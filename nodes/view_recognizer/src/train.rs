@@ -68,6 +68,10 @@ pub struct TrainConfig {
     /// ([`crate::dataset::Protocol::hard_negatives`]; 0 = none, the paper).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub hard_negatives: usize,
+    /// Further subjects trained on beside the benchmark's 14 (the first N of its `extra`
+    /// split, one volume each; 0 = none, the paper). Beyond the paper.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub extra_subjects: usize,
 }
 
 impl TrainConfig {
@@ -91,6 +95,7 @@ impl TrainConfig {
             keep_best: false,
             patience: None,
             hard_negatives: 0,
+            extra_subjects: 0,
         }
     }
 
@@ -117,6 +122,7 @@ impl TrainConfig {
             keep_best: true,
             patience: Some(4),
             hard_negatives: 0,
+            extra_subjects: 0,
         }
     }
 
