@@ -169,8 +169,8 @@ pub fn outcome_on(ph: &Phantom, view: StdView, p: &sim_probe::Pose) -> (Offset, 
     (off, classify(off, d * 1000.0, t.to_degrees(), mid, ph.anatomy.pitch))
 }
 
-/// The median of `v` (NaN when empty).
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median of `v` (NaN when empty; the mean of the middle two for an even count).
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     match v.len() {
         0 => f64::NAN,

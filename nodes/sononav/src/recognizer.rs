@@ -121,6 +121,12 @@ pub struct EvalArgs {
     /// protocol's positive threshold, 0.5) and the rest, and score each part.
     #[arg(long)]
     pub look_alikes: bool,
+    /// Also rebuild the test volumes with their poses and say where the backgrounds called a
+    /// view lie: their offset from that view's goal in the anatomy (along the spine, across
+    /// it, yaw) and its class (another level, the other side, other); with --out also
+    /// false_views.md and false_views.csv.
+    #[arg(long)]
+    pub false_views: bool,
     /// First choose the net's background logit offset on this split (e.g. select: the 8
     /// held-out subjects, never trained or tested on), then score with it; with --out the
     /// calibrated weights are written there too (model.{yaml,safetensors}).
@@ -376,6 +382,95 @@ pub fn evaluate_cmd(a: EvalArgs) -> anyhow::Result<()> {
     report(&c, &format!("{} test set, {} (MSF {})", split.name(), stem.display(), net.config.msf), a.out.as_deref())?;
     if a.look_alikes {
         look_alikes(&net, &test, split, &a.data)?;
+    }
+    if a.false_views {
+        false_views(&net, split, &a.data, a.out.as_deref())?;
+    }
+    Ok(())
+}
+
+/// Where the backgrounds the net calls a view lie, relative to that view's goal: the test
+/// volumes are rebuilt as the test set was built (same protocol, cap and seeds), with poses.
+fn false_views(net: &Net, split: Split, data: &DataArgs, out: Option<&Path>) -> anyhow::Result<()> {
+    use rl_policy::evaluate::{EndClass, median, outcome_on};
+    use std::fmt::Write as _;
+    use view_recognizer::Class;
+    let patients = data.patients()?;
+    let specs = sim_probe::benchmark::volumes_of(patients.model, split, data.seed, data.size()?);
+    let imaging = ImagingParams::default();
+    let mut csv =
+        String::from("volume,subject,predicted,class,along_mm,lateral_mm,yaw_deg,position_mm,orientation_deg\n");
+    // Per predicted view: (backgrounds called it, per end class).
+    let mut by = [(0usize, [0usize; EndClass::ALL.len()]); 3];
+    let mut along: [Vec<f64>; 3] = Default::default();
+    let bar = indicatif::ProgressBar::new(specs.len() as u64);
+    for (i, spec) in specs.iter().enumerate() {
+        let ph = sim_probe::Phantom::generate_cached(spec, &patients.cache).map_err(anyhow::Error::msg)?;
+        let (ds, poses) = view_recognizer::dataset::build_volume_posed(
+            &ph,
+            &Protocol::default(),
+            &imaging,
+            Some(TEST_BACKGROUND_CAP),
+            i as u16,
+            data.seed,
+        );
+        for (k, p) in train::predict(net, &ds, 64).into_iter().enumerate() {
+            let Some(view) = p.view() else { continue };
+            if ds.labels[k] != Class::Background {
+                continue;
+            }
+            let (off, class) = outcome_on(&ph, view, &poses[k]);
+            let (d, t) = poses[k].distance(&ph.view(view));
+            let v = view as usize;
+            by[v].0 += 1;
+            by[v].1[EndClass::ALL.iter().position(|c| *c == class).expect("a class")] += 1;
+            along[v].push(off.along_mm);
+            writeln!(
+                csv,
+                "{i},{},{},{},{:.2},{:.2},{:.2},{:.2},{:.2}",
+                spec.subject,
+                p.name(),
+                class.name(),
+                off.along_mm,
+                off.lateral_mm,
+                off.yaw_deg,
+                d * 1000.0,
+                t.to_degrees()
+            )?;
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let mut md = format!(
+        "## Backgrounds called a view, {} test set: where they lie from that view's goal\n\n\
+         Classes as `sononav evaluate`'s end classes (`rl_policy::evaluate::EndClass`): another level is within a quarter \
+         pitch of a whole number of pitches along the spine and within 7.5 mm across it.\n\n\
+         | called | backgrounds | another level | the other side | other | median along, cranial + (mm) | median \\|along\\| (mm) |\n|---|---|---|---|---|---|---|\n",
+        split.name()
+    );
+    let col = |c: EndClass| EndClass::ALL.iter().position(|x| *x == c).expect("a class");
+    for v in [sim_probe::StdView::Psl, sim_probe::StdView::Psap, sim_probe::StdView::Tsp] {
+        let (n, c) = by[v as usize];
+        let pct = |k: usize| format!("{k} ({:.0} %)", 100.0 * k as f64 / n.max(1) as f64);
+        let a = &along[v as usize];
+        let other = n - c[col(EndClass::WrongLevel)] - c[col(EndClass::MirrorSide)];
+        writeln!(
+            md,
+            "| {} | {n} | {} | {} | {} | {:+.1} | {:.1} |",
+            Class::from(v).name(),
+            pct(c[col(EndClass::WrongLevel)]),
+            pct(c[col(EndClass::MirrorSide)]),
+            pct(other),
+            median(a.clone()),
+            median(a.iter().map(|x| x.abs()).collect())
+        )?;
+    }
+    println!("{md}");
+    if let Some(out) = out {
+        std::fs::create_dir_all(out)?;
+        std::fs::write(out.join("false_views.md"), &md)?;
+        std::fs::write(out.join("false_views.csv"), &csv)?;
+        eprintln!("wrote {}/false_views.{{md,csv}}", out.display());
     }
     Ok(())
 }

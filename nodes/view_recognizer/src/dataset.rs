@@ -333,7 +333,20 @@ pub fn build_volume(
     volume_index: u16,
     seed: u64,
 ) -> Dataset {
+    build_volume_posed(ph, protocol, imaging, background_cap, volume_index, seed).0
+}
+
+/// [`build_volume`] and the probe pose (world_from_probe) of each sample, in order.
+pub fn build_volume_posed(
+    ph: &Phantom,
+    protocol: &Protocol,
+    imaging: &ImagingParams,
+    background_cap: Option<usize>,
+    volume_index: u16,
+    seed: u64,
+) -> (Dataset, Vec<Pose>) {
     assert_eq!(imaging.width, imaging.height, "square images");
+    let mut posed = vec![];
     let slicer = Slicer::new(&ph.volume);
     let refs = ph.reference_images(&slicer, imaging);
     let (w, h) = (imaging.width, imaging.height);
@@ -352,7 +365,10 @@ pub fn build_volume(
         });
         match label {
             Some(Class::Background) => backgrounds.push(pose),
-            Some(c) => ds.push(&img, c, volume_index),
+            Some(c) => {
+                ds.push(&img, c, volume_index);
+                posed.push(pose);
+            }
             None => {}
         }
     }
@@ -366,15 +382,18 @@ pub fn build_volume(
     for p in backgrounds {
         slicer.slice_into(&p, imaging, &mut img);
         ds.push(&img, Class::Background, volume_index);
+        posed.push(p);
     }
     for (_, _, p) in look_alike_poses(ph, protocol.hard_negatives, seed ^ volume_index as u64) {
         // Only where the protocol calls it background (far from every view).
         if protocol.label(&p, &ph.views, |_| 1.0) == Some(Class::Background) {
             slicer.slice_into(&p, imaging, &mut img);
             ds.push(&img, Class::Background, volume_index);
+            posed.push(p);
         }
     }
-    ds
+    debug_assert_eq!(posed.len(), ds.len());
+    (ds, posed)
 }
 
 /// Which virtual patients a split's dataset is built from: the phantom model and, for v2,
@@ -575,7 +594,11 @@ mod tests {
     #[test]
     fn further_volumes_are_numbered_from_their_first_index_and_built_as_alone() {
         let specs: Vec<_> = [2000, 2001]
-            .map(|subject| sim_probe::PhantomSpec { size: sim_probe::PhantomSize::Small, subject, ..Default::default() })
+            .map(|subject| sim_probe::PhantomSpec {
+                size: sim_probe::PhantomSize::Small,
+                subject,
+                ..Default::default()
+            })
             .to_vec();
         let dir = std::env::temp_dir().join(format!("sononav_build_volumes_{}", std::process::id()));
         let patients = Patients { cache: dir.clone(), ..Patients::default() };

@@ -47,6 +47,15 @@ impl Class {
             Class::Background => "background",
         }
     }
+    /// The standard view a class stands for (None for background).
+    pub fn view(self) -> Option<StdView> {
+        match self {
+            Class::Psl => Some(StdView::Psl),
+            Class::Psap => Some(StdView::Psap),
+            Class::Tsp => Some(StdView::Tsp),
+            Class::Background => None,
+        }
+    }
 }
 
 impl From<StdView> for Class {
@@ -56,5 +65,18 @@ impl From<StdView> for Class {
             StdView::Psap => Class::Psap,
             StdView::Tsp => Class::Tsp,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_class_names_its_view_and_back() {
+        for v in [StdView::Psl, StdView::Psap, StdView::Tsp] {
+            assert_eq!(Class::from(v).view(), Some(v));
+        }
+        assert_eq!(Class::Background.view(), None);
     }
 }
