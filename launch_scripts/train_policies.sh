@@ -5,7 +5,7 @@
 # and resumes from there exactly: run this script again after a stop (or a reboot) and it goes
 # on where it was, with the binary it started with (a hard link in the run's folder).
 #
-#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N]
+#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact]
 #   (default views: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
@@ -15,6 +15,7 @@
 # gamma); runs go to <view>_<asr|noasr>[_heading]_aug/.
 # --extra-subjects=N: also trains on N further subjects (one volume each, about 0.3 GB of
 # memory per volume); runs go to <view>_..._xN/.
+# --compact: the bricked volume layout, about 0.12 GB less per volume (runs go to <view>_..._c/).
 #
 # Snapshots every 500 updates (about 1 MB each): single snapshots swing by several mm, so
 # runs are compared by the mean over several (models/rl_policy/README.md).
@@ -29,6 +30,7 @@ asr=asr
 suffix=
 aug=
 more=
+compact=
 extra=()
 for a in "$@"; do
   case "$a" in
@@ -36,6 +38,7 @@ for a in "$@"; do
     --heading) suffix=_heading; extra+=(--heading --turn-above 0) ;;
     --augment) aug=_aug; extra+=(--augment) ;;
     --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
+    --compact) compact=_c; extra+=(--compact) ;;
     *) views+=("$a") ;;
   esac
 done
@@ -43,7 +46,7 @@ done
 torch_lib=$(ls -d .venv/lib/python3*/site-packages/torch/lib | head -1)
 export LD_LIBRARY_PATH="$PWD/$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" OMP_NUM_THREADS=1
 for v in "${views[@]}"; do
-  out=runs/v2_cpu/${v}_$asr$suffix$aug$more
+  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact
   mkdir -p "$out"
   if [ -f "$out/pid" ] && kill -0 "$(cat "$out/pid")" 2>/dev/null; then
     echo "$v: already running (pid $(cat "$out/pid"))"; continue

@@ -79,6 +79,12 @@ pub struct EnvConfig {
     /// (models/rl_policy/README.md, "Training subjects against unseen ones").
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub augment: bool,
+    /// Slice from the bricked layout ([`Slicer::bricked`]): 2 bytes per voxel instead of 4,
+    /// about 0.12 GB less per full-size volume, at half the slicing speed (a small part of
+    /// a training step) and images within one grey level of the default layout's. For runs
+    /// on many subjects.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub compact: bool,
 }
 
 /// How one episode's observations look under `EnvConfig::augment`: the image zoomed by
@@ -155,6 +161,7 @@ impl Default for EnvConfig {
             prev_actions: 1,
             heading: false,
             augment: false,
+            compact: false,
         }
     }
 }
@@ -319,7 +326,7 @@ impl NavEnv {
             view,
             goal,
             kin,
-            slicer: Slicer::new(&ph.volume),
+            slicer: if cfg.compact { Slicer::new(&ph.volume).bricked() } else { Slicer::new(&ph.volume) },
             imaging,
             conf,
             conf_params: ConfParams::default(),
@@ -1115,6 +1122,27 @@ mod tests {
         assert!(seen.windows(2).all(|w| w[0] != w[1]), "each start its own look: {seen:?}");
         // Off, the look is the identity (evaluation and the node never augment).
         assert_eq!(plain.look, Look::IDENTITY);
+    }
+
+    #[test]
+    fn a_compact_env_walks_the_same_poses_and_sees_within_a_grey_level() {
+        let cfg = EnvConfig { asr: false, obs_size: 30, ..Default::default() };
+        let mut plain = NavEnv::new(phantom(), StdView::Psl, cfg).unwrap();
+        let mut compact = NavEnv::new(phantom(), StdView::Psl, EnvConfig { compact: true, ..cfg }).unwrap();
+        assert!(matches!(compact.slicer.path(), sim_probe::imaging::Path::Avx2 | sim_probe::imaging::Path::Scalar));
+        let mut rng = Rng::new(5);
+        for _ in 0..3 {
+            let start = plain.random_start(&mut rng);
+            let mut pair = (plain.reset_at(start), compact.reset_at(start));
+            for a in [Action::TransXPos, Action::RotZNeg, Action::TransYNeg, Action::TransXNeg] {
+                assert_eq!(pair.0.len(), pair.1.len());
+                let most = pair.0.iter().zip(&pair.1).map(|(x, y)| (*x as i32 - *y as i32).abs()).max();
+                assert!(most <= Some(1), "observations differ by {most:?} grey levels");
+                let ((o1, _), (o2, _)) = (plain.step(a), compact.step(a));
+                assert_eq!(plain.pose(), compact.pose(), "the kinematics do not see the layout");
+                pair = (o1, o2);
+            }
+        }
     }
 
     #[test]

@@ -144,6 +144,10 @@ pub struct TrainArgs {
     /// models/rl_policy/README.md).
     #[arg(long)]
     pub augment: bool,
+    /// Slice from the compact (bricked) volume layout: about 0.12 GB less memory per volume,
+    /// for runs with many --extra-subjects; images within one grey level of the default's.
+    #[arg(long)]
+    pub compact: bool,
     /// With --prev-action: the fraction of each batch whose previous action is hidden from
     /// the net in an update (0 … 1; default 0).
     #[arg(long)]
@@ -228,6 +232,7 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     cfg.net.heading |= a.heading;
     cfg.env.heading = cfg.net.heading;
     cfg.env.augment |= a.augment;
+    cfg.env.compact |= a.compact;
     if let Some(p) = a.prev_dropout {
         cfg.prev_dropout = p;
     }
