@@ -207,6 +207,42 @@ pub fn outcome_markdown(method: &str, cases: &[Case]) -> String {
     t
 }
 
+/// The spread over volumes, one row per view: the per-volume mean position error (mm) —
+/// its mean, standard deviation, minimum, median and maximum — and the lowest and highest
+/// per-volume reached share. In the population setting each volume is its own subject, so
+/// this is the spread over subjects.
+pub fn volume_markdown(method: &str, cases: &[Case]) -> String {
+    let mut t = format!(
+        "| {method} | volumes | mean of the volume means (mm) | SD | min | median | max | reached, lowest–highest volume |\n|---|---|---|---|---|---|---|---|\n"
+    );
+    for v in StdView::ALL {
+        let mut vols: Vec<usize> = cases.iter().filter(|c| c.view == v).map(|c| c.volume).collect();
+        vols.sort_unstable();
+        vols.dedup();
+        if vols.is_empty() {
+            continue;
+        }
+        let (mut means, mut reached) = (vec![], vec![]);
+        for &k in &vols {
+            let c: Vec<&Case> = cases.iter().filter(|c| c.view == v && c.volume == k).collect();
+            means.push(c.iter().map(|c| c.d_mm).sum::<f64>() / c.len() as f64);
+            reached.push(c.iter().filter(|c| c.outcome == EndClass::Reached).count() as f64 / c.len() as f64);
+        }
+        let (m, sd) = mean_std(&means);
+        let lo_hi = |x: &[f64]| x.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| (a.min(y), b.max(y)));
+        let ((min, max), (rlo, rhi)) = (lo_hi(&means), lo_hi(&reached));
+        t += &format!(
+            "| {} | {} | {m:.2} | {sd:.2} | {min:.2} | {:.2} | {max:.2} | {:.0}–{:.0} % |\n",
+            v.name(),
+            vols.len(),
+            median(means.clone()),
+            100.0 * rlo,
+            100.0 * rhi
+        );
+    }
+    t
+}
+
 /// Orientation-error bands (°) of [`turn_markdown`].
 pub const TURN_BANDS: [(f64, f64); 5] = [(0.0, 5.0), (5.0, 15.0), (15.0, 45.0), (45.0, 90.0), (90.0, 180.1)];
 
@@ -421,6 +457,34 @@ pub fn markdown(rows: &[Summary]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_volume_table_gives_the_spread_of_the_volume_means() {
+        let case = |volume: usize, d_mm: f64| {
+            let off = Offset { lateral_mm: 0.0, along_mm: 0.0, yaw_deg: 0.0 };
+            Case {
+                volume,
+                view: StdView::Tsp,
+                d_mm,
+                theta_deg: 1.0,
+                ssim: 0.9,
+                steps: 10,
+                start_d_mm: 40.0,
+                start_theta_deg: 40.0,
+                start_offset: off,
+                offset: off,
+                outcome: if d_mm <= 5.0 { EndClass::Reached } else { EndClass::Other },
+                trace: vec![],
+            }
+        };
+        // Volume means 2, 10 and 30 mm; reached shares 100 %, 50 % and 0 %.
+        let cases = [case(0, 1.0), case(0, 3.0), case(1, 4.0), case(1, 16.0), case(2, 30.0), case(2, 30.0)];
+        let t = volume_markdown("rl", &cases);
+        let sd = (((2.0f64 - 14.0).powi(2) + 4.0f64.powi(2) + 16.0f64.powi(2)) / 3.0).sqrt();
+        let row = format!("| TSP | 3 | 14.00 | {sd:.2} | 2.00 | 10.00 | 30.00 | 0–100 % |");
+        assert!(t.contains(&row), "{t}\nwanted {row}");
+        assert_eq!(t.lines().count(), 3, "a header, a rule and one view: {t}");
+    }
 
     #[test]
     fn mean_std_closed_form() {

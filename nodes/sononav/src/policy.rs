@@ -453,6 +453,11 @@ pub fn evaluate(a: EvalArgs) -> anyhow::Result<()> {
         table += &rl_policy::evaluate::outcome_markdown(m, cases);
         table += "\n";
     }
+    table += "The spread over volumes (in the population setting each volume is its own subject):\n\n";
+    for (m, cases) in &all_cases {
+        table += &rl_policy::evaluate::volume_markdown(m, cases);
+        table += "\n";
+    }
     let turns: String = all_cases
         .iter()
         .map(|(m, c)| rl_policy::evaluate::turn_markdown(m, c))
