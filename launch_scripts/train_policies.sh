@@ -13,7 +13,7 @@
 # the supervised policy's own turns (`--turn-above 0`): the heading says which way is shorter.
 # --augment: each training episode is seen through a random look (zoom, depth shift, gain,
 # gamma); runs go to <view>_<asr|noasr>[_heading]_aug/.
-# --extra-subjects=N: also trains on N further subjects (one volume each, about 0.3 GB of
+# --extra-subjects=N: also trains on N further subjects (one volume each, about 0.25 GB of
 # memory per volume); runs go to <view>_..._xN/.
 # --compact: the bricked volume layout, about 0.12 GB less per volume (runs go to <view>_..._c/).
 #
