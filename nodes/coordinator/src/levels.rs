@@ -111,6 +111,8 @@ pub enum LevelError {
     NoWindow,
     #[error("the survey axis must be a finite, non-zero horizontal direction")]
     BadAxis,
+    #[error("the lateral sweep saw no spine: no offset showed bone in enough of its image")]
+    NoMidline,
     #[error("an image of {len} bytes is not {width} × {height} (or its pixel size is not positive)")]
     Image { len: usize, width: usize, height: usize },
 }

@@ -15,6 +15,8 @@
 //! - [`inproc`]: the machine driven in process over a simulated probe (`rl_policy::dual`).
 //! - [`levels`]: counting vertebral levels from the sacrum on sagittal sweeps (beyond the
 //!   paper: `sononav evaluate --method rl+asr+dl+lc`).
+//! - [`midline`]: finding the spine's midline on a lateral sweep, and so the view's side and
+//!   line (beyond the paper: `--method rl+asr+dl+ml`).
 //!
 //! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
 //! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
@@ -45,6 +47,7 @@
 
 pub mod inproc;
 pub mod levels;
+pub mod midline;
 pub mod node;
 pub mod patient;
 

@@ -86,38 +86,62 @@ pub fn evaluate_view(
 /// The patients' cranial direction in the world frame: the simulated patients lie along +y.
 pub const CRANIAL: [f64; 2] = [0.0, 1.0];
 
-/// The dual-agent method with the levels counted from the sacrum (`+lc`, beyond the paper):
-/// after the search, sagittal sweeps around its end count the levels
-/// ([`coordinator::levels::count_levels`]); where a majority says the probe is at another
-/// level than the goal's, the probe is moved there by that many pitches and searches once more
-/// (the steps of both searches count). Same starts and scoring as [`evaluate_view`].
+/// What the coordinator checks after a search, beyond the paper: the midline sweep (`+ml`,
+/// [`coordinator::midline`]) and the level count from the sacrum (`+lc`,
+/// [`coordinator::levels`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Checks {
+    pub midline: Option<coordinator::midline::MidlinePlan>,
+    pub levels: Option<coordinator::levels::LevelPlan>,
+}
+
+/// The dual-agent method with checks after the search: a lateral sweep finds the midline
+/// and, where the probe is off its view's line, moves it there ([`midline_move`]); then
+/// sagittal sweeps around that pose count the levels and, where a majority says it is at
+/// another level than the goal's, move it by that many pitches ([`level_move`]). A probe
+/// moved by either searches once more from there (the steps of both searches count). Same
+/// starts and scoring as [`evaluate_view`].
 #[allow(clippy::too_many_arguments)]
-pub fn evaluate_view_counted(
+pub fn evaluate_view_checked(
     phantoms: &[Phantom],
     view: StdView,
     env_cfg: EnvConfig,
     cfg: Config,
-    plan: &coordinator::levels::LevelPlan,
+    checks: &Checks,
     starts: impl Into<crate::evaluate::Starts>,
     seed: u64,
     agents: &mut Agents,
 ) -> Result<Vec<Case>, crate::Error> {
     let cfg = Config { step: env_cfg.step, ..cfg };
-    let (mut moved_n, mut searches) = (0, 0);
+    let (mut by_midline, mut by_levels, mut searches) = (0, 0, 0);
     let cases = protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
         let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
         let (mut end, mut steps) = (ep.finish.final_pose, ep.finish.steps as usize);
         searches += 1;
-        if let Some(moved) = level_move(env, view, &end, plan) {
-            moved_n += 1;
-            let again = episode(env, moved, cfg, view, agents.policy, agents.recognizer)?;
+        let mut at = end;
+        let mut moved = false;
+        if let Some(p) = checks.midline.as_ref().and_then(|plan| midline_move(env, view, &at, plan)) {
+            (at, moved) = (p, true);
+            by_midline += 1;
+        }
+        if let Some(p) = checks.levels.as_ref().and_then(|plan| level_move(env, view, &at, plan)) {
+            (at, moved) = (p, true);
+            by_levels += 1;
+        }
+        if moved {
+            let again = episode(env, at, cfg, view, agents.policy, agents.recognizer)?;
             end = again.finish.final_pose;
             steps += again.finish.steps as usize;
         }
         env.teleport(&end);
         Ok((steps, vec![]))
     })?;
-    eprintln!("level count, {}: moved {moved_n} of {searches} searches to another level", view.name());
+    if checks.midline.is_some() {
+        eprintln!("midline, {}: moved {by_midline} of {searches} searches onto the view's line", view.name());
+    }
+    if checks.levels.is_some() {
+        eprintln!("level count, {}: moved {by_levels} of {searches} searches to another level", view.name());
+    }
     Ok(cases)
 }
 
@@ -130,9 +154,26 @@ pub fn level_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::l
     if c.levels_off == 0 {
         return None;
     }
-    let mut p = *end;
-    p.translation[0] += c.shift_m[0];
-    p.translation[1] += c.shift_m[1];
+    shifted(env, end, c.shift_m)
+}
+
+/// Where the midline sweep would move a search that ended at `end`, or None where it stays
+/// (on its view's line within tolerance, or the sweep found no midline).
+pub fn midline_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::midline::MidlinePlan) -> Option<Pose> {
+    let imaging = (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
+    let f = coordinator::midline::find_midline(view, end, CRANIAL, plan, imaging, |x, y, yaw| env.image_at(x, y, yaw))
+        .ok()?;
+    if f.shift_m == [0.0, 0.0] {
+        return None;
+    }
+    shifted(env, end, f.shift_m)
+}
+
+/// `pose` moved by (dx, dy) m on the table, back on the skin.
+fn shifted(env: &NavEnv, pose: &Pose, [dx, dy]: [f64; 2]) -> Option<Pose> {
+    let mut p = *pose;
+    p.translation[0] += dx;
+    p.translation[1] += dy;
     Some(env.kin.on_skin(&p))
 }
 
@@ -141,6 +182,40 @@ mod tests {
     use super::*;
     use scan_model::{Action, Rng};
     use sim_probe::{PhantomSize, PhantomSpec};
+
+    /// The midline check on a v2 patient: a probe at its view's goal stays; moved across the
+    /// spine (to the other side, or off it), it is put back on the goal's line (the
+    /// anatomy's own, not the sweep's) within the check's tolerance, within 2 mm of the same height
+    /// along the spine (the sweep runs square to the probe's array, the spine's local axis).
+    #[test]
+    fn the_midline_check_puts_a_probe_back_on_its_views_line() {
+        use sim_probe::PhantomModel;
+        let spec = PhantomSpec { size: PhantomSize::Small, model: PhantomModel::V2, subject: 3, ..Default::default() };
+        let ph = Phantom::generate(&spec).unwrap();
+        let plan = coordinator::midline::MidlinePlan::default();
+        for view in [StdView::Psl, StdView::Psap] {
+            let env = NavEnv::new(&ph, view, EnvConfig { asr: false, obs_size: 30, ..Default::default() }).unwrap();
+            let goal = ph.view(view);
+            assert_eq!(midline_move(&env, view, &goal, &plan), None, "{view:?} at its goal");
+            for lateral in [-40.0, -25.0, 20.0, 35.0] {
+                let (dx, dy) = ph.from_anatomy(lateral, 0.0);
+                let mut p = goal;
+                p.translation[0] += dx / 1000.0;
+                p.translation[1] += dy / 1000.0;
+                let p = env.kin.on_skin(&p);
+                let back =
+                    midline_move(&env, view, &p, &plan).unwrap_or_else(|| panic!("{view:?} {lateral} mm: stays"));
+                let (lat, along) = ph.to_anatomy(
+                    (back.translation[0] - goal.translation[0]) * 1000.0,
+                    (back.translation[1] - goal.translation[1]) * 1000.0,
+                );
+                assert!(
+                    lat.abs() <= plan.tolerance_mm && along.abs() < 2.0,
+                    "{view:?} {lateral} mm → {lat:.1}, {along:.1}"
+                );
+            }
+        }
+    }
 
     /// Without the recognizer the coordinator must reproduce the environment's own episode
     /// (same hierarchical step, convergence, limit and off-patient end) for the same actions.

@@ -372,8 +372,10 @@ impl ProtocolArgs {
 pub struct EvalArgs {
     /// rl, rl+asr, rl+dl, rl+asr+dl (the dual-agent method through the coordinator core),
     /// rl+dl+lc, rl+asr+dl+lc (the same with the levels counted from the sacrum after the
-    /// search, beyond the paper: `coordinator::levels`), random or supervised (random and
-    /// supervised are always added as references).
+    /// search, beyond the paper: `coordinator::levels`), rl+dl+ml, rl+asr+dl+ml (the probe
+    /// put back on its view's line from a lateral sweep's midline: `coordinator::midline`),
+    /// rl+asr+dl+lc+ml (both), random or supervised (random and supervised are always added
+    /// as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
     #[command(flatten)]
@@ -511,9 +513,8 @@ fn eval_method(
             a.protocol.seed,
             &mut Mover::Supervised,
         ),
-        "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl" | "rl+dl+lc" | "rl+asr+dl+lc" => {
-            let counted = m.ends_with("+lc");
-            let m = m.trim_end_matches("+lc");
+        m if rl_method(m).is_some() => {
+            let (m, counted, midline) = rl_method(m).expect("checked");
             let asr = m.contains("asr");
             let stem = match &a.policies {
                 Some(d) => d.join(policy_name(view, asr)),
@@ -530,14 +531,17 @@ fn eval_method(
                 let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
                 let cc = coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
                 let mut agents = rl_policy::dual::Agents { policy: &mut f, recognizer: &mut r };
-                if counted {
-                    let plan = coordinator::levels::LevelPlan::default();
-                    rl_policy::dual::evaluate_view_counted(
+                if counted || midline {
+                    let checks = rl_policy::dual::Checks {
+                        midline: midline.then(coordinator::midline::MidlinePlan::default),
+                        levels: counted.then(coordinator::levels::LevelPlan::default),
+                    };
+                    rl_policy::dual::evaluate_view_checked(
                         phs,
                         view,
                         env,
                         cc,
-                        &plan,
+                        &checks,
                         starts,
                         a.protocol.seed,
                         &mut agents,
@@ -550,10 +554,29 @@ fn eval_method(
             }
         }
         other => {
-            bail!("--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl, rl+dl+lc, rl+asr+dl+lc, random or supervised")
+            bail!(
+                "--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl (each +dl one with +lc, +ml or +lc+ml), random or supervised"
+            )
         }
     };
     cases.map_err(anyhow::Error::msg)
+}
+
+/// An RL method's name split into the policy's part (rl, rl+asr, rl+dl, rl+asr+dl) and the
+/// checks after the search (`+lc`, `+ml`, in either order, only with `+dl`), or None.
+fn rl_method(m: &str) -> Option<(&str, bool, bool)> {
+    let (mut base, mut lc, mut ml) = (m, false, false);
+    loop {
+        if let Some(b) = base.strip_suffix("+lc").filter(|_| !lc) {
+            (base, lc) = (b, true);
+        } else if let Some(b) = base.strip_suffix("+ml").filter(|_| !ml) {
+            (base, ml) = (b, true);
+        } else {
+            break;
+        }
+    }
+    let ok = matches!(base, "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl") && (base.ends_with("+dl") || !(lc || ml));
+    ok.then_some((base, lc, ml))
 }
 
 /// results.md, results.json, cases.csv and steps.csv of an evaluation in `dir`.
@@ -909,4 +932,21 @@ pub fn bench_policy(reps: usize, threads: i32) -> anyhow::Result<()> {
     println!("paper net, training form / frozen: {:.2}×", res[1].1 / res[0].1);
     println!("ratio paper / cpu (both frozen): {:.1}×", res[0].1 / res[2].1);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rl_method;
+
+    #[test]
+    fn rl_methods_take_the_checks_only_after_the_recognizer() {
+        assert_eq!(rl_method("rl+asr"), Some(("rl+asr", false, false)));
+        assert_eq!(rl_method("rl+asr+dl+lc"), Some(("rl+asr+dl", true, false)));
+        assert_eq!(rl_method("rl+dl+ml"), Some(("rl+dl", false, true)));
+        assert_eq!(rl_method("rl+asr+dl+lc+ml"), Some(("rl+asr+dl", true, true)));
+        assert_eq!(rl_method("rl+asr+dl+ml+lc"), Some(("rl+asr+dl", true, true)));
+        for bad in ["rl+asr+ml", "rl+lc", "rl+asr+dl+ml+ml", "rl+asr+dl+lc+lc", "random+ml", "", "+ml"] {
+            assert_eq!(rl_method(bad), None, "{bad}");
+        }
+    }
 }
