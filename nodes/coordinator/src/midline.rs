@@ -36,6 +36,10 @@ pub struct MidlinePlan {
     pub side: [f64; 3],
     /// A probe within this (mm) of its view's line is left where it is.
     pub tolerance_mm: f64,
+    /// The sweep runs square to the probe's own axis along the spine (its array for PSL /
+    /// PSAP, the array's normal for TSP) when that is within this (°) of the patient's cranial
+    /// direction, else square to the cranial direction.
+    pub max_axis_turn_deg: f64,
     pub bone: BoneParams,
 }
 
@@ -51,6 +55,7 @@ impl Default for MidlinePlan {
             goal_lateral_mm: [9.0, 14.0, 0.0],
             side: [1.0, 1.0, 1.0],
             tolerance_mm: 8.0,
+            max_axis_turn_deg: 20.0,
             bone: BoneParams::default(),
         }
     }
@@ -71,8 +76,9 @@ pub struct MidlineFix {
 
 /// Sweeps across the spine through the probe's position (`pose`, a search's end for `view`)
 /// and finds the midline. `image_at(x, y, yaw)` places the probe upright on the skin there
-/// (world m, rad) and returns its pose and a `width × height` image; images of another size
-/// are left out. Errors on a pose that is not finite, or when no offset showed enough bone.
+/// (world m, rad) and returns its pose and a `width × height` image; images of another size,
+/// and those whose pose is not where the probe was sent (past the patient's edge), are left
+/// out. Errors on a pose that is not finite, or when no offset showed enough bone.
 pub fn find_midline(
     view: StdView,
     pose: &Pose,
@@ -88,7 +94,14 @@ pub fn find_midline(
     }
     // The spine's axis at the probe (sagittal for PSL / PSAP, the array's normal for TSP).
     let line = LevelPlan { tsp_lateral_mm: 0.0, ..LevelPlan::default() };
-    let (axis, origin, yaw) = survey_line(view, pose, cranial, &line);
+    let (mut axis, origin, mut yaw) = survey_line(view, pose, cranial, &line);
+    // A probe turned away from its view (a search that got lost) does not show the spine's
+    // axis: then the patient's own cranial direction stands in.
+    let c = [cranial[0] / cn, cranial[1] / cn];
+    if (axis[0] * c[0] + axis[1] * c[1]).clamp(-1.0, 1.0).acos() > plan.max_axis_turn_deg.to_radians() {
+        axis = c;
+        yaw = (-c[0]).atan2(c[1]);
+    }
     let left = [axis[1], -axis[0]];
     let n = (plan.half_width_mm / plan.step_mm).floor().max(0.0) as i64;
     let mut profile = Vec::with_capacity(2 * n as usize + 1);
@@ -98,7 +111,11 @@ pub fn find_midline(
         for a in plan.along_mm {
             let x = origin[0] + (o * left[0] + a * axis[0]) * 1e-3;
             let y = origin[1] + (o * left[1] + a * axis[1]) * 1e-3;
-            let (_, img) = image_at(x, y, yaw);
+            let (at, img) = image_at(x, y, yaw);
+            // Where the probe could not go (the patient's edge), its image is not of (x, y).
+            if (at.translation[0] - x).hypot(at.translation[1] - y) > 0.5 * plan.step_mm * 1e-3 {
+                continue;
+            }
             let Ok(rows) = bone_rows(&img, width, height, pixel_m, &plan.bone) else { continue };
             cols += rows.len();
             depths.extend(rows.iter().flatten().map(|&r| r as f64 * pixel_m * 1e3));
@@ -205,6 +222,11 @@ mod tests {
                 }
             }
         }
+        // A probe turned 60° off the spine sweeps square to the patient's cranial direction.
+        let p = probe(0.050, 0.0, 60f64.to_radians());
+        let f = find_midline(StdView::Psap, &p, [0.0, 1.0], &plan, (W, W, PX), at).unwrap();
+        assert!((f.midline_mm - (mid - 50.0)).abs() <= 1.0 && (f.shift_m[0] * 1000.0 + 29.0).abs() <= 1.0, "{f:?}");
+        assert!(f.shift_m[1].abs() < 1e-12);
         // TSP ends transverse (array across the spine): it sweeps along its normal, and its
         // line is the midline itself.
         let p = probe(0.030, 0.0, -std::f64::consts::FRAC_PI_2);

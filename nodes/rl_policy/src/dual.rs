@@ -99,8 +99,9 @@ pub struct Checks {
 /// and, where the probe is off its view's line, moves it there ([`midline_move`]); then
 /// sagittal sweeps around that pose count the levels and, where a majority says it is at
 /// another level than the goal's, move it by that many pitches ([`level_move`]). A probe
-/// moved by either searches once more from there (the steps of both searches count). Same
-/// starts and scoring as [`evaluate_view`].
+/// moved by either searches once more from there (the steps of both searches count), and the
+/// checks after that search move the probe without a third. Same starts and scoring as
+/// [`evaluate_view`].
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_view_checked(
     phantoms: &[Phantom],
@@ -113,34 +114,48 @@ pub fn evaluate_view_checked(
     agents: &mut Agents,
 ) -> Result<Vec<Case>, crate::Error> {
     let cfg = Config { step: env_cfg.step, ..cfg };
-    let (mut by_midline, mut by_levels, mut searches) = (0, 0, 0);
+    let (mut by_midline, mut by_levels, mut searches) = ([0; 2], [0; 2], 0);
     let cases = protocol(phantoms, view, env_cfg, starts, seed, |env, start, _| {
-        let ep = episode(env, start, cfg, view, agents.policy, agents.recognizer)?;
-        let (mut end, mut steps) = (ep.finish.final_pose, ep.finish.steps as usize);
+        let (mut from, mut steps) = (start, 0);
         searches += 1;
-        let mut at = end;
-        let mut moved = false;
-        if let Some(p) = checks.midline.as_ref().and_then(|plan| midline_move(env, view, &at, plan)) {
-            (at, moved) = (p, true);
-            by_midline += 1;
-        }
-        if let Some(p) = checks.levels.as_ref().and_then(|plan| level_move(env, view, &at, plan)) {
-            (at, moved) = (p, true);
-            by_levels += 1;
-        }
-        if moved {
-            let again = episode(env, at, cfg, view, agents.policy, agents.recognizer)?;
-            end = again.finish.final_pose;
-            steps += again.finish.steps as usize;
-        }
+        // At most two searches: the checks after the second move the probe without a third.
+        let mut k = 0;
+        let end = loop {
+            let ep = episode(env, from, cfg, view, agents.policy, agents.recognizer)?;
+            steps += ep.finish.steps as usize;
+            let mut at = ep.finish.final_pose;
+            let mut moved = false;
+            if let Some(p) = checks.midline.as_ref().and_then(|plan| midline_move(env, view, &at, plan)) {
+                (at, moved) = (p, true);
+                by_midline[k] += 1;
+            }
+            if let Some(p) = checks.levels.as_ref().and_then(|plan| level_move(env, view, &at, plan)) {
+                (at, moved) = (p, true);
+                by_levels[k] += 1;
+            }
+            if !moved || k == 1 {
+                break at;
+            }
+            (from, k) = (at, 1);
+        };
         env.teleport(&end);
         Ok((steps, vec![]))
     })?;
     if checks.midline.is_some() {
-        eprintln!("midline, {}: moved {by_midline} of {searches} searches onto the view's line", view.name());
+        eprintln!(
+            "midline, {}: moved {} of {searches} searches onto the view's line, and {} second searches",
+            view.name(),
+            by_midline[0],
+            by_midline[1]
+        );
     }
     if checks.levels.is_some() {
-        eprintln!("level count, {}: moved {by_levels} of {searches} searches to another level", view.name());
+        eprintln!(
+            "level count, {}: moved {} of {searches} searches to another level, and {} second searches",
+            view.name(),
+            by_levels[0],
+            by_levels[1]
+        );
     }
     Ok(cases)
 }
@@ -215,6 +230,36 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Whatever the search does, the midline check leaves the probe on its view's line: a
+    /// policy that walks at random (and a recognizer that sees background only, so the
+    /// coordinator repositions the probe at random too) ends anywhere across the back; with
+    /// `+ml` every end is within the check's tolerance of the goal's line (the anatomy's).
+    #[test]
+    fn the_checked_method_ends_on_the_views_line_whatever_the_search() {
+        use sim_probe::PhantomModel;
+        let spec = PhantomSpec { size: PhantomSize::Small, model: PhantomModel::V2, subject: 3, ..Default::default() };
+        let phs = [Phantom::generate(&spec).unwrap()];
+        let env_cfg = EnvConfig { asr: false, obs_size: 30, ..Default::default() };
+        let cfg = Config { use_recognizer: true, ..Default::default() };
+        let run = |checks: &Checks| {
+            // Actions drawn from the image's bytes and a counter: a walk that goes anywhere.
+            let mut n = 0u64;
+            let mut policy = |obs: &[u8]| {
+                n += 1;
+                (obs.iter().step_by(5).fold(n, |h, &b| h.wrapping_mul(31).wrapping_add(b as u64)) % 10) as usize
+            };
+            let mut background = |_: &[u8]| [0.0, 0.0, 0.0, 1.0];
+            let mut agents = Agents { policy: &mut policy, recognizer: &mut background };
+            evaluate_view_checked(&phs, StdView::Psap, env_cfg, cfg, checks, 8, 11, &mut agents).unwrap()
+        };
+        let plain = run(&Checks::default());
+        let checked = run(&Checks { midline: Some(coordinator::midline::MidlinePlan::default()), levels: None });
+        let tol = coordinator::midline::MidlinePlan::default().tolerance_mm;
+        let lateral = |cs: &[Case]| cs.iter().map(|c| c.offset.lateral_mm).collect::<Vec<_>>();
+        assert!(lateral(&plain).iter().any(|l| l.abs() > 2.0 * tol), "{:?}", lateral(&plain));
+        assert!(lateral(&checked).iter().all(|l| l.abs() <= tol), "{:?}", lateral(&checked));
     }
 
     /// Without the recognizer the coordinator must reproduce the environment's own episode
