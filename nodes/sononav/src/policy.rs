@@ -334,8 +334,13 @@ fn stop_on_signal() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBo
 }
 
 /// Where shipped policies live: `models/rl_policy/<view>_<asr|noasr>`.
-pub fn shipped_policy(view: StdView, asr: bool) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy").join(policy_name(view, asr))
+pub fn shipped_policy(model: PhantomModel, view: StdView, asr: bool) -> PathBuf {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy");
+    match model {
+        PhantomModel::V1 => dir.join(policy_name(view, asr)),
+        // The v2 snapshots chosen so far (models/rl_policy/v2/README.md).
+        PhantomModel::V2 => dir.join("v2").join(policy_name(view, asr)),
+    }
 }
 
 /// Loads the policy at `stem` and checks that it was trained for `view`.
@@ -391,10 +396,12 @@ pub struct EvalArgs {
     /// Instead of a split: the one patient of this subject (session 0), e.g. the demo's (17).
     #[arg(long, value_name = "SUBJECT")]
     pub patient: Option<u32>,
-    /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies.
+    /// Folder with <view>_<asr|noasr>.{safetensors,yaml}; default: the shipped policies
+    /// (models/rl_policy/; with --model v2, models/rl_policy/v2/, which has the asr ones only).
     #[arg(long)]
     pub policies: Option<PathBuf>,
-    /// View recognizer stem for the +dl methods; default: the shipped cpu weights without MSF (`cpu_nomsf`).
+    /// View recognizer stem for the +dl methods; default: the shipped cpu weights without MSF
+    /// (`cpu_nomsf`; with --model v2, `v2_cpu_nomsf`).
     #[arg(long)]
     pub recognizer: Option<PathBuf>,
     #[arg(long, value_delimiter = ',', default_value = "psl,psap,tsp")]
@@ -518,7 +525,7 @@ fn eval_method(
             let asr = m.contains("asr");
             let stem = match &a.policies {
                 Some(d) => d.join(policy_name(view, asr)),
-                None => shipped_policy(view, asr),
+                None => shipped_policy(a.source.model()?, view, asr),
             };
             let policy = load_policy(&stem, view)
                 .with_context(|| format!("policy for {} ({m}); train one with `sononav train-policy`", view.name()))?;
@@ -526,7 +533,7 @@ fn eval_method(
             let env = policy.env_config(EnvConfig { asr: false, ..cfg.env });
             let mut f = |obs: &[u8]| policy.act(obs).0;
             if m.ends_with("+dl") {
-                let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref()));
+                let rec = recognizer.get_or_insert_with(|| load_recognizer(a.recognizer.as_deref(), a.source.model()?));
                 let rec = rec.as_mut().map_err(|e| anyhow::anyhow!("{e:#}"))?;
                 let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
                 let cc = coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
@@ -797,10 +804,12 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn load_recognizer(stem: Option<&Path>) -> anyhow::Result<view_recognizer::node::Recognizer> {
-    let stem = stem
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS));
+fn load_recognizer(stem: Option<&Path>, model: PhantomModel) -> anyhow::Result<view_recognizer::node::Recognizer> {
+    let default = match model {
+        PhantomModel::V1 => view_recognizer::train::DEFAULT_WEIGHTS,
+        PhantomModel::V2 => "v2_cpu_nomsf",
+    };
+    let stem = stem.map(Path::to_path_buf).unwrap_or_else(|| view_recognizer::train::shipped(default));
     let net = view_recognizer::model::Net::load(&stem, tch::Device::cuda_if_available())
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("view recognizer {}", stem.display()))?;
