@@ -539,11 +539,8 @@ pub fn count_levels(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::test_images::{PX, W, image_over, probe};
     use scan_model::StdView;
-    use scan_model::geom::{Mat3, cross};
-
-    const W: usize = 150;
-    const PX: f64 = 0.0005;
 
     /// A spine drawn along world +y (mm): the sacrum [−120, −80] at 40 mm depth, then laminae
     /// of 25 mm (sloping 38 → 46 mm, deeper cranially) and windows of 10 mm through which the
@@ -568,35 +565,9 @@ mod tests {
         (0..5).map(|k| -75.0 + 35.0 * k as f64).collect()
     }
 
-    fn probe(x: f64, y: f64, yaw: f64) -> Pose {
-        let (s, c) = yaw.sin_cos();
-        let py = [-s, c, 0.0];
-        let pz = [0.0, 0.0, -1.0];
-        Pose::new(Mat3::from_columns(cross(py, pz), py, pz), [x, y, 0.0])
-    }
-
-    /// The image of an upright sagittal probe over [`depth_mm`] (flat skin at z = 0): tissue
-    /// with a fixed texture, a bright echo at the bone and a shadow under it.
+    /// The image of an upright sagittal probe over [`depth_mm`].
     fn image(p: &Pose) -> Vec<u8> {
-        image_over(p, depth_mm)
-    }
-
-    /// The same over any bone depth profile (mm along world y → mm deep).
-    fn image_over(p: &Pose, depth: impl Fn(f64) -> Option<f64>) -> Vec<u8> {
-        let mut img = vec![0u8; W * W];
-        for c in 0..W {
-            let w = p.transform_point([0.0, (c as f64 - (W as f64 - 1.0) / 2.0) * PX, 0.0]);
-            let bone = depth(w[1] * 1000.0).map(|d| (d / 0.5) as usize);
-            for r in 0..W {
-                let tex = ((r * 7919 + c * 104_729) % 41) as u8;
-                img[r * W + c] = match bone {
-                    Some(b) if r >= b && r < b + 3 => 230,
-                    Some(b) if r >= b + 3 => 10 + tex / 4,
-                    _ => 70 + tex,
-                };
-            }
-        }
-        img
+        image_over(p, |_, y| depth_mm(y))
     }
 
     fn image_at(x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
@@ -680,7 +651,7 @@ mod tests {
     /// `fragment_mm` depth just caudal to the sacrum, with nothing between them.
     fn hard_image_at(fragment_mm: f64, x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
         let p = probe(x, y, yaw);
-        let img = image_over(&p, |y| match y {
+        let img = image_over(&p, |_, y| match y {
             y if (-10.0..0.0).contains(&y) => Some(45.0),
             y if (-136.0..-128.0).contains(&y) => Some(fragment_mm),
             y => depth_mm(y),

@@ -50,6 +50,8 @@ pub mod levels;
 pub mod midline;
 pub mod node;
 pub mod patient;
+#[cfg(test)]
+mod test_images;
 
 use scan_model::{Action, HierarchicalStep, Outcome, Pose, Rng, StdView, StepChange, StepConfig};
 use serde::{Deserialize, Serialize};

@@ -153,17 +153,7 @@ pub fn find_midline(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use scan_model::geom::{Mat3, cross};
-
-    const W: usize = 150;
-    const PX: f64 = 0.0005;
-
-    fn probe(x: f64, y: f64, yaw: f64) -> Pose {
-        let (s, c) = yaw.sin_cos();
-        let py = [-s, c, 0.0];
-        let pz = [0.0, 0.0, -1.0];
-        Pose::new(Mat3::from_columns(cross(py, pz), py, pz), [x, y, 0.0])
-    }
+    use crate::test_images::{PX, W, image_over, probe};
 
     /// A spine along world +y with its midline at x = `mid` (mm): spinous processes 6 mm wide
     /// with their tips 18 mm deep, 20 mm long in every 35; laminae and facets 40 mm deep to
@@ -179,23 +169,8 @@ mod tests {
         }
     }
 
-    /// The image of an upright probe (flat skin at z = 0): tissue, a bright echo at the bone
-    /// and a shadow under it.
     fn image(p: &Pose, mid: f64) -> Vec<u8> {
-        let mut img = vec![0u8; W * W];
-        for c in 0..W {
-            let w = p.transform_point([0.0, (c as f64 - (W as f64 - 1.0) / 2.0) * PX, 0.0]);
-            let bone = depth_mm(mid, w[0] * 1000.0, w[1] * 1000.0).map(|d| (d / 0.5) as usize);
-            for r in 0..W {
-                let tex = ((r * 7919 + c * 104_729) % 41) as u8;
-                img[r * W + c] = match bone {
-                    Some(b) if r >= b && r < b + 3 => 230,
-                    Some(b) if r >= b + 3 => 10 + tex / 4,
-                    _ => 70 + tex,
-                };
-            }
-        }
-        img
+        image_over(p, |x, y| depth_mm(mid, x, y))
     }
 
     #[test]
