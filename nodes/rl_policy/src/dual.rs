@@ -1,7 +1,8 @@
 //! The dual-agent method in process: the coordinator core (the same state machine as the
 //! `coordinator` node) over the navigation environment, the policy deciding and the view
 //! recognizer marking candidates on each decision image. Serves `sononav evaluate
-//! --method rl+dl|rl+asr+dl` and the in-process repeat runs of the demo patient.
+//! --method rl+dl|rl+asr+dl` (with `+lc` / `+ml`, the checks after the search: [`Checks`])
+//! and the in-process repeat runs of the demo patient. Poses in metres (`world_from_probe`).
 
 use crate::env::{EnvConfig, NavEnv};
 use crate::evaluate::{Case, protocol};
@@ -169,7 +170,7 @@ pub fn level_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::l
     if c.levels_off == 0 {
         return None;
     }
-    shifted(env, end, c.shift_m)
+    Some(shifted(env, end, c.shift_m))
 }
 
 /// Where the midline sweep would move a search that ended at `end`, or None where it stays
@@ -181,15 +182,15 @@ pub fn midline_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator:
     if f.shift_m == [0.0, 0.0] {
         return None;
     }
-    shifted(env, end, f.shift_m)
+    Some(shifted(env, end, f.shift_m))
 }
 
 /// `pose` moved by (dx, dy) m on the table, back on the skin.
-fn shifted(env: &NavEnv, pose: &Pose, [dx, dy]: [f64; 2]) -> Option<Pose> {
+fn shifted(env: &NavEnv, pose: &Pose, [dx, dy]: [f64; 2]) -> Pose {
     let mut p = *pose;
     p.translation[0] += dx;
     p.translation[1] += dy;
-    Some(env.kin.on_skin(&p))
+    env.kin.on_skin(&p)
 }
 
 #[cfg(test)]
