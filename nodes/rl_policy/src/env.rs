@@ -575,7 +575,9 @@ impl NavEnv {
             };
         }
         let n = r.count(8, "env frames")?;
-        if n != FRAMES {
+        // None where the environment was never reset: a run with many volumes checkpoints
+        // before every volume has had an episode.
+        if n != FRAMES && n != 0 {
             return Err(CkptError::Mismatch { what: "env frames", got: n as u64, want: FRAMES as u64 });
         }
         let len = self.cfg.frame_len();
@@ -930,6 +932,34 @@ mod tests {
 
     fn env(asr: bool, view: StdView) -> NavEnv {
         NavEnv::new(phantom(), view, EnvConfig { asr, ..Default::default() }).unwrap()
+    }
+
+    /// A run checkpoints every volume's environment, also those no episode has used yet
+    /// (49 volumes, a stop at update 1 000): such an environment has no frames, reads back
+    /// as it was, and still steps like a fresh one once reset. Other frame counts are errors.
+    #[test]
+    fn an_environment_never_reset_goes_through_a_checkpoint() {
+        let ph = Phantom::generate(&PhantomSpec { size: PhantomSize::Small, ..Default::default() }).unwrap();
+        let cfg = EnvConfig { asr: false, obs_size: 30, ..Default::default() };
+        let fresh = NavEnv::new(&ph, StdView::Psl, cfg).unwrap();
+        let mut w = crate::ckpt::Writer::new();
+        fresh.write_state(&mut w);
+        let mut back = NavEnv::new(&ph, StdView::Psl, cfg).unwrap();
+        back.read_state(&mut crate::ckpt::Reader::new(&w.buf).unwrap()).unwrap();
+        let (mut a, mut b) = (NavEnv::new(&ph, StdView::Psl, cfg).unwrap(), back);
+        let start = a.random_start(&mut Rng::new(3));
+        assert_eq!(a.reset_at(start), b.reset_at(start));
+        for act in [Action::TransXPos, Action::RotZNeg, Action::TransYNeg] {
+            assert_eq!(a.step(act).0, b.step(act).0);
+        }
+        // Two frames of the four: a damaged checkpoint.
+        let mut env = NavEnv::new(&ph, StdView::Psl, cfg).unwrap();
+        env.reset_at(start);
+        env.frames.truncate(2);
+        let mut w = crate::ckpt::Writer::new();
+        env.write_state(&mut w);
+        let mut other = NavEnv::new(&ph, StdView::Psl, cfg).unwrap();
+        assert!(other.read_state(&mut crate::ckpt::Reader::new(&w.buf).unwrap()).is_err());
     }
 
     #[test]
