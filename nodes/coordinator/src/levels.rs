@@ -489,6 +489,11 @@ pub struct LevelCount {
     pub shift_m: [f64; 2],
     /// Each sweep's count (None where its map failed).
     pub votes: Vec<Option<i64>>,
+    /// The move (world x, y, m) to the goal's place within its level, not only its level: the
+    /// level move above plus the correction of the probe's phase between windows towards the
+    /// goal's fractional index, on the probe's own line (the median of the others where that
+    /// line gave no map).
+    pub placed_shift_m: [f64; 2],
 }
 
 /// Counts the levels around a search's end and votes: each sweep line maps the levels and
@@ -507,15 +512,18 @@ pub fn count_levels(
     let lines: &[f64] = if view == scan_model::StdView::Tsp { &plan.tsp_lines_mm } else { &plan.lines_mm };
     let mut votes = vec![];
     let mut moves: Vec<(i64, f64)> = vec![];
+    // Per line: its offset, its fractional window index at the probe and its map.
+    let mut placed: Vec<(f64, f64, LevelMap)> = vec![];
     let mut last_err = LevelError::NoSacrum;
     for &off in lines {
         let o = [origin[0] + off * 1e-3 * axis[1], origin[1] - off * 1e-3 * axis[0]];
         match survey(axis, o, yaw, plan, imaging, &mut image_at) {
             Ok((sv, map)) => {
-                let (n, shift) =
-                    levels_off(&map, sv.along_mm(pose.translation[0], pose.translation[1]), plan.goal_index[vi]);
+                let along = sv.along_mm(pose.translation[0], pose.translation[1]);
+                let (n, shift) = levels_off(&map, along, plan.goal_index[vi]);
                 votes.push(Some(n));
                 moves.push((n, shift));
+                placed.push((off, map.window_index(along), map));
             }
             Err(e) => {
                 votes.push(None);
@@ -533,7 +541,26 @@ pub fn count_levels(
     let mut shifts: Vec<f64> = moves.iter().filter(|m| m.0 == n).map(|m| m.1).collect();
     shifts.sort_by(f64::total_cmp);
     let s = if n == 0 { 0.0 } else { shifts[shifts.len() / 2] * 1e-3 };
-    Ok(LevelCount { levels_off: n, shift_m: [s * axis[0], s * axis[1]], votes })
+    // Each line's goal place is the goal's index at the level that line sees the probe at,
+    // less the vote's move: where the vote moves, to the goal; where it does not, the goal's
+    // place within the level the line sees. The probe's own line decides where it has a map:
+    // `goal_index` was calibrated on it (the lines beside it see the windows a little shifted).
+    let g = plan.goal_index[vi];
+    let fine = |(_, k, map): &(f64, f64, LevelMap)| map.position(g + (k - g).round() - n as f64) - map.position(*k);
+    let f = match placed.iter().find(|p| p.0 == 0.0) {
+        Some(own) => fine(own),
+        None => {
+            let mut all: Vec<f64> = placed.iter().map(fine).collect();
+            all.sort_by(f64::total_cmp);
+            all[all.len() / 2]
+        }
+    } * 1e-3;
+    Ok(LevelCount {
+        levels_off: n,
+        shift_m: [s * axis[0], s * axis[1]],
+        votes,
+        placed_shift_m: [f * axis[0], f * axis[1]],
+    })
 }
 
 #[cfg(test)]
@@ -622,6 +649,25 @@ mod tests {
         // The cranial direction only fixes the sign: a probe facing caudally counts the same.
         let p = probe(0.01, (goal_y + 35.0) / 1000.0, std::f64::consts::PI);
         assert_eq!(count_levels(StdView::Psl, &p, [0.0, 1.0], &plan, (W, W, PX), image_at).unwrap().levels_off, 1);
+    }
+
+    /// The placed move takes the probe to the goal's own place, whole levels and the phase
+    /// between windows together: from within a level (where the count says 0) as from one
+    /// or two levels off, to within the sweep's step of the goal (index 2: window L3/L4).
+    #[test]
+    fn the_placed_move_ends_at_the_goals_place_within_its_level() {
+        let plan = LevelPlan::default();
+        let goal_y = true_windows()[2];
+        for dy in [0.0, 9.0, -11.0, 15.0, 35.0 + 8.0, -35.0 - 6.0, 70.0 - 12.0] {
+            let p = probe(0.01, (goal_y + dy) / 1000.0, 0.0);
+            let c = count_levels(StdView::Psl, &p, [0.0, 1.0], &plan, (W, W, PX), image_at).unwrap();
+            let end = goal_y + dy + c.placed_shift_m[1] * 1000.0;
+            assert!((end - goal_y).abs() <= 3.0 && c.placed_shift_m[0].abs() < 1e-9, "{dy} mm: ends {end:.1}, {c:?}");
+            // Within a level the count does not move; the placement does.
+            if dy.abs() < 17.5 {
+                assert_eq!(c.shift_m, [0.0, 0.0], "{dy} mm");
+            }
+        }
     }
 
     #[test]

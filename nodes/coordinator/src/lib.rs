@@ -17,6 +17,8 @@
 //!   paper: `sononav evaluate --method rl+asr+dl+lc`).
 //! - [`midline`]: finding the spine's midline on a lateral sweep, and so the view's side and
 //!   line (beyond the paper: `--method rl+asr+dl+ml`).
+//! - [`place`]: standing the probe upright where those sweeps say the view is, after the
+//!   search and its checks (beyond the paper: `--method rl+asr+dl+lc+ml+fp`).
 //!
 //! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
 //! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
@@ -50,6 +52,7 @@ pub mod levels;
 pub mod midline;
 pub mod node;
 pub mod patient;
+pub mod place;
 #[cfg(test)]
 mod test_images;
 

@@ -88,12 +88,14 @@ pub fn evaluate_view(
 pub const CRANIAL: [f64; 2] = [0.0, 1.0];
 
 /// What the coordinator checks after a search, beyond the paper: the midline sweep (`+ml`,
-/// [`coordinator::midline`]) and the level count from the sacrum (`+lc`,
-/// [`coordinator::levels`]).
+/// [`coordinator::midline`]), the level count from the sacrum (`+lc`,
+/// [`coordinator::levels`]) and the placement at the end (`+fp`, [`place`]).
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Checks {
     pub midline: Option<coordinator::midline::MidlinePlan>,
     pub levels: Option<coordinator::levels::LevelPlan>,
+    /// After the last search and its checks, place the probe by the sweeps alone ([`place`]).
+    pub place: Option<coordinator::place::PlacePlan>,
 }
 
 /// The dual-agent method with checks after the search: a lateral sweep finds the midline
@@ -139,6 +141,10 @@ pub fn evaluate_view_checked(
             }
             (from, k) = (at, 1);
         };
+        let end = match &checks.place {
+            Some(plan) => place(env, view, &end, plan),
+            None => end,
+        };
         env.teleport(&end);
         Ok((steps, vec![]))
     })?;
@@ -183,6 +189,17 @@ pub fn midline_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator:
         return None;
     }
     Some(shifted(env, end, f.shift_m))
+}
+
+/// The fine placement after the search (`+fp`, [`coordinator::place`]): the probe stood
+/// upright on the skin where the sweeps say the view is; where no sweep found anything, the
+/// search's end upright.
+pub fn place(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::place::PlacePlan) -> Pose {
+    let imaging = (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
+    match coordinator::place::place(view, end, CRANIAL, plan, imaging, |x, y, yaw| env.image_at(x, y, yaw)) {
+        Ok(p) => env.kin.upright(p.x, p.y, p.yaw),
+        Err(_) => *end,
+    }
 }
 
 /// `pose` moved by (dx, dy) m on the table, back on the skin.
@@ -233,6 +250,60 @@ mod tests {
         }
     }
 
+    /// The fine placement on a v2 patient, judged on the anatomy's goal (not the sweeps'):
+    /// a probe near its view's goal, 5–8 mm across and up to 10 mm along the spine, tilted
+    /// and rocked 10°, ends upright and on the view's line; along the spine PSL ends nearer
+    /// the goal than it started, and PSAP, which the plan does not place along, stays where
+    /// the search left it. (TSP's sweeps, beside the midline, miscount on this small patient;
+    /// its along placement was chosen on the full-size select patients, where it helps.)
+    #[test]
+    fn the_fine_placement_ends_upright_on_the_line_and_near_the_goal() {
+        use scan_model::Action;
+        use sim_probe::PhantomModel;
+        let spec = PhantomSpec { size: PhantomSize::Small, model: PhantomModel::V2, subject: 3, ..Default::default() };
+        let ph = Phantom::generate(&spec).unwrap();
+        let plan = coordinator::place::PlacePlan::default();
+        let starts = [
+            (6.0, 0.0, Action::RotXPos),
+            (-7.0, 8.0, Action::RotYNeg),
+            (5.0, -9.0, Action::RotXNeg),
+            (-8.0, -4.0, Action::RotYPos),
+            (6.0, 10.0, Action::RotXNeg),
+        ];
+        for (vi, view) in StdView::ALL.into_iter().enumerate() {
+            let env = NavEnv::new(&ph, view, EnvConfig { asr: false, obs_size: 30, ..Default::default() }).unwrap();
+            let goal = ph.view(view);
+            let (mut before, mut after) = (0.0, 0.0);
+            for (lateral, along, tilt) in starts {
+                let (dx, dy) = ph.from_anatomy(lateral, along);
+                let mut p = goal.compose(&tilt.transform(0.0, 10f64.to_radians()));
+                p.translation[0] += dx / 1000.0;
+                p.translation[1] += dy / 1000.0;
+                let p = env.kin.on_skin(&p);
+                let at = place(&env, view, &p, &plan);
+                assert!(at.tilt() < 1e-9, "{view:?}: tilt {:.2}°", at.tilt().to_degrees());
+                let (lat, al) = ph.to_anatomy(
+                    (at.translation[0] - goal.translation[0]) * 1000.0,
+                    (at.translation[1] - goal.translation[1]) * 1000.0,
+                );
+                eprintln!("{view:?} from ({lateral}, {along}) mm: ends ({lat:.1}, {al:.1})");
+                assert!(lat.abs() <= 3.5, "{view:?} from ({lateral}, {along}) mm: {lat:.1} mm off the line");
+                if !plan.along[vi] {
+                    assert!((al - along).abs() <= 1.0, "{view:?} from ({lateral}, {along}) mm: moved along to {al:.1}");
+                }
+                (before, after) = (before + along.abs(), after + al.abs());
+            }
+            if plan.along[vi] && view == StdView::Psl {
+                assert!(
+                    after < 0.5 * before,
+                    "{view:?}: mean along error {:.1} mm from {:.1}",
+                    after / 5.0,
+                    before / 5.0
+                );
+            }
+        }
+    }
+
     /// Whatever the search does, the midline check leaves the probe on its view's line: a
     /// policy that walks at random (and a recognizer that sees background only, so the
     /// coordinator repositions the probe at random too) ends anywhere across the back; with
@@ -256,7 +327,8 @@ mod tests {
             evaluate_view_checked(&phs, StdView::Psap, env_cfg, cfg, checks, 8, 11, &mut agents).unwrap()
         };
         let plain = run(&Checks::default());
-        let checked = run(&Checks { midline: Some(coordinator::midline::MidlinePlan::default()), levels: None });
+        let checked =
+            run(&Checks { midline: Some(coordinator::midline::MidlinePlan::default()), ..Default::default() });
         let tol = coordinator::midline::MidlinePlan::default().tolerance_mm;
         let lateral = |cs: &[Case]| cs.iter().map(|c| c.offset.lateral_mm).collect::<Vec<_>>();
         assert!(lateral(&plain).iter().any(|l| l.abs() > 2.0 * tol), "{:?}", lateral(&plain));

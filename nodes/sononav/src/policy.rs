@@ -379,8 +379,9 @@ pub struct EvalArgs {
     /// rl+dl+lc, rl+asr+dl+lc (the same with the levels counted from the sacrum after the
     /// search, beyond the paper: `coordinator::levels`), rl+dl+ml, rl+asr+dl+ml (the probe
     /// put back on its view's line from a lateral sweep's midline: `coordinator::midline`),
-    /// rl+asr+dl+lc+ml (both), random or supervised (random and supervised are always added
-    /// as references).
+    /// rl+asr+dl+lc+ml (both), any of them +fp (the probe placed at the end where the sweeps
+    /// say the view is, upright: `coordinator::place`), random or supervised (random and
+    /// supervised are always added as references).
     #[arg(long, value_delimiter = ',', default_value = "rl+asr")]
     pub method: Vec<String>,
     #[command(flatten)]
@@ -521,7 +522,7 @@ fn eval_method(
             &mut Mover::Supervised,
         ),
         m if rl_method(m).is_some() => {
-            let (m, counted, midline) = rl_method(m).expect("checked");
+            let (m, checked) = rl_method(m).expect("checked");
             let asr = m.contains("asr");
             let stem = match &a.policies {
                 Some(d) => d.join(policy_name(view, asr)),
@@ -538,10 +539,11 @@ fn eval_method(
                 let mut r = |img: &[u8]| rec.probabilities(img, 150, 150).map(f64::from);
                 let cc = coordinator::Config { use_recognizer: true, seed: a.protocol.seed, ..Default::default() };
                 let mut agents = rl_policy::dual::Agents { policy: &mut f, recognizer: &mut r };
-                if counted || midline {
+                if checked != Suffixes::default() {
                     let checks = rl_policy::dual::Checks {
-                        midline: midline.then(coordinator::midline::MidlinePlan::default),
-                        levels: counted.then(coordinator::levels::LevelPlan::default),
+                        midline: checked.ml.then(coordinator::midline::MidlinePlan::default),
+                        levels: checked.lc.then(coordinator::levels::LevelPlan::default),
+                        place: checked.fp.then(coordinator::place::PlacePlan::default),
                     };
                     rl_policy::dual::evaluate_view_checked(
                         phs,
@@ -562,7 +564,7 @@ fn eval_method(
         }
         other => {
             bail!(
-                "--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl (each +dl one with +lc, +ml or +lc+ml), random or supervised"
+                "--method {other:?}: rl, rl+asr, rl+dl, rl+asr+dl (each +dl one with any of +lc, +ml, +fp), random or supervised"
             )
         }
     };
@@ -570,20 +572,32 @@ fn eval_method(
 }
 
 /// An RL method's name split into the policy's part (rl, rl+asr, rl+dl, rl+asr+dl) and the
-/// checks after the search (`+lc`, `+ml`, in either order, only with `+dl`), or None.
-fn rl_method(m: &str) -> Option<(&str, bool, bool)> {
-    let (mut base, mut lc, mut ml) = (m, false, false);
+/// checks after the search (`+lc`, `+ml`, `+fp`, in any order, only with `+dl`), or None.
+fn rl_method(m: &str) -> Option<(&str, Suffixes)> {
+    let (mut base, mut k) = (m, Suffixes::default());
     loop {
-        if let Some(b) = base.strip_suffix("+lc").filter(|_| !lc) {
-            (base, lc) = (b, true);
-        } else if let Some(b) = base.strip_suffix("+ml").filter(|_| !ml) {
-            (base, ml) = (b, true);
+        if let Some(b) = base.strip_suffix("+lc").filter(|_| !k.lc) {
+            (base, k.lc) = (b, true);
+        } else if let Some(b) = base.strip_suffix("+ml").filter(|_| !k.ml) {
+            (base, k.ml) = (b, true);
+        } else if let Some(b) = base.strip_suffix("+fp").filter(|_| !k.fp) {
+            (base, k.fp) = (b, true);
         } else {
             break;
         }
     }
-    let ok = matches!(base, "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl") && (base.ends_with("+dl") || !(lc || ml));
-    ok.then_some((base, lc, ml))
+    let ok =
+        matches!(base, "rl" | "rl+asr" | "rl+dl" | "rl+asr+dl") && (base.ends_with("+dl") || k == Suffixes::default());
+    ok.then_some((base, k))
+}
+
+/// The checks an RL method's name asks for after the search: the level count (`+lc`), the
+/// midline sweep (`+ml`) and the fine placement (`+fp`), in any order.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Suffixes {
+    lc: bool,
+    ml: bool,
+    fp: bool,
 }
 
 /// results.md, results.json, cases.csv and steps.csv of an evaluation in `dir`.
@@ -945,16 +959,29 @@ pub fn bench_policy(reps: usize, threads: i32) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::rl_method;
+    use super::{Suffixes, rl_method};
 
     #[test]
     fn rl_methods_take_the_checks_only_after_the_recognizer() {
-        assert_eq!(rl_method("rl+asr"), Some(("rl+asr", false, false)));
-        assert_eq!(rl_method("rl+asr+dl+lc"), Some(("rl+asr+dl", true, false)));
-        assert_eq!(rl_method("rl+dl+ml"), Some(("rl+dl", false, true)));
-        assert_eq!(rl_method("rl+asr+dl+lc+ml"), Some(("rl+asr+dl", true, true)));
-        assert_eq!(rl_method("rl+asr+dl+ml+lc"), Some(("rl+asr+dl", true, true)));
-        for bad in ["rl+asr+ml", "rl+lc", "rl+asr+dl+ml+ml", "rl+asr+dl+lc+lc", "random+ml", "", "+ml"] {
+        let k = |lc, ml, fp| Suffixes { lc, ml, fp };
+        assert_eq!(rl_method("rl+asr"), Some(("rl+asr", k(false, false, false))));
+        assert_eq!(rl_method("rl+asr+dl+lc"), Some(("rl+asr+dl", k(true, false, false))));
+        assert_eq!(rl_method("rl+dl+ml"), Some(("rl+dl", k(false, true, false))));
+        assert_eq!(rl_method("rl+asr+dl+lc+ml"), Some(("rl+asr+dl", k(true, true, false))));
+        assert_eq!(rl_method("rl+asr+dl+ml+lc"), Some(("rl+asr+dl", k(true, true, false))));
+        assert_eq!(rl_method("rl+asr+dl+fp"), Some(("rl+asr+dl", k(false, false, true))));
+        assert_eq!(rl_method("rl+asr+dl+lc+ml+fp"), Some(("rl+asr+dl", k(true, true, true))));
+        for bad in [
+            "rl+asr+ml",
+            "rl+lc",
+            "rl+fp",
+            "rl+asr+dl+ml+ml",
+            "rl+asr+dl+lc+lc",
+            "rl+asr+dl+fp+fp",
+            "random+ml",
+            "",
+            "+ml",
+        ] {
             assert_eq!(rl_method(bad), None, "{bad}");
         }
     }
