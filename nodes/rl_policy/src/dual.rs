@@ -252,10 +252,10 @@ mod tests {
 
     /// The fine placement on a v2 patient, judged on the anatomy's goal (not the sweeps'):
     /// a probe near its view's goal, 5–8 mm across and up to 10 mm along the spine, tilted
-    /// and rocked 10°, ends upright and on the view's line; along the spine PSL ends nearer
-    /// the goal than it started, and PSAP, which the plan does not place along, stays where
-    /// the search left it. (TSP's sweeps, beside the midline, miscount on this small patient;
-    /// its along placement was chosen on the full-size select patients, where it helps.)
+    /// and rocked 10°, ends upright and on the view's line; along the spine PSL and PSAP (by
+    /// PSL's line) end nearer the goal than they started. (TSP's sweeps, beside the midline,
+    /// miscount on this small patient; its along placement was chosen on the full-size select
+    /// patients, where it helps.)
     #[test]
     fn the_fine_placement_ends_upright_on_the_line_and_near_the_goal() {
         use scan_model::Action;
@@ -288,12 +288,9 @@ mod tests {
                 );
                 eprintln!("{view:?} from ({lateral}, {along}) mm: ends ({lat:.1}, {al:.1})");
                 assert!(lat.abs() <= 3.5, "{view:?} from ({lateral}, {along}) mm: {lat:.1} mm off the line");
-                if !plan.along[vi] {
-                    assert!((al - along).abs() <= 1.0, "{view:?} from ({lateral}, {along}) mm: moved along to {al:.1}");
-                }
                 (before, after) = (before + along.abs(), after + al.abs());
             }
-            if plan.along[vi] && view == StdView::Psl {
+            if plan.along[vi].is_some() && view != StdView::Tsp {
                 assert!(
                     after < 0.5 * before,
                     "{view:?}: mean along error {:.1} mm from {:.1}",
