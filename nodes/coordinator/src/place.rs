@@ -1,8 +1,8 @@
 //! The fine placement after a search, beyond the paper (`sononav evaluate --method
 //! rl+asr+dl+lc+ml+fp`): where the sweeps say the view is, whatever the checks' tolerances.
 //! The lateral sweep ([`crate::midline`]) puts the probe on its view's line; the sagittal
-//! sweeps from there ([`crate::levels`]) move it to the goal's place within its level (PSAP
-//! by the map of PSL's line, beside it); and the probe
+//! sweeps from there ([`crate::levels`]) move it to the goal's place within its level (PSL
+//! and TSP: [`PlacePlan::along`]); and the probe
 //! stands upright, square to the table as the sweeps image (on the v2 patients every view
 //! is taken so), its array turned as the search left it.
 //!
@@ -21,13 +21,14 @@ pub struct PlacePlan {
     pub midline: MidlinePlan,
     pub levels: LevelPlan,
     /// Per view (PSL, PSAP, TSP): the view whose line's level map places it along the spine
-    /// (at that view's goal index), or None. PSAP's goal lies at the height of PSL's (both
-    /// at the interlaminar window below their level: `sim_probe::v2::view_site`), and PSL's
-    /// line over the laminae maps the windows more sharply than PSAP's own over the articular
-    /// processes. A view is only placed by one imaged the same way (sagittal by sagittal).
-    /// Chosen on the select split (8 held-out subjects, 96 searches per view of the shipped
-    /// v2 policies, `rl+asr+dl+lc+ml+fp`): PSL 3.19 mm by its own line against 3.73 without;
-    /// PSAP 3.77 by PSL's, 6.48 by its own, 3.94 without; TSP 5.07 by its own, 7.57 without.
+    /// (at that view's goal index), or None. A view is only placed by one imaged the same way
+    /// (sagittal by sagittal). Chosen on the select split (8 held-out subjects, 96 searches
+    /// per view of the shipped v2 policies, `rl+asr+dl+lc+ml+fp`): PSL 3.19 mm by its own
+    /// line against 3.73 without, TSP 5.07 against 7.57; PSAP 3.94 without, 6.48 by its own
+    /// line (over the articular processes it maps the windows less sharply than the search
+    /// finds its place) and 3.77 by PSL's (its goal lies at the height of PSL's: both at the
+    /// interlaminar window below their level, `sim_probe::v2::view_site`), which is within
+    /// the SE (0.6 mm) of none: PSAP is not placed along.
     pub along: [Option<StdView>; 3],
 }
 
@@ -36,7 +37,7 @@ impl Default for PlacePlan {
         PlacePlan {
             midline: MidlinePlan::default(),
             levels: LevelPlan::default(),
-            along: [Some(StdView::Psl), Some(StdView::Psl), Some(StdView::Tsp)],
+            along: [Some(StdView::Psl), None, Some(StdView::Tsp)],
         }
     }
 }
