@@ -87,9 +87,8 @@ pub fn find_midline(
     (width, height, pixel_m): (usize, usize, f64),
     mut image_at: impl FnMut(f64, f64, f64) -> (Pose, Vec<u8>),
 ) -> Result<MidlineFix, LevelError> {
-    let finite = pose.translation.iter().chain(pose.rotation.0.iter().flatten()).all(|v| v.is_finite());
     let cn = cranial[0].hypot(cranial[1]);
-    if !(finite && cn.is_finite() && cn > 1e-9) {
+    if !(pose.is_finite() && cn.is_finite() && cn > 1e-9) {
         return Err(LevelError::BadAxis);
     }
     // The spine's axis at the probe (sagittal for PSL / PSAP, the array's normal for TSP).

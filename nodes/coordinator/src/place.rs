@@ -2,15 +2,15 @@
 //! rl+asr+dl+lc+ml+fp`): where the sweeps say the view is, whatever the checks' tolerances.
 //! The lateral sweep ([`crate::midline`]) puts the probe on its view's line; the sagittal
 //! sweeps from there ([`crate::levels`]) move it to the goal's place within its level (PSL
-//! and TSP: [`PlacePlan::along`]); and the probe
-//! stands upright, square to the table as the sweeps image (on the v2 patients every view
-//! is taken so), its array turned as the search left it.
+//! and TSP: [`PlacePlan::along`]); and the probe stands upright, square to the table as the
+//! sweeps image (on the v2 patients every view is taken so), its array turned as the search
+//! left it.
 //!
 //! Inputs: the search's end pose (metres, `world_from_probe`), the patient's cranial
 //! direction (world x, y) and an imager as in [`crate::midline::find_midline`]. Output: where
 //! to stand the probe upright (world x, y in m, yaw in rad); the caller puts it on the skin.
 
-use crate::levels::{LevelPlan, count_levels, survey_line};
+use crate::levels::{LevelPlan, count_levels};
 use crate::midline::{MidlinePlan, find_midline};
 use scan_model::{Pose, StdView};
 
@@ -20,25 +20,17 @@ pub struct PlacePlan {
     /// The lateral sweep; its tolerance is not used (the probe always goes onto the line).
     pub midline: MidlinePlan,
     pub levels: LevelPlan,
-    /// Per view (PSL, PSAP, TSP): the view whose line's level map places it along the spine
-    /// (at that view's goal index), or None. A view is only placed by one imaged the same way
-    /// (sagittal by sagittal). Chosen on the select split (8 held-out subjects, 96 searches
-    /// per view of the shipped v2 policies, `rl+asr+dl+lc+ml+fp`): PSL 3.19 mm by its own
-    /// line against 3.73 without, TSP 5.07 against 7.57; PSAP 3.94 without, 6.48 by its own
-    /// line (over the articular processes it maps the windows less sharply than the search
-    /// finds its place) and 3.77 by PSL's (its goal lies at the height of PSL's: both at the
-    /// interlaminar window below their level, `sim_probe::v2::view_site`), which is within
-    /// the SE (0.6 mm) of none: PSAP is not placed along.
-    pub along: [Option<StdView>; 3],
+    /// Per view (PSL, PSAP, TSP): whether the level map of the view's own line places it
+    /// along the spine. Chosen on the select split (8 held-out subjects, 96 searches per view
+    /// of the shipped v2 policies, `rl+asr+dl+lc+ml+fp`): PSL 3.19 mm with it against 3.73
+    /// without, TSP 5.07 against 7.57; PSAP 6.48 against 3.94 (its line, over the articular
+    /// processes, maps the windows less sharply than its searches find their place).
+    pub along: [bool; 3],
 }
 
 impl Default for PlacePlan {
     fn default() -> Self {
-        PlacePlan {
-            midline: MidlinePlan::default(),
-            levels: LevelPlan::default(),
-            along: [Some(StdView::Psl), None, Some(StdView::Tsp)],
-        }
+        PlacePlan { midline: MidlinePlan::default(), levels: LevelPlan::default(), along: [true, false, true] }
     }
 }
 
@@ -67,8 +59,7 @@ pub fn place(
     imaging: (usize, usize, f64),
     mut image_at: impl FnMut(f64, f64, f64) -> (Pose, Vec<u8>),
 ) -> Result<Placement, crate::levels::LevelError> {
-    let finite = pose.translation.iter().chain(pose.rotation.0.iter().flatten()).all(|v| v.is_finite());
-    if !finite {
+    if !pose.is_finite() {
         return Err(crate::levels::LevelError::BadAxis);
     }
     let mut at = *pose;
@@ -80,24 +71,17 @@ pub fn place(
         -f.off_mm * 1e-3
     });
     let vi = StdView::ALL.iter().position(|v| *v == view).unwrap_or(0);
-    let along_m = plan.along[vi].and_then(|by| {
-        // The map is made on `by`'s line, beside the probe's where `by` is another view.
-        let wi = StdView::ALL.iter().position(|v| *v == by).unwrap_or(vi);
-        let (axis, _, _) = survey_line(view, &at, cranial, &plan.levels);
-        let left = [axis[1], -axis[0]];
-        let m = &plan.midline;
-        let d = (m.side[wi] * m.goal_lateral_mm[wi] - m.side[vi] * m.goal_lateral_mm[vi]) * 1e-3;
-        let mut on = at;
-        on.translation[0] += d * left[0];
-        on.translation[1] += d * left[1];
-        count_levels(by, &on, cranial, &plan.levels, imaging, &mut image_at).ok().map(|c| {
+    let along_m = if plan.along[vi] {
+        count_levels(view, &at, cranial, &plan.levels, imaging, &mut image_at).ok().map(|c| {
             let [dx, dy] = c.placed_shift_m;
             at.translation[0] += dx;
             at.translation[1] += dy;
             let c_n = cranial[0].hypot(cranial[1]).max(1e-12);
             (dx * cranial[0] + dy * cranial[1]) / c_n
         })
-    });
+    } else {
+        None
+    };
     // The array's direction on the table: the yaw `upright` takes.
     let r = &at.rotation.0;
     Ok(Placement { x: at.translation[0], y: at.translation[1], yaw: (-r[0][1]).atan2(r[1][1]), lateral_m, along_m })
@@ -129,7 +113,7 @@ mod tests {
     /// along the spine) stays at its height.
     #[test]
     fn the_probe_goes_onto_its_line_turned_as_it_was() {
-        let plan = PlacePlan { along: [None; 3], ..Default::default() };
+        let plan = PlacePlan { along: [false; 3], ..Default::default() };
         let line = plan.midline.goal_lateral_mm[1];
         for x_mm in [-25.0, -9.0, -3.0, 6.0, 14.0, 20.0, 33.0] {
             let yaw = 0.05;

@@ -253,18 +253,16 @@ mod tests {
     /// The fine placement on a v2 patient, judged on the anatomy's goal (not the sweeps'):
     /// a probe near its view's goal, 5–8 mm across and up to 10 mm along the spine, tilted
     /// and rocked 10°, ends upright and on the view's line; along the spine PSL ends nearer
-    /// the goal than it started, PSAP stays where it was, and PSAP placed by PSL's line (a
-    /// plan the default does not take) ends nearer too. (TSP's sweeps, beside the midline,
-    /// miscount on this small patient; its along placement was chosen on the full-size
-    /// select patients, where it helps.)
+    /// the goal than it started, and PSAP, which the plan does not place along, stays where
+    /// the search left it. (TSP's sweeps, beside the midline, miscount on this small patient;
+    /// its along placement was chosen on the full-size select patients, where it helps.)
     #[test]
     fn the_fine_placement_ends_upright_on_the_line_and_near_the_goal() {
         use scan_model::Action;
         use sim_probe::PhantomModel;
         let spec = PhantomSpec { size: PhantomSize::Small, model: PhantomModel::V2, subject: 3, ..Default::default() };
         let ph = Phantom::generate(&spec).unwrap();
-        let default = coordinator::place::PlacePlan::default();
-        let by_psl = coordinator::place::PlacePlan { along: [None, Some(StdView::Psl), None], ..default };
+        let plan = coordinator::place::PlacePlan::default();
         let starts = [
             (6.0, 0.0, Action::RotXPos),
             (-7.0, 8.0, Action::RotYNeg),
@@ -272,10 +270,7 @@ mod tests {
             (-8.0, -4.0, Action::RotYPos),
             (6.0, 10.0, Action::RotXNeg),
         ];
-        let cases =
-            [(StdView::Psl, default), (StdView::Psap, default), (StdView::Tsp, default), (StdView::Psap, by_psl)];
-        for (view, plan) in cases {
-            let vi = StdView::ALL.iter().position(|v| *v == view).unwrap();
+        for (vi, view) in StdView::ALL.into_iter().enumerate() {
             let env = NavEnv::new(&ph, view, EnvConfig { asr: false, obs_size: 30, ..Default::default() }).unwrap();
             let goal = ph.view(view);
             let (mut before, mut after) = (0.0, 0.0);
@@ -293,12 +288,12 @@ mod tests {
                 );
                 eprintln!("{view:?} from ({lateral}, {along}) mm: ends ({lat:.1}, {al:.1})");
                 assert!(lat.abs() <= 3.5, "{view:?} from ({lateral}, {along}) mm: {lat:.1} mm off the line");
-                if plan.along[vi].is_none() {
+                if !plan.along[vi] {
                     assert!((al - along).abs() <= 1.0, "{view:?} from ({lateral}, {along}) mm: moved along to {al:.1}");
                 }
                 (before, after) = (before + along.abs(), after + al.abs());
             }
-            if plan.along[vi].is_some() && view != StdView::Tsp {
+            if plan.along[vi] && view == StdView::Psl {
                 assert!(
                     after < 0.5 * before,
                     "{view:?}: mean along error {:.1} mm from {:.1}",
