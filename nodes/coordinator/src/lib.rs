@@ -19,6 +19,8 @@
 //!   line (beyond the paper: `--method rl+asr+dl+ml`).
 //! - [`place`]: standing the probe upright where those sweeps say the view is, after the
 //!   search and its checks (beyond the paper: `--method rl+asr+dl+lc+ml+fp`).
+//! - [`checks`]: those three as one chain after a search, the same in process and in the node
+//!   (its parameter `checks`: the robot moves for every sweep image).
 //!
 //! The states × events table ([`Machine::handle`]; `·` = ignored, `d` = dropped with a
 //! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
@@ -47,12 +49,16 @@
 //! back within `resume_timeout_s` with the probe where it was held, the goal goes on (at most
 //! `max_resumes` times per goal); otherwise it is aborted with the reason.
 
+pub mod checks;
 pub mod inproc;
 pub mod levels;
 pub mod midline;
 pub mod node;
+#[cfg(test)]
+mod node_checks_tests;
 pub mod patient;
 pub mod place;
+pub mod sweep;
 #[cfg(test)]
 mod test_images;
 

@@ -8,7 +8,8 @@
 //! node advances its frame stack on it — and at `status_hz`), `/viz/markers`, the action's
 //! feedback and result.
 //! Parameters: the patient (`volume`, the file sim_probe images; required: the coordinator
-//! follows its skin), `tick_hz`, `status_hz`, `min_nonzero`, topics, and `scan.*` (the core's
+//! follows its skin), `tick_hz`, `status_hz`, `min_nonzero`, topics, `checks` (the sweeps after
+//! each search, beyond the paper; [`coordinator::checks`]), `cranial`, and `scan.*` (the core's
 //! [`coordinator::Config`]: step limit, tolerances, timeouts, candidate threshold).
 
 use anyhow::Context;
@@ -51,6 +52,13 @@ struct Config {
     markers_topic: String,
     /// A phantom's views.yaml: its ground-truth views are drawn too (empty = none).
     views: String,
+    /// The checks after each search, beyond the paper: `lc`, `ml`, `fp` joined by `+`, as in
+    /// `sononav evaluate --method rl+asr+dl+lc+ml+fp` (empty = none, the paper's workflow).
+    /// Their plans are calibrated on the v2 patients. Each sweep image is a robot move.
+    checks: String,
+    /// The patient's cranial direction in `world_frame` (x, y): the sweeps' axis. The
+    /// simulated patients lie along +y.
+    cranial: [f64; 2],
     scan: coordinator::Config,
 }
 
@@ -72,6 +80,8 @@ impl Default for Config {
             action: "/scan/acquire_view".into(),
             markers_topic: "/viz/markers".into(),
             views: String::new(),
+            checks: String::new(),
+            cranial: [0.0, 1.0],
             scan: coordinator::Config::default(),
         }
     }
@@ -171,7 +181,18 @@ async fn start(mut node: RosNode, cfg: Config) -> anyhow::Result<()> {
     let markers = node.publisher::<MarkerArray>(&cfg.markers_topic, qos::reliable())?;
     let server = node.action_server(&cfg.action, "sononav_msgs/action/AcquireView")?;
     tracing::info!("action {} ready; targets on {}", cfg.action, target.topic());
-    let node_cfg = NodeConfig { world_frame: cfg.world_frame.clone(), min_nonzero: cfg.min_nonzero };
+    let checks = coordinator::checks::Checks::parse(&cfg.checks).context("parameter `checks`")?;
+    let [cx, cy] = cfg.cranial;
+    anyhow::ensure!(
+        cx.is_finite() && cy.is_finite() && cx.hypot(cy) > 1e-6,
+        "cranial {:?} must be a direction",
+        cfg.cranial
+    );
+    if checks.any() {
+        tracing::info!("checks after each search: {}", cfg.checks);
+    }
+    let node_cfg =
+        NodeConfig { world_frame: cfg.world_frame.clone(), min_nonzero: cfg.min_nonzero, checks, cranial: cfg.cranial };
     let mut core = CoordinatorNode::new(node_cfg, m, truth);
     let mut io = DdsIo { node, inputs, server, target, status, markers };
     run(&mut io, &mut core).await;

@@ -54,7 +54,16 @@ fn node() -> CoordinatorNode {
     let skin = SkinMap { x0: 0.0, y0: 0.0, dx: 0.01, dy: 0.01, nx: 21, ny: 21, heights: vec![0.1; 441] };
     let kin = ProbeKinematics::new(skin);
     let m = Machine::new(Config::default(), SkinPatient::new(kin, Some(Config::default().max_move()))).unwrap();
-    CoordinatorNode::new(NodeConfig { world_frame: "lbr_link_0".into(), min_nonzero: 0.3 }, m, vec![])
+    CoordinatorNode::new(
+        NodeConfig {
+            world_frame: "lbr_link_0".into(),
+            min_nonzero: 0.3,
+            checks: Default::default(),
+            cranial: [0.0, 1.0],
+        },
+        m,
+        vec![],
+    )
 }
 
 fn start_pose() -> Pose {

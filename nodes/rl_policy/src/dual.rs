@@ -87,21 +87,16 @@ pub fn evaluate_view(
 /// The patients' cranial direction in the world frame: the simulated patients lie along +y.
 pub const CRANIAL: [f64; 2] = [0.0, 1.0];
 
-/// What the coordinator checks after a search, beyond the paper: the midline sweep (`+ml`,
-/// [`coordinator::midline`]), the level count from the sacrum (`+lc`,
-/// [`coordinator::levels`]) and the placement at the end (`+fp`, [`place`]).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Checks {
-    pub midline: Option<coordinator::midline::MidlinePlan>,
-    pub levels: Option<coordinator::levels::LevelPlan>,
-    /// After the last search and its checks, place the probe by the sweeps alone ([`place`]).
-    pub place: Option<coordinator::place::PlacePlan>,
-}
+/// What the coordinator checks after a search, beyond the paper: the midline sweep (`+ml`),
+/// the level count from the sacrum (`+lc`) and the placement at the end (`+fp`); the chain
+/// is [`coordinator::checks`], the same one the node runs.
+pub use coordinator::checks::Checks;
 
 /// The dual-agent method with checks after the search: a lateral sweep finds the midline
 /// and, where the probe is off its view's line, moves it there ([`midline_move`]); then
 /// sagittal sweeps around that pose count the levels and, where a majority says it is at
-/// another level than the goal's, move it by that many pitches ([`level_move`]). A probe
+/// another level than the goal's, move it by that many pitches
+/// ([`coordinator::checks::level_move`]). A probe
 /// moved by either searches once more from there (the steps of both searches count), and the
 /// checks after that search move the probe without a third. Same starts and scoring as
 /// [`evaluate_view`].
@@ -126,16 +121,10 @@ pub fn evaluate_view_checked(
         let end = loop {
             let ep = episode(env, from, cfg, view, agents.policy, agents.recognizer)?;
             steps += ep.finish.steps as usize;
-            let mut at = ep.finish.final_pose;
-            let mut moved = false;
-            if let Some(p) = checks.midline.as_ref().and_then(|plan| midline_move(env, view, &at, plan)) {
-                (at, moved) = (p, true);
-                by_midline[k] += 1;
-            }
-            if let Some(p) = checks.levels.as_ref().and_then(|plan| level_move(env, view, &at, plan)) {
-                (at, moved) = (p, true);
-                by_levels[k] += 1;
-            }
+            let c = check_search(env, view, &ep.finish.final_pose, checks);
+            by_midline[k] += usize::from(c.by_midline);
+            by_levels[k] += usize::from(c.by_levels);
+            let (at, moved) = (c.pose, c.moved());
             if !moved || k == 1 {
                 break at;
             }
@@ -167,47 +156,27 @@ pub fn evaluate_view_checked(
     Ok(cases)
 }
 
-/// Where the level count would move a search that ended at `end`, or None where it stays
-/// (the count says 0, or no sweep gave a map: then the search's own end stands).
-pub fn level_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::levels::LevelPlan) -> Option<Pose> {
-    let imaging = (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
-    let c = coordinator::levels::count_levels(view, end, CRANIAL, plan, imaging, |x, y, yaw| env.image_at(x, y, yaw))
-        .ok()?;
-    if c.levels_off == 0 {
-        return None;
-    }
-    Some(shifted(env, end, c.shift_m))
+const IMAGING: coordinator::checks::Imaging =
+    (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
+
+/// The checks after a search that ended at `end` ([`coordinator::checks::check_search`]).
+pub fn check_search(env: &NavEnv, view: StdView, end: &Pose, checks: &Checks) -> coordinator::checks::Checked {
+    coordinator::checks::check_search(view, end, &env.kin, CRANIAL, checks, IMAGING, |x, y, yaw| {
+        env.image_at(x, y, yaw)
+    })
 }
 
 /// Where the midline sweep would move a search that ended at `end`, or None where it stays
 /// (on its view's line within tolerance, or the sweep found no midline).
 pub fn midline_move(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::midline::MidlinePlan) -> Option<Pose> {
-    let imaging = (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
-    let f = coordinator::midline::find_midline(view, end, CRANIAL, plan, imaging, |x, y, yaw| env.image_at(x, y, yaw))
-        .ok()?;
-    if f.shift_m == [0.0, 0.0] {
-        return None;
-    }
-    Some(shifted(env, end, f.shift_m))
+    coordinator::checks::midline_move(view, end, &env.kin, CRANIAL, plan, IMAGING, |x, y, yaw| env.image_at(x, y, yaw))
 }
 
 /// The fine placement after the search (`+fp`, [`coordinator::place`]): the probe stood
 /// upright on the skin where the sweeps say the view is; where no sweep found anything, the
-/// search's end upright.
+/// search's end.
 pub fn place(env: &NavEnv, view: StdView, end: &Pose, plan: &coordinator::place::PlacePlan) -> Pose {
-    let imaging = (scan_model::image::SIZE, scan_model::image::SIZE, scan_model::image::PIXEL_M);
-    match coordinator::place::place(view, end, CRANIAL, plan, imaging, |x, y, yaw| env.image_at(x, y, yaw)) {
-        Ok(p) => env.kin.upright(p.x, p.y, p.yaw),
-        Err(_) => *end,
-    }
-}
-
-/// `pose` moved by (dx, dy) m on the table, back on the skin.
-fn shifted(env: &NavEnv, pose: &Pose, [dx, dy]: [f64; 2]) -> Pose {
-    let mut p = *pose;
-    p.translation[0] += dx;
-    p.translation[1] += dy;
-    env.kin.on_skin(&p)
+    coordinator::checks::placed(view, end, &env.kin, CRANIAL, plan, IMAGING, |x, y, yaw| env.image_at(x, y, yaw))
 }
 
 #[cfg(test)]
