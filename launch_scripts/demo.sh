@@ -17,8 +17,11 @@
 # Environment: ROS_DOMAIN_ID (default 42), SONONAV_DEMO_OUT, SONONAV_MAX_STEPS (default 120),
 # SONONAV_DEMO_SUBJECT (default 17), SONONAV_DEMO_SEED (the starts; default 0),
 # SONONAV_DEMO_REPEAT (rounds of the three views; default 1), SONONAV_DEMO_MODEL (the virtual
-# patient, v1 or v2; default v1), SONONAV_POLICY (policy stem with {view}; default the shipped
-# policies) and SONONAV_RECOGNIZER (recognizer stem; default the shipped cpu_nomsf).
+# patient, v1 or v2; default v1), SONONAV_POLICY (policy stem with {view}), SONONAV_RECOGNIZER
+# (recognizer stem) and SONONAV_CHECKS (the coordinator's checks after each search, e.g.
+# lc+ml+fp; empty = none). Defaults: for v1 the shipped cpu policies and cpu_nomsf, no checks;
+# for v2 models/rl_policy/v2/{view}_asr, v2_cpu_nomsf and lc+ml+fp (the checks' plans are
+# calibrated on v2 patients).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -41,6 +44,13 @@ BIN="$ROOT/target/debug"
 SUBJECT="${SONONAV_DEMO_SUBJECT:-17}"
 MODEL="${SONONAV_DEMO_MODEL:-v1}"
 PH="$OUT/phantom_subject$SUBJECT"
+if [ "$MODEL" = v2 ]; then
+    V2_POLICY="$ROOT/models/rl_policy/v2/{view}_asr"
+    export SONONAV_POLICY="${SONONAV_POLICY-$V2_POLICY}"
+    export SONONAV_RECOGNIZER="${SONONAV_RECOGNIZER-$ROOT/models/view_recognizer/v2_cpu_nomsf}"
+    export SONONAV_CHECKS="${SONONAV_CHECKS-lc+ml+fp}"
+fi
+[ -z "${SONONAV_CHECKS:-}" ] || say "checks after each search: $SONONAV_CHECKS (each sweep image is a robot move: minutes per view)"
 [ "$MODEL" = v1 ] || PH="$OUT/phantom_${MODEL}_subject$SUBJECT"
 if [ ! -f "$PH/phantom.mha" ]; then
     say "generating the demo's patient (subject $SUBJECT, $MODEL)"
@@ -66,7 +76,10 @@ trap stop_graph EXIT
 
 say "acquiring PSL, PSAP and TSP, each from a random start ≥ 30 mm and 30° from it"
 status=0
-"$BIN/sononav" acquire psl psap tsp --max-steps "${SONONAV_MAX_STEPS:-120}" \
+# The sweeps of the checks take minutes per view: a longer limit per view with them.
+TIMEOUT=600
+[ -z "${SONONAV_CHECKS:-}" ] || TIMEOUT=1800
+"$BIN/sononav" acquire psl psap tsp --max-steps "${SONONAV_MAX_STEPS:-120}" --timeout "$TIMEOUT" \
     --start-away 30,30 --seed "${SONONAV_DEMO_SEED:-0}" --repeat "${SONONAV_DEMO_REPEAT:-1}" \
     --phantom "$PH" --out "$OUT" || status=$?
 

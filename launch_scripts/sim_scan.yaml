@@ -60,6 +60,10 @@ nodes:
       volume: "${SONONAV_PHANTOM}"
       # Ground-truth views drawn on /viz/markers (a phantom's views.yaml; empty = none).
       views: "${SONONAV_VIEWS:-}"
+      # The checks after each search, beyond the paper (lc, ml, fp joined by +, as in
+      # `sononav evaluate --method rl+asr+dl+lc+ml+fp`; empty = the paper's workflow). Their
+      # plans are calibrated on the v2 patients; each sweep image is a robot move.
+      checks: "${SONONAV_CHECKS:-}"
       # Impedance control leaves the probe up to ~1.3 mm off a tilted target (5 N / 2000 N/m).
       scan.arrive_mm: 1.5
       scan.arrive_deg: 1.0

@@ -26,13 +26,13 @@
 //! diagnostic when out of order or malformed; `e` = an answer that overtook its image is kept,
 //! bounded, and replayed when that image becomes the decision image):
 //!
-//! | state \ event    | Goal          | Cancel         | Pose                       | Image                         | Decision / Recognition            | Tick                         | GuardRejected / CouplingLost |
+//! | state \ event    | Goal          | Cancel         | Pose                       | Image                         | Decision / Recognition            | Tick                         | GuardRejected / CouplingLost (`u`: an unreachable target) |
 //! |------------------|---------------|----------------|----------------------------|-------------------------------|-----------------------------------|------------------------------|------------------------------|
 //! | Idle             | start → AwaitImage (or reject: no/stale input) | · | keep (d) | keep (d) | ·                       | ·                            | ·                            |
-//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale → Stalled; not arriving → Holding | hold → Holding             |
+//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 3 in a row): the search ends where the probe is; else hold → Holding |
 //! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Stalled              | hold → Holding               |
 //! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale → Stalled; answers late → Holding | hold → Holding |
-//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | hold → Holding             |
+//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 3 in a row): another reposition; else hold → Holding |
 //! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? next waypoint, or note time at the candidate | first image after arrival → result, Idle | kept for its image (e) | stale → Stalled; not arriving → Holding | hold → Holding             |
 //! | Stalled          | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | kept for its image (e)            | fresh and the probe where held → resume (the target again, or a new decision); else after `resume_timeout_s`, or moved → Holding | hold → Holding |
 //! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
@@ -44,6 +44,11 @@
 //! moves of at most `max_move_mm` / `max_move_deg`, which the robot's guard accepts), else a
 //! random reposition while steps remain, else the result. Without the recognizer (the RL-only
 //! rows of Table III) the result is where the step reaches 0 or the limit stops it.
+//!
+//! A search move the arm cannot reach (impedance_command refuses it as an [`UNREACHABLE`]
+//! target: no inverse-kinematics solution, a joint limit, outside the workspace; the robot
+//! stays) ends the search where the probe is, as the step limit would: the policy cannot know
+//! the arm's reach. The fourth such refusal in a row, or one while going to a candidate, holds.
 //!
 //! A stall (no image or pose for `stale_s`) holds the probe and waits: when the inputs come
 //! back within `resume_timeout_s` with the probe where it was held, the goal goes on (at most
@@ -67,6 +72,13 @@ use serde::{Deserialize, Serialize};
 
 /// Time in ns (ROS time).
 pub type Nanos = i64;
+
+/// How impedance_command's refusals of a target beyond the arm's reach begin, after its node
+/// name (`impedance_command: unreachable target: no inverse-kinematics solution: …`).
+pub const UNREACHABLE: &str = "unreachable target: ";
+
+/// Unreachable search moves in a row that end the goal (a hold) rather than the search.
+const MAX_UNREACHABLE: u32 = 3;
 
 const NS: f64 = 1e9;
 
@@ -237,9 +249,12 @@ pub enum Event {
     },
     /// Time passes.
     Tick,
-    /// The robot's guard refused a command.
+    /// The robot's guard refused a command. `unreachable`: the target lies beyond the arm's
+    /// reach (no inverse-kinematics solution, a joint limit, outside the workspace; the robot
+    /// stays where it was), as impedance_command marks it ([`UNREACHABLE`]).
     GuardRejected {
         reason: String,
+        unreachable: bool,
     },
     /// Probe-skin coupling lost (confidence collapse, probe off the patient).
     CouplingLost {
@@ -354,6 +369,8 @@ pub struct Machine<P: Patient> {
     stall_since: Nanos,
     stall_pose: Pose,
     resumes: u32,
+    /// Search moves beyond the arm's reach in a row.
+    unreachable: u32,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -405,6 +422,7 @@ impl<P: Patient> Machine<P> {
             stall_since: 0,
             stall_pose: Pose::new(scan_model::Mat3::IDENTITY, [0.0; 3]),
             resumes: 0,
+            unreachable: 0,
         })
     }
 
@@ -498,8 +516,19 @@ impl<P: Patient> Machine<P> {
                 }
             }
             Event::Tick => self.on_tick(now, &mut out),
-            Event::GuardRejected { reason } => {
-                if self.state.is_active() {
+            Event::GuardRejected { reason, unreachable } => {
+                if unreachable
+                    && matches!(self.state, State::Moving | State::Repositioning)
+                    && self.arrived.is_none()
+                    && self.unreachable < MAX_UNREACHABLE
+                {
+                    // The arm cannot go there and stays: the policy cannot know the arm's
+                    // reach, so the search ends where it is (a reposition draws anew).
+                    self.unreachable += 1;
+                    out.push(Output::Dropped(format!("target beyond the arm's reach: {reason}")));
+                    let at = self.pose().unwrap_or(self.target);
+                    self.end_of_search(now, at, false, "the arm could not reach the next pose", &mut out);
+                } else if self.state.is_active() {
                     self.hold(format!("guard rejected a command: {reason}"), &mut out);
                 }
             }
@@ -551,6 +580,7 @@ impl<P: Patient> Machine<P> {
         self.early.clear();
         self.hold_reason.clear();
         self.resumes = 0;
+        self.unreachable = 0;
         self.fresh_search();
         let pose = self.pose().expect("fresh inputs");
         self.target = pose;
@@ -600,6 +630,7 @@ impl<P: Patient> Machine<P> {
                     return self.send(now, next, State::GoingToCandidate, out);
                 }
                 self.arrived = Some(stamp + self.settle());
+                self.unreachable = 0;
                 match self.state {
                     State::Repositioning => {
                         self.fresh_search();
@@ -791,11 +822,11 @@ impl<P: Patient> Machine<P> {
             return self.send(now, next, State::Moving, out);
         }
         // The search ends here; the probe stays at (or goes to) `next` first for the RL rows.
-        self.end_of_search(now, next, step_zero, out);
+        let why = if step_zero { "the step reached 0" } else { "the step limit" };
+        self.end_of_search(now, next, step_zero, why, out);
     }
 
-    fn end_of_search(&mut self, now: Nanos, reached: Pose, step_zero: bool, out: &mut Vec<Output>) {
-        let why = if step_zero { "the step reached 0" } else { "the step limit" };
+    fn end_of_search(&mut self, now: Nanos, reached: Pose, step_zero: bool, why: &str, out: &mut Vec<Output>) {
         if !self.cfg.use_recognizer {
             // RL only: the result is where the RL agent stopped.
             let outcome = if step_zero { Outcome2::Succeeded } else { Outcome2::NoCandidate };

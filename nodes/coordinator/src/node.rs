@@ -504,7 +504,8 @@ impl CoordinatorNode {
             if self.checking() {
                 return self.checks_refused(io, s.detail);
             }
-            self.handle(io, Event::GuardRejected { reason: s.detail });
+            let unreachable = s.detail.contains(crate::UNREACHABLE);
+            self.handle(io, Event::GuardRejected { reason: s.detail, unreachable });
         }
     }
 }

@@ -125,7 +125,7 @@ fn rig_in(s: State) -> Rig {
         }
         State::Holding => {
             r.goal();
-            r.feed(Event::GuardRejected { reason: "test".into() });
+            r.feed(Event::GuardRejected { reason: "test".into(), unreachable: false });
         }
     }
     assert_eq!(r.m.state(), s, "set-up of {s:?}");
@@ -153,7 +153,7 @@ fn event(r: &mut Rig, kind: &str) -> Event {
             r.tick(1);
             Event::Tick
         }
-        "GuardRejected" => Event::GuardRejected { reason: "tilt".into() },
+        "GuardRejected" => Event::GuardRejected { reason: "tilt".into(), unreachable: false },
         "CouplingLost" => Event::CouplingLost { reason: "confidence 0.02".into() },
         _ => unreachable!(),
     }
@@ -355,6 +355,66 @@ fn without_candidates_it_repositions_and_searches_again_then_gives_up_at_the_lim
     let f = r.finished();
     assert_eq!(f.len(), 1);
     assert_eq!((f[0].outcome, f[0].steps), (Outcome2::NoCandidate, 6));
+}
+
+/// A search move beyond the arm's reach ends the search where the probe is: at the last
+/// candidate if any, else a reposition (and another while those are out of reach too); the
+/// fourth in a row holds, as does any other refusal.
+#[test]
+fn an_unreachable_search_move_ends_the_search_where_the_probe_is() {
+    let cfg = Config { step: StepConfig { max_steps: 20, ..quick().step }, ..quick() };
+    let unreachable = |r: &mut Rig| {
+        r.tick(3);
+        r.feed(Event::GuardRejected { reason: "no inverse-kinematics solution".into(), unreachable: true })
+    };
+    // With a candidate: back to it.
+    let mut r = Rig::new(cfg);
+    r.goal();
+    r.step(0, 0.9);
+    let cand = r.m.candidates()[0];
+    let s = r.image();
+    r.answer(s, 0, 0.0);
+    assert_eq!(r.m.state(), State::Moving);
+    let at = r.m.pose().unwrap();
+    let out = unreachable(&mut r);
+    assert_eq!(r.m.state(), State::GoingToCandidate, "{out:?}");
+    assert!(out.iter().any(|o| matches!(o, Output::Dropped(w) if w.contains("reach"))), "{out:?}");
+    assert_eq!(r.m.target(), cand);
+    assert!(r.finished().is_empty());
+    assert_ne!(at, cand);
+    // Without candidates: repositioning; unreachable repositions draw again, the fourth holds.
+    let mut r = Rig::new(cfg);
+    r.goal();
+    r.step(0, 0.0);
+    let s = r.image();
+    r.answer(s, 0, 0.0);
+    unreachable(&mut r);
+    assert_eq!(r.m.state(), State::Repositioning);
+    let first = r.m.target();
+    unreachable(&mut r);
+    assert_eq!(r.m.state(), State::Repositioning);
+    assert_ne!(r.m.target(), first, "a new draw");
+    unreachable(&mut r);
+    assert_eq!(r.m.state(), State::Repositioning);
+    unreachable(&mut r);
+    assert_eq!(r.m.state(), State::Holding);
+    assert_eq!(r.finished()[0].outcome, Outcome2::Aborted);
+    // An arrival resets the count: three more after it still only end searches.
+    let mut r = Rig::new(cfg);
+    r.goal();
+    for _ in 0..2 {
+        let s = r.image();
+        r.answer(s, 0, 0.0);
+        unreachable(&mut r);
+        unreachable(&mut r);
+        r.arrive();
+        assert_eq!(r.m.state(), State::AwaitImage);
+    }
+    assert!(r.finished().is_empty());
+    // Other refusals hold at once.
+    let mut r = rig_in(State::Moving);
+    r.feed(Event::GuardRejected { reason: "tilt".into(), unreachable: false });
+    assert_eq!(r.m.state(), State::Holding);
 }
 
 #[test]

@@ -155,6 +155,14 @@ pub enum Reject {
 }
 
 impl Reject {
+    /// A target beyond the arm's reach (outside the workspace box, no inverse-kinematics
+    /// solution, a joint limit): refused, and the robot stays where it was going. Reported as
+    /// `impedance_command: unreachable target: …`, so that the coordinator ends a search there
+    /// instead of the goal.
+    pub fn is_unreachable(&self) -> bool {
+        matches!(self, Reject::Workspace(_) | Reject::Ik(_) | Reject::JointLimit(..))
+    }
+
     /// A hold that ends by itself when the robot's state is fresh again (no state yet, a
     /// stale or future stamp, a stopped clock): the scan may go on afterwards.
     pub fn is_transient(&self) -> bool {

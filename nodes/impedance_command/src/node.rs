@@ -115,11 +115,15 @@ impl CommandNode {
     }
 
     fn report<I: Io>(&self, io: &mut I, why: &Reject, holding: bool) {
-        tracing::warn!("{why}");
+        self.report_as(io, why, holding, "");
+    }
+
+    fn report_as<I: Io>(&self, io: &mut I, why: &Reject, holding: bool, kind: &str) {
+        tracing::warn!("{kind}{why}");
         io.send(Out::Status(ScanStatus {
             header: Header::new(Time::from_nanos(io.now()), self.world_frame.clone()),
             state: if holding { ScanStatus::STATE_HOLDING } else { ScanStatus::STATE_FAILED },
-            detail: format!("impedance_command: {why}"),
+            detail: format!("impedance_command: {kind}{why}"),
             ..Default::default()
         }));
     }
@@ -166,6 +170,9 @@ impl CommandNode {
                 let header = Header::new(Time::from_nanos(io.now()), self.world_frame.clone());
                 io.send(Out::CartesianTarget(PoseStamped { header, pose: t.pose }));
             }
+            // A target out of reach leaves the robot where it was going (the coordinator
+            // ends its search there): marked so.
+            Err(why) if why.is_unreachable() => self.report_as(io, &why, false, "unreachable target: "),
             Err(why) => self.report(io, &why, why.is_transient()),
         }
     }

@@ -119,18 +119,27 @@ async fn bad_targets_are_reported_each_and_a_hold_reason_once() {
     let q = probe_down(&chain);
     let p = chain.fk(&q);
     let nan = Pose::new(p.rotation, [f64::NAN, 0.0, 0.0]);
-    let mut inputs = vec![state(q, 0), target(MS, &p, "camera"), target(MS, &nan, "")];
+    // Beyond the arm's reach (outside the workspace box): marked unreachable for the coordinator.
+    let far = Pose::new(p.rotation, [3.0, 0.0, p.translation[2]]);
+    let mut inputs = vec![state(q, 0), target(MS, &p, "camera"), target(MS, &nan, ""), target(MS, &far, "")];
     // The state goes stale: many ticks, one report of the hold.
     inputs.extend((0..20).map(|k| (500 * MS + k * 2 * MS, Input::Tick)));
     let (sent, _) = drive(inputs, false).await;
     let details: Vec<&str> = sent.status.iter().map(|s| s.detail.as_str()).collect();
-    assert_eq!(sent.status.len(), 3, "{details:?}");
+    assert_eq!(sent.status.len(), 4, "{details:?}");
     assert!(details.iter().all(|d| d.starts_with("impedance_command: ")), "{details:?}");
     assert!(details[0].contains("camera"), "{}", details[0]);
     assert_eq!(sent.status[0].state, ScanStatus::STATE_FAILED);
     assert!(details[1].to_lowercase().contains("finite"), "{}", details[1]);
+    assert!(
+        details[2].starts_with("impedance_command: unreachable target: ") && details[2].contains("workspace"),
+        "{}",
+        details[2]
+    );
+    assert_eq!(details.iter().filter(|d| d.contains("unreachable")).count(), 1, "{details:?}");
+    assert_eq!(sent.status[2].state, ScanStatus::STATE_FAILED);
     assert!(sent.cartesian.is_empty(), "refused targets are not passed on");
-    assert!(sent.status[2].state == ScanStatus::STATE_HOLDING || sent.status[2].state == ScanStatus::STATE_FAILED);
+    assert!(sent.status[3].state == ScanStatus::STATE_HOLDING || sent.status[3].state == ScanStatus::STATE_FAILED);
 }
 
 #[tokio::test(flavor = "current_thread")]
