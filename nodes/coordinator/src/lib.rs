@@ -29,10 +29,10 @@
 //! | state \ event    | Goal          | Cancel         | Pose                       | Image                         | Decision / Recognition            | Tick                         | GuardRejected / CouplingLost (`u`: an unreachable target) |
 //! |------------------|---------------|----------------|----------------------------|-------------------------------|-----------------------------------|------------------------------|------------------------------|
 //! | Idle             | start → AwaitImage (or reject: no/stale input) | · | keep (d) | keep (d) | ·                       | ·                            | ·                            |
-//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 3 in a row): the search ends where the probe is; else hold → Holding |
+//! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 20 in a row): the search ends where the probe is; else hold → Holding |
 //! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Stalled              | hold → Holding               |
 //! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale → Stalled; answers late → Holding | hold → Holding |
-//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 3 in a row): another reposition; else hold → Holding |
+//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 20 in a row): another reposition; else hold → Holding |
 //! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? next waypoint, or note time at the candidate | first image after arrival → result, Idle | kept for its image (e) | stale → Stalled; not arriving → Holding | hold → Holding             |
 //! | Stalled          | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | kept for its image (e)            | fresh and the probe where held → resume (the target again, or a new decision); else after `resume_timeout_s`, or moved → Holding | hold → Holding |
 //! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
@@ -48,7 +48,8 @@
 //! A search move the arm cannot reach (impedance_command refuses it as an [`UNREACHABLE`]
 //! target: no inverse-kinematics solution, a joint limit, outside the workspace; the robot
 //! stays) ends the search where the probe is, as the step limit would: the policy cannot know
-//! the arm's reach. The fourth such refusal in a row, or one while going to a candidate, holds.
+//! the arm's reach; an unreachable reposition draws again. After [`MAX_UNREACHABLE`] such
+//! refusals in a row, or on one while going to a candidate, it holds.
 //!
 //! A stall (no image or pose for `stale_s`) holds the probe and waits: when the inputs come
 //! back within `resume_timeout_s` with the probe where it was held, the goal goes on (at most
@@ -77,8 +78,9 @@ pub type Nanos = i64;
 /// name (`impedance_command: unreachable target: no inverse-kinematics solution: …`).
 pub const UNREACHABLE: &str = "unreachable target: ";
 
-/// Unreachable search moves in a row that end the goal (a hold) rather than the search.
-const MAX_UNREACHABLE: u32 = 3;
+/// Unreachable targets in a row (a search move, then reposition draws) before the goal ends
+/// with a hold: a draw costs no motion, and near the arm's reach many can fail.
+pub const MAX_UNREACHABLE: u32 = 20;
 
 const NS: f64 = 1e9;
 

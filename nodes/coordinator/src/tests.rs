@@ -358,8 +358,8 @@ fn without_candidates_it_repositions_and_searches_again_then_gives_up_at_the_lim
 }
 
 /// A search move beyond the arm's reach ends the search where the probe is: at the last
-/// candidate if any, else a reposition (and another while those are out of reach too); the
-/// fourth in a row holds, as does any other refusal.
+/// candidate if any, else a reposition (and another while those are out of reach too); after
+/// `MAX_UNREACHABLE` in a row it holds, as on any other refusal.
 #[test]
 fn an_unreachable_search_move_ends_the_search_where_the_probe_is() {
     let cfg = Config { step: StepConfig { max_steps: 20, ..quick().step }, ..quick() };
@@ -382,7 +382,7 @@ fn an_unreachable_search_move_ends_the_search_where_the_probe_is() {
     assert_eq!(r.m.target(), cand);
     assert!(r.finished().is_empty());
     assert_ne!(at, cand);
-    // Without candidates: repositioning; unreachable repositions draw again, the fourth holds.
+    // Without candidates: repositioning; unreachable repositions draw again, until the limit.
     let mut r = Rig::new(cfg);
     r.goal();
     r.step(0, 0.0);
@@ -394,8 +394,10 @@ fn an_unreachable_search_move_ends_the_search_where_the_probe_is() {
     unreachable(&mut r);
     assert_eq!(r.m.state(), State::Repositioning);
     assert_ne!(r.m.target(), first, "a new draw");
-    unreachable(&mut r);
-    assert_eq!(r.m.state(), State::Repositioning);
+    for _ in 2..crate::MAX_UNREACHABLE {
+        unreachable(&mut r);
+        assert_eq!(r.m.state(), State::Repositioning);
+    }
     unreachable(&mut r);
     assert_eq!(r.m.state(), State::Holding);
     assert_eq!(r.finished()[0].outcome, Outcome2::Aborted);
