@@ -32,7 +32,7 @@
 //! | Moving           | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage | keep (d)               | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 20 in a row): the search ends where the probe is; else hold → Holding |
 //! | AwaitImage       | reject (busy) | hold, canceled → Idle | keep (d)            | first image stamped after arrival → Deciding (its early answers replayed) | kept for its image (e) | stale → Stalled              | hold → Holding               |
 //! | Deciding         | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | the decision image's? store; both in → step → Moving / Repositioning / GoingToCandidate / result | stale → Stalled; answers late → Holding | hold → Holding |
-//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 20 in a row): another reposition; else hold → Holding |
+//! | Repositioning    | reject (busy) | hold, canceled → Idle | arrived? next move, or → AwaitImage (fresh step) | keep (d)       | kept for its image (e)            | stale → Stalled; not arriving → Holding | `u` (< 20 in a row): another reposition; else hold → Holding |
 //! | GoingToCandidate | reject (busy) | hold, canceled → Idle | arrived? next waypoint, or note time at the candidate | first image after arrival → result, Idle | kept for its image (e) | stale → Stalled; not arriving → Holding | hold → Holding             |
 //! | Stalled          | reject (busy) | hold, canceled → Idle | keep (d)            | keep (d)                      | kept for its image (e)            | fresh and the probe where held → resume (the target again, or a new decision); else after `resume_timeout_s`, or moved → Holding | hold → Holding |
 //! | Holding          | start if inputs fresh, else reject | · | keep (d)         | keep (d)                      | ·                                 | inputs fresh again → Idle    | ·                            |
@@ -86,10 +86,11 @@ const NS: f64 = 1e9;
 
 /// What the coordinator needs of the patient: the probe move of an action (skin following,
 /// tilt limit) and a random pose on the patient for repositioning from the probe's pose
-/// `from` (a robot may bound how far one command can go).
+/// `from`, as the moves that reach it (the last is the pose; a robot may bound how far one
+/// command can go).
 pub trait Patient {
     fn apply(&self, pose: &Pose, action: Action, trans_m: f64, rot_rad: f64) -> (Pose, Outcome);
-    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Pose;
+    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Vec<Pose>;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -626,10 +627,10 @@ impl<P: Patient> Machine<P> {
         {
             let (d, t) = pose.distance(&self.target);
             if d * 1000.0 <= self.cfg.arrive_mm && t.to_degrees() <= self.cfg.arrive_deg {
-                if self.state == State::GoingToCandidate
+                if matches!(self.state, State::GoingToCandidate | State::Repositioning)
                     && let Some(next) = self.route.pop_front()
                 {
-                    return self.send(now, next, State::GoingToCandidate, out);
+                    return self.send(now, next, self.state, out);
                 }
                 self.arrived = Some(stamp + self.settle());
                 self.unreachable = 0;
@@ -844,8 +845,11 @@ impl<P: Patient> Machine<P> {
             return self.send(now, first, State::GoingToCandidate, out);
         }
         if self.steps < self.max_steps {
-            let p = self.patient.random_pose(&reached, &mut self.rng);
-            return self.send(now, p, State::Repositioning, out);
+            // From where the probe is: the moves start there.
+            let from = self.pose().unwrap_or(reached);
+            self.route = self.patient.random_pose(&from, &mut self.rng).into();
+            let first = self.route.pop_front().unwrap_or(reached);
+            return self.send(now, first, State::Repositioning, out);
         }
         let msg = format!("no {} candidate within {} steps", self.view.name(), self.max_steps);
         self.finish(Outcome2::NoCandidate, msg, self.decision_image, out);

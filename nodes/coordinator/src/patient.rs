@@ -26,30 +26,13 @@ impl Patient for SkinPatient {
         self.kin.apply(pose, action, trans_m, rot_rad)
     }
 
-    /// A random upright pose on the patient; with a bound, pulled towards `from` until it is
-    /// within it (a refusal by the guard would abort the goal).
-    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Pose {
+    /// A random upright pose on the patient; with a bound, reached in moves within it (the
+    /// robot's guard would refuse a longer one), else in one.
+    fn random_pose(&self, from: &Pose, rng: &mut Rng) -> Vec<Pose> {
         let target = self.kin.random_upright(self.bounds, rng);
-        let Some((max_m, max_rad)) = self.max_move else {
-            return target;
-        };
-        // Yaw of an upright pose: its lateral axis is (−sin ψ, cos ψ, 0).
-        let yaw = |p: &Pose| {
-            let a = p.rotation.col(1);
-            (-a[0]).atan2(a[1])
-        };
-        let (y0, y1) = (yaw(from), yaw(&target));
-        let dyaw = (y1 - y0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-        let (p0, p1) = (from.translation, target.translation);
-        let mut s = 1.0;
-        loop {
-            let p = self.kin.upright(p0[0] + s * (p1[0] - p0[0]), p0[1] + s * (p1[1] - p0[1]), y0 + s * dyaw);
-            let (d, th) = from.distance(&p);
-            // Small enough s gives `from` itself, uprighted: within its ≤ 30° tilt.
-            if (d <= max_m && th <= max_rad) || s < 1e-3 {
-                return p;
-            }
-            s *= 0.5;
+        match self.max_move {
+            Some((max_m, max_rad)) => crate::sweep::route(&self.kin, from, &target, max_m, max_rad),
+            None => vec![target],
         }
     }
 }
@@ -66,33 +49,38 @@ mod tests {
         ProbeKinematics::new(SkinMap { x0: 0.0, y0: 0.0, dx, dy: dx, nx, ny, heights: heights.collect() })
     }
 
-    /// Repositioning targets stay within the coordinator's move bound (the default 50 mm /
-    /// 30°, below the guard's 80 mm / 45°), upright on the skin.
+    /// Repositioning goes anywhere on the patient, in moves within the coordinator's bound (the
+    /// default 50 mm / 30°, below the guard's 80 mm / 45°), to a pose upright on the skin.
     #[test]
-    fn repositioning_targets_are_one_command_away() {
+    fn repositioning_goes_anywhere_in_moves_the_guard_accepts() {
         let max_move = crate::Config::default().max_move();
         let patient = SkinPatient::new(back(), Some(max_move));
+        let free = SkinPatient::new(back(), None);
         let mut rng = Rng::new(3);
-        let mut moved = 0;
+        let (mut far, mut hops) = (0, 0);
         for _ in 0..300 {
             let mut from = patient.kin.random_upright(patient.bounds, &mut rng);
             for _ in 0..5 {
                 let a = Action::ALL[(rng.next_u64() % 10) as usize];
                 from = patient.kin.apply(&from, a, 0.002, 5f64.to_radians()).0;
             }
-            let p = patient.random_pose(&from, &mut rng);
-            let (d, th) = from.distance(&p);
-            assert!(d <= max_move.0 + 1e-9 && th <= max_move.1 + 1e-9, "{d} m / {}°", th.to_degrees());
-            let [x, y, z] = p.translation;
+            let mut same = rng.clone();
+            let moves = patient.random_pose(&from, &mut rng);
+            // The same draw as the environment's, whatever the bound.
+            let goal = *moves.last().unwrap();
+            assert_eq!(free.random_pose(&from, &mut same), vec![goal]);
+            let mut at = from;
+            for p in &moves {
+                let (d, th) = at.distance(p);
+                assert!(d <= max_move.0 + 1e-9 && th <= max_move.1 + 1e-9, "{d} m / {}°", th.to_degrees());
+                at = *p;
+            }
+            let [x, y, z] = goal.translation;
             assert!((z - patient.kin.upright(x, y, 0.0).translation[2]).abs() < 1e-9, "on the skin");
-            assert!((p.rotation.col(2)[2] + 1.0).abs() < 1e-9, "upright");
-            moved += usize::from(d > 0.005 || th.to_degrees() > 5.0);
+            assert!((goal.rotation.col(2)[2] + 1.0).abs() < 1e-9, "upright");
+            far += usize::from(from.distance(&goal).0 > max_move.0);
+            hops += moves.len();
         }
-        assert!(moved > 200, "repositioning still moves the probe ({moved} of 300)");
-        // Unbounded: the plain random upright draw of the environment.
-        let free = SkinPatient::new(back(), None);
-        let (mut a, mut b) = (Rng::new(9), Rng::new(9));
-        let from = free.kin.upright(0.1, 0.15, 0.0);
-        assert_eq!(free.random_pose(&from, &mut a), free.kin.random_upright(free.bounds, &mut b));
+        assert!(far > 30 && hops > 400, "far draws are reached in several moves ({far} far, {hops} moves)");
     }
 }

@@ -18,8 +18,8 @@ impl Patient for Flat {
         let n = Pose::new(n.rotation.orthonormalized(), [n.translation[0], n.translation[1], 0.0]);
         if n.tilt() > 30f64.to_radians() + 1e-12 { (*pose, Outcome::TiltLimited) } else { (n, Outcome::Moved) }
     }
-    fn random_pose(&self, _from: &Pose, rng: &mut Rng) -> Pose {
-        upright(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), rng.range(0.0, 360.0))
+    fn random_pose(&self, _from: &Pose, rng: &mut Rng) -> Vec<Pose> {
+        vec![upright(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), rng.range(0.0, 360.0))]
     }
 }
 
@@ -639,4 +639,50 @@ fn goals_need_inputs_and_configs_are_checked() {
     r.answer(s, 0, 0.0);
     let f = r.finished();
     assert_eq!((f[0].outcome, f[0].steps, f[0].view), (Outcome2::NoCandidate, 1, StdView::Tsp));
+}
+
+/// With the robot's bound, a reposition goes to its random pose in moves within it, each sent
+/// when the last arrived; the search starts afresh at the last.
+#[test]
+fn a_far_reposition_goes_in_bounded_moves() {
+    use crate::patient::SkinPatient;
+    use scan_model::{ProbeKinematics, SkinMap};
+    let kin = ProbeKinematics::new(SkinMap {
+        x0: 0.0,
+        y0: 0.0,
+        dx: 0.01,
+        dy: 0.01,
+        nx: 41,
+        ny: 41,
+        heights: vec![0.1; 41 * 41],
+    });
+    let cfg = Config { step: StepConfig { max_steps: 6, ..quick().step }, ..quick() };
+    let bound = (0.01, 20f64.to_radians());
+    let mut m = Machine::new(cfg, SkinPatient::new(kin.clone(), Some(bound))).unwrap();
+    let mut now = 1_000 * MS;
+    let start = kin.upright(0.05, 0.05, 0.0);
+    m.handle(now, Event::Pose { stamp: now, pose: start });
+    m.handle(now, Event::Image { stamp: now });
+    m.handle(now, Event::Goal { view: StdView::Psl, max_steps: 0 });
+    now += 40 * MS;
+    m.handle(now, Event::Image { stamp: now });
+    m.handle(now, Event::Decision { stamp: now, action: 0 });
+    m.handle(now, Event::Recognition { stamp: now, probabilities: [0.0, 0.0, 0.0, 1.0] });
+    // Step 1 sent; a refusal beyond reach ends the search: no candidate, so a reposition.
+    let out = m.handle(now, Event::GuardRejected { reason: "ik".into(), unreachable: true });
+    assert_eq!(m.state(), State::Repositioning, "{out:?}");
+    let mut at = m.pose().unwrap();
+    let mut moves = 0;
+    while m.state() == State::Repositioning {
+        let t = m.target();
+        let (d, th) = at.distance(&t);
+        assert!(d <= bound.0 + 1e-9 && th <= bound.1 + 1e-9, "move {moves}: {d} m, {th} rad");
+        now += 5 * MS;
+        m.handle(now, Event::Pose { stamp: now, pose: t });
+        (at, moves) = (t, moves + 1);
+        assert!(moves < 200);
+    }
+    assert_eq!(m.state(), State::AwaitImage);
+    assert!(moves > 3, "a far draw takes several moves ({moves})");
+    assert!((m.pose().unwrap().rotation.col(2)[2] + 1.0).abs() < 1e-9, "ends upright");
 }
