@@ -2,11 +2,12 @@
 # The main job: the hardware-free autonomous scan, end to end.
 #
 #   1. set-up (idempotent) and a build of whatever is missing;
-#   2. the demo's virtual patient (subject 17: a patient that no shipped model trained on or
-#      was chosen on) into data/demo/phantom_subject17;
+#   2. the demo's virtual patient (subject 17 of the v2 patients: one that no shipped model
+#      trained on or was chosen on) into data/demo/phantom_v2_subject17;
 #   3. `sononav launch launch_scripts/sim_scan.yaml`: simulated iiwa + probe, us_image,
 #      confidence_map, rl_policy, view_recognizer, coordinator, impedance_command and a bag
-#      recorder, over loopback DDS;
+#      recorder, over loopback DDS; on v2 the coordinator runs the checks after each search
+#      and the fine placement (SONONAV_CHECKS, below), each sweep image a robot move;
 #   4. `sononav acquire psl psap tsp --start-away 30,30`: the three views in turn through
 #      /scan/acquire_view, each from a random start at least 30 mm and 30° from the view (the
 #      probe is placed there first), a table (steps, final position / orientation error, SSIM,
@@ -17,11 +18,11 @@
 # Environment: ROS_DOMAIN_ID (default 42), SONONAV_DEMO_OUT, SONONAV_MAX_STEPS (default 120),
 # SONONAV_DEMO_SUBJECT (default 17), SONONAV_DEMO_SEED (the starts; default 0),
 # SONONAV_DEMO_REPEAT (rounds of the three views; default 1), SONONAV_DEMO_MODEL (the virtual
-# patient, v1 or v2; default v1), SONONAV_POLICY (policy stem with {view}), SONONAV_RECOGNIZER
+# patient, v2 or v1; default v2), SONONAV_POLICY (policy stem with {view}), SONONAV_RECOGNIZER
 # (recognizer stem) and SONONAV_CHECKS (the coordinator's checks after each search, e.g.
-# lc+ml+fp; empty = none). Defaults: for v1 the shipped cpu policies and cpu_nomsf, no checks;
-# for v2 models/rl_policy/v2/{view}_asr, v2_cpu_nomsf and lc+ml+fp (the checks' plans are
-# calibrated on v2 patients).
+# lc+ml+fp; empty = none). Defaults: for v2 models/rl_policy/v2/{view}_asr, v2_cpu_nomsf and
+# lc+ml+fp (the checks' plans are calibrated on v2 patients); for v1 the shipped cpu policies
+# and cpu_nomsf, no checks.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -42,7 +43,7 @@ cargo build --workspace --bins --quiet
 BIN="$ROOT/target/debug"
 
 SUBJECT="${SONONAV_DEMO_SUBJECT:-17}"
-MODEL="${SONONAV_DEMO_MODEL:-v1}"
+MODEL="${SONONAV_DEMO_MODEL:-v2}"
 PH="$OUT/phantom_subject$SUBJECT"
 if [ "$MODEL" = v2 ]; then
     V2_POLICY="$ROOT/models/rl_policy/v2/{view}_asr"
