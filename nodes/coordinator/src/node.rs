@@ -305,17 +305,27 @@ impl CoordinatorNode {
     }
 
     fn publish_status<I: Io>(&self, io: &mut I, state: u8, detail: String, stamp: Option<Time>) {
-        self.publish_status_at(io, state, detail, stamp, self.m.pose().unwrap_or(self.m.target()));
+        self.publish_status_at(io, state, detail, stamp, self.m.pose().unwrap_or(self.m.target()), self.m.steps());
     }
 
-    fn publish_status_at<I: Io>(&self, io: &mut I, state: u8, detail: String, stamp: Option<Time>, pose: Pose) {
+    /// `step`: the machine's steps in this search (0 at a search's start: the policy node
+    /// clears its frames on it), or at a goal's end all its steps.
+    fn publish_status_at<I: Io>(
+        &self,
+        io: &mut I,
+        state: u8,
+        detail: String,
+        stamp: Option<Time>,
+        pose: Pose,
+        step: u32,
+    ) {
         let (d, t) = self.m.step_sizes();
         io.send(Out::Status(ScanStatus {
             header: Header::new(stamp.unwrap_or_else(|| Time::from_nanos(io.now())), self.cfg.world_frame.clone()),
             view: self.m.view().name().to_ascii_lowercase(),
             state,
             detail: format!("{ME}{detail}"),
-            step: self.m.steps(),
+            step,
             step_translation: d / 1000.0,
             step_rotation: t.to_radians(),
             candidates: self.m.candidates().len() as u32,
@@ -415,7 +425,7 @@ impl CoordinatorNode {
         // The end status carries what the result does: the final pose, and as its stamp the
         // final image's, so a recording alone gives the result table back.
         let stamp = (f.image_stamp != 0).then(|| Time::from_nanos(f.image_stamp));
-        self.publish_status_at(io, state, f.message.clone(), stamp, f.final_pose);
+        self.publish_status_at(io, state, f.message.clone(), stamp, f.final_pose, f.steps);
         let result = AcquireViewResult {
             outcome,
             message: f.message,

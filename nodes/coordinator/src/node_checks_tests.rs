@@ -62,6 +62,8 @@ struct Rig {
     searching: bool,
     targets: Vec<Pose>,
     result: Option<(GoalEnd, AcquireViewResult)>,
+    /// The coordinator's end status (succeeded / failed): a recording's table comes from it.
+    end_status: Option<ScanStatus>,
     refused: usize,
     /// Sent once the first image came (a goal needs fresh inputs).
     goal: Option<AcquireViewGoal>,
@@ -142,6 +144,9 @@ impl Io for Rig {
             }
             Out::Status(s) => {
                 self.searching = !s.detail.contains("sweep images");
+                if matches!(s.state, ScanStatus::STATE_SUCCEEDED | ScanStatus::STATE_FAILED) {
+                    self.end_status = Some(s);
+                }
             }
             Out::Result(e, r) => self.result = Some((e, r)),
             _ => {}
@@ -181,6 +186,7 @@ fn rig(start: Pose, view: StdView, refuse: fn(&Pose) -> bool, cancel_after: Opti
         searching: true,
         targets: vec![],
         result: None,
+        end_status: None,
         refused: 0,
     }
 }
@@ -251,6 +257,9 @@ async fn with_checks_the_node_ends_where_the_in_process_chain_does() {
     assert!(d < 1e-9 && th < 1e-9, "node {got:?} vs in process {want:?}");
     assert_eq!(res.steps, steps, "the steps of both searches");
     assert_eq!(steps, 8, "two searches of 4 steps: the check moved the first");
+    let end_status = r.end_status.as_ref().expect("an end status");
+    assert_eq!(end_status.step, steps, "the end status carries the result's steps (the bag's table)");
+    assert_eq!(end_status.header.stamp.to_nanos(), res.image_stamp.to_nanos());
     // On PSL's line (9 mm to the patient's left of the midline, world +x here), upright.
     assert!((want.translation[0] * 1e3 - 9.0).abs() < 2.5 && want.tilt() < 1e-9, "{want:?}");
     assert!(res.message.contains("placed after the checks"), "{}", res.message);
