@@ -6,7 +6,7 @@ use crate::checks::{Checks, check_search, placed};
 use crate::inproc::{SimProbe, run as run_inproc};
 use crate::node::{CoordinatorNode, GoalEnd, Input, Io, NodeConfig, Out, run};
 use crate::patient::SkinPatient;
-use crate::test_images::{PX, W, image_over};
+use crate::test_images::{PX, W, image_over, spine_depth};
 use crate::{Config, Machine, Nanos};
 use scan_model::msg::{from_msg, to_msg};
 use scan_model::{Pose, ProbeKinematics, SkinMap, StdView};
@@ -25,18 +25,9 @@ fn kin() -> ProbeKinematics {
     ProbeKinematics::new(SkinMap { x0: -0.15, y0: -0.2, dx: 0.01, dy: 0.01, nx, ny, heights: vec![0.0; nx * ny] })
 }
 
-/// The spine of `place`'s tests: midline at x = 0, spinous processes 6 mm wide and 18 mm
-/// deep, laminae 40 mm deep to 30 mm either side.
+/// The spine of `place`'s tests ([`spine_depth`]).
 fn image(p: &Pose) -> Vec<u8> {
-    image_over(p, |x, y| {
-        if x.abs() <= 3.0 && y.rem_euclid(35.0) < 20.0 {
-            Some(18.0)
-        } else if x.abs() <= 30.0 {
-            Some(40.0)
-        } else {
-            None
-        }
-    })
+    image_over(p, spine_depth)
 }
 
 fn cfg() -> Config {
@@ -239,22 +230,28 @@ async fn drive(checks: Checks, r: &mut Rig) {
     run(r, &mut n).await;
 }
 
+/// A PSL goal from `start` through the node with `refuse` as the guard; asserts it succeeded
+/// where the in-process chain ends. Returns the rig, the result and the chain's steps.
+async fn ends_as_in_process(checks: Checks, refuse: fn(&Pose) -> bool) -> (Rig, AcquireViewResult, u32) {
+    let start = kin().upright(-0.01, 0.01, 0.0);
+    let (want, steps) = in_process(start, StdView::Psl, &checks, refuse);
+    let mut r = rig(start, StdView::Psl, refuse, None);
+    drive(checks, &mut r).await;
+    let (end, res) = r.result.clone().expect("a result");
+    assert_eq!(end, GoalEnd::Succeeded, "{}", res.message);
+    let got = from_msg(&res.final_pose.pose).unwrap();
+    let (d, th) = got.distance(&want);
+    assert!(d < 1e-9 && th < 1e-9, "node {got:?} vs in process {want:?}");
+    (r, res, steps)
+}
+
 /// A PSL search that ends 30 mm across the spine: the midline sweep moves it onto PSL's line,
 /// it searches again, and the placement stands it there; the node ends where the in-process
 /// chain does, every move within the guard's bound.
 #[tokio::test(flavor = "current_thread")]
 async fn with_checks_the_node_ends_where_the_in_process_chain_does() {
-    let checks = Checks::parse("lc+ml+fp").unwrap();
-    let start = kin().upright(-0.01, 0.01, 0.0);
-    let never = |_: &Pose| false;
-    let (want, steps) = in_process(start, StdView::Psl, &checks, never);
-    let mut r = rig(start, StdView::Psl, never, None);
-    drive(checks, &mut r).await;
-    let (end, res) = r.result.as_ref().expect("a result");
-    assert_eq!(*end, GoalEnd::Succeeded, "{}", res.message);
-    let got = from_msg(&res.final_pose.pose).unwrap();
-    let (d, th) = got.distance(&want);
-    assert!(d < 1e-9 && th < 1e-9, "node {got:?} vs in process {want:?}");
+    let (r, res, steps) = ends_as_in_process(Checks::parse("lc+ml+fp").unwrap(), |_| false).await;
+    let want = from_msg(&res.final_pose.pose).unwrap();
     assert_eq!(res.steps, steps, "the steps of both searches");
     assert_eq!(steps, 8, "two searches of 4 steps: the check moved the first");
     let end_status = r.end_status.as_ref().expect("an end status");
@@ -265,7 +262,7 @@ async fn with_checks_the_node_ends_where_the_in_process_chain_does() {
     assert!(res.message.contains("placed after the checks"), "{}", res.message);
     assert!(res.image_stamp.to_nanos() > 0, "an image at the placed pose");
     let (max_m, max_rad) = cfg().max_move();
-    let mut at = start;
+    let mut at = kin().upright(-0.01, 0.01, 0.0);
     for t in &r.targets {
         let (d, th) = at.distance(t);
         assert!(d <= max_m + 1e-9 && th <= max_rad + 1e-9, "a move of {d} m / {th} rad");
@@ -278,17 +275,8 @@ async fn with_checks_the_node_ends_where_the_in_process_chain_does() {
 /// images out and the goal goes on: the node still ends where the chain without those images does.
 #[tokio::test(flavor = "current_thread")]
 async fn refused_sweep_moves_leave_their_images_out() {
-    let checks = Checks::parse("ml+fp").unwrap();
-    let start = kin().upright(-0.01, 0.01, 0.0);
     let far_left = |p: &Pose| p.translation[0] >= 0.05;
-    let (want, _) = in_process(start, StdView::Psl, &checks, far_left);
-    let mut r = rig(start, StdView::Psl, far_left, None);
-    drive(checks, &mut r).await;
-    let (end, res) = r.result.as_ref().expect("a result");
-    assert_eq!(*end, GoalEnd::Succeeded, "{}", res.message);
-    let got = from_msg(&res.final_pose.pose).unwrap();
-    let (d, th) = got.distance(&want);
-    assert!(d < 1e-9 && th < 1e-9, "node {got:?} vs in process {want:?}");
+    let (r, _, _) = ends_as_in_process(Checks::parse("ml+fp").unwrap(), far_left).await;
     assert!(r.refused > 50, "{} refusals", r.refused);
 }
 

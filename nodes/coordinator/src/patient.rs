@@ -40,22 +40,15 @@ impl Patient for SkinPatient {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use scan_model::SkinMap;
-
-    /// A curved back, 20 × 30 cm: z = 0.1 + 0.02·cos(x / 6 cm) (metres).
-    fn back() -> ProbeKinematics {
-        let (nx, ny, dx) = (101, 151, 0.002);
-        let heights = (0..ny).flat_map(|_| (0..nx).map(move |i| 0.1 + 0.02 * ((i as f64 * dx - 0.1) / 0.06).cos()));
-        ProbeKinematics::new(SkinMap { x0: 0.0, y0: 0.0, dx, dy: dx, nx, ny, heights: heights.collect() })
-    }
+    use crate::test_images::curved_back;
 
     /// Repositioning goes anywhere on the patient, in moves within the coordinator's bound (the
     /// default 50 mm / 30°, below the guard's 80 mm / 45°), to a pose upright on the skin.
     #[test]
     fn repositioning_goes_anywhere_in_moves_the_guard_accepts() {
         let max_move = crate::Config::default().max_move();
-        let patient = SkinPatient::new(back(), Some(max_move));
-        let free = SkinPatient::new(back(), None);
+        let patient = SkinPatient::new(curved_back(), Some(max_move));
+        let free = SkinPatient::new(curved_back(), None);
         let mut rng = Rng::new(3);
         let (mut far, mut hops) = (0, 0);
         for _ in 0..300 {

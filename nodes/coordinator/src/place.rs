@@ -90,22 +90,13 @@ pub fn place(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_images::{PX, W, image_over, probe};
+    use crate::test_images::{PX, W, image_over, probe, spine_depth};
 
     /// A spine along world +y with its midline at x = 0: spinous processes 6 mm wide, 18 mm
     /// deep, laminae 40 mm deep to 30 mm either side (no sacrum, so no level map).
     fn image_at(x: f64, y: f64, yaw: f64) -> (Pose, Vec<u8>) {
         let p = probe(x, y, yaw);
-        let depth = |x: f64, y: f64| {
-            if x.abs() <= 3.0 && y.rem_euclid(35.0) < 20.0 {
-                Some(18.0)
-            } else if x.abs() <= 30.0 {
-                Some(40.0)
-            } else {
-                None
-            }
-        };
-        (p, image_over(&p, depth))
+        (p, image_over(&p, spine_depth))
     }
 
     /// PSAP's line lies 14 mm to the patient's left (world +x here, the sweeps' convention):

@@ -173,17 +173,11 @@ pub fn route(kin: &ProbeKinematics, from: &Pose, to: &Pose, max_m: f64, max_rad:
 #[cfg(test)]
 mod tests {
     use super::*;
-    use scan_model::SkinMap;
-
-    fn back() -> ProbeKinematics {
-        let (nx, ny, dx) = (101, 151, 0.002);
-        let heights = (0..ny).flat_map(|_| (0..nx).map(move |i| 0.1 + 0.02 * ((i as f64 * dx - 0.1) / 0.06).cos()));
-        ProbeKinematics::new(SkinMap { x0: 0.0, y0: 0.0, dx, dy: dx, nx, ny, heights: heights.collect() })
-    }
+    use crate::test_images::curved_back;
 
     #[test]
     fn a_route_ends_at_its_goal_in_moves_within_the_bound() {
-        let kin = back();
+        let kin = curved_back();
         let (max_m, max_rad) = (0.05, 30f64.to_radians());
         let mut rng = scan_model::Rng::new(5);
         for _ in 0..200 {
@@ -206,7 +200,7 @@ mod tests {
 
     #[test]
     fn a_dropped_worker_runs_out_and_a_served_one_ends() {
-        let kin = back();
+        let kin = curved_back();
         let end = kin.upright(0.1, 0.15, 0.0);
         let checks = Checks::parse("ml").unwrap();
         let imaging = (150, 150, 0.0005);

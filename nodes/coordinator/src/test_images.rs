@@ -34,3 +34,30 @@ pub fn image_over(p: &Pose, depth: impl Fn(f64, f64) -> Option<f64>) -> Vec<u8> 
     }
     img
 }
+
+/// A spine along world +y with its midline at x = 0 (mm): spinous processes 6 mm wide and 18
+/// mm deep, laminae 40 mm deep to 30 mm either side (no sacrum, so no level map).
+pub fn spine_depth(x: f64, y: f64) -> Option<f64> {
+    if x.abs() <= 3.0 && y.rem_euclid(35.0) < 20.0 {
+        Some(18.0)
+    } else if x.abs() <= 30.0 {
+        Some(40.0)
+    } else {
+        None
+    }
+}
+
+/// A curved back, 20 × 30 cm: z = 0.1 + 0.02·cos(x / 6 cm) (metres).
+pub fn curved_back() -> scan_model::ProbeKinematics {
+    let (nx, ny, dx) = (101, 151, 0.002);
+    let heights = (0..ny).flat_map(|_| (0..nx).map(move |i| 0.1 + 0.02 * ((i as f64 * dx - 0.1) / 0.06).cos()));
+    scan_model::ProbeKinematics::new(scan_model::SkinMap {
+        x0: 0.0,
+        y0: 0.0,
+        dx,
+        dy: dx,
+        nx,
+        ny,
+        heights: heights.collect(),
+    })
+}
