@@ -17,8 +17,9 @@
 //!   paper: `sononav evaluate --method rl+asr+dl+lc`).
 //! - [`midline`]: finding the spine's midline on a lateral sweep, and so the view's side and
 //!   line (beyond the paper: `--method rl+asr+dl+ml`).
-//! - [`place`]: standing the probe upright where those sweeps say the view is, after the
-//!   search and its checks (beyond the paper: `--method rl+asr+dl+lc+ml+fp`).
+//! - [`place`]: standing the probe upright where those sweeps say the view is, turned halfway
+//!   to the spine's measured direction, after the search and its checks (beyond the paper:
+//!   `--method rl+asr+dl+lc+ml+fp`).
 //! - [`checks`]: those three as one chain after a search, the same in process and in the node
 //!   (its parameter `checks`: the robot moves for every sweep image).
 //!
