@@ -76,7 +76,6 @@ fn main() {
                     Err(e) => {
                         eprintln!("subject {} {} turned {t}°: {e}", pt.spec.subject, view.name());
                         fails[vi] += 1;
-                        err[vi].push(t);
                     }
                 }
             }
@@ -89,22 +88,23 @@ fn main() {
         plan.half_span_mm, plan.half_width_mm
     );
     println!(
-        "| view | measured − goal yaw: median (°) | SD | RMS | \\|·\\| > 3° | > 5° | not measured (turn kept) | turn kept: RMS |"
+        "| view | measured | measured − goal yaw: median (°) | SD | RMS | \\|·\\| > 3° | > 5° | not measured (the turn kept) | the turns: RMS |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let rms = |v: &[f64]| (v.iter().map(|e| e * e).sum::<f64>() / v.len().max(1) as f64).sqrt();
     for (vi, view) in StdView::ALL.into_iter().enumerate() {
         let (_, sd) = mean_std(&err[vi]);
         let over = |x: f64| err[vi].iter().filter(|e| e.abs() > x).count();
         println!(
-            "| {} | {:+.2} | {sd:.2} | {:.2} | {} | {} | {} of {} | {:.2} |",
+            "| {} | {} | {:+.2} | {sd:.2} | {:.2} | {} | {} | {} of {} | {:.2} |",
             view.name(),
+            err[vi].len(),
             median(err[vi].clone()),
             rms(&err[vi]),
             over(3.0),
             over(5.0),
             fails[vi],
-            err[vi].len(),
+            kept[vi].len(),
             rms(&kept[vi])
         );
     }
