@@ -113,6 +113,8 @@ pub enum LevelError {
     BadAxis,
     #[error("the lateral sweep saw no spine: no offset showed bone in enough of its image")]
     NoMidline,
+    #[error("the spine's measured direction is {turn_deg:.1}° from the probe's, beyond the {limit_deg}° believed")]
+    AxisTurn { turn_deg: f64, limit_deg: f64 },
     #[error("an image of {len} bytes is not {width} × {height} (or its pixel size is not positive)")]
     Image { len: usize, width: usize, height: usize },
 }

@@ -253,7 +253,8 @@ pub struct SpineAxis {
 
 /// Measures the spine's direction at `pose` (a probe on or near `view`'s line): the midline
 /// cranial and caudal of it, as [`find_midline`] finds it there. Errors on a pose that is not
-/// finite, a sweep that finds no midline, or a direction beyond `plan.max_turn_deg`.
+/// finite, a sweep that finds no midline, or a direction beyond `plan.max_turn_deg`
+/// ([`LevelError::AxisTurn`]).
 pub fn find_axis(
     view: StdView,
     pose: &Pose,
@@ -288,7 +289,7 @@ pub fn find_axis(
     // The spine runs 2h along the probe's axis and m[1] − m[0] to its left.
     let turn = (m[1] - m[0]).atan2(2.0 * h);
     if turn.is_nan() || turn.abs() > plan.max_turn_deg.to_radians() {
-        return Err(LevelError::BadAxis);
+        return Err(LevelError::AxisTurn { turn_deg: -turn.to_degrees(), limit_deg: plan.max_turn_deg });
     }
     let left = [axis[1], -axis[0]];
     let d = [2.0 * h * axis[0] + (m[1] - m[0]) * left[0], 2.0 * h * axis[1] + (m[1] - m[0]) * left[1]];
@@ -403,7 +404,8 @@ mod tests {
         assert_eq!(find_axis(StdView::Psap, &nan, [0.0, 1.0], &ml, &plan, (W, W, PX), at), Err(LevelError::BadAxis));
         let tight = AxisPlan { max_turn_deg: 2.0, ..plan };
         let at = turned(5.0, 6f64.to_radians());
-        assert_eq!(find_axis(StdView::Psap, &p, [0.0, 1.0], &ml, &tight, (W, W, PX), at), Err(LevelError::BadAxis));
+        let e = find_axis(StdView::Psap, &p, [0.0, 1.0], &ml, &tight, (W, W, PX), at).unwrap_err();
+        assert!(matches!(e, LevelError::AxisTurn { turn_deg, .. } if (turn_deg - 6.0).abs() <= 1.0), "{e}");
     }
 
     #[test]
