@@ -52,6 +52,10 @@ impl ScanStatus {
     pub const STATE_SUCCEEDED: u8 = 5;
     pub const STATE_FAILED: u8 = 6;
     pub const STATE_HOLDING: u8 = 7;
+    /// impedance_command's `detail` carries this after its name where it refused a target
+    /// beyond the arm's reach (workspace, IK, joint limits): the arm stays where it was, and
+    /// the coordinator ends the search there instead of aborting.
+    pub const DETAIL_UNREACHABLE: &str = "unreachable target: ";
 }
 
 /// AcquireView goal: which view, and an optional step budget.

@@ -77,7 +77,7 @@ pub type Nanos = i64;
 
 /// How impedance_command's refusals of a target beyond the arm's reach begin, after its node
 /// name (`impedance_command: unreachable target: no inverse-kinematics solution: …`).
-pub const UNREACHABLE: &str = "unreachable target: ";
+pub const UNREACHABLE: &str = sononav_msgs::sononav_msgs::ScanStatus::DETAIL_UNREACHABLE;
 
 /// Unreachable targets in a row (a search move, then reposition draws) before the goal ends
 /// with a hold: a draw costs no motion, and near the arm's reach many can fail.

@@ -172,7 +172,7 @@ impl CommandNode {
             }
             // A target out of reach leaves the robot where it was going (the coordinator
             // ends its search there): marked so.
-            Err(why) if why.is_unreachable() => self.report_as(io, &why, false, "unreachable target: "),
+            Err(why) if why.is_unreachable() => self.report_as(io, &why, false, ScanStatus::DETAIL_UNREACHABLE),
             Err(why) => self.report(io, &why, why.is_transient()),
         }
     }
