@@ -20,9 +20,10 @@
 # SONONAV_DEMO_REPEAT (rounds of the three views; default 1), SONONAV_DEMO_MODEL (the virtual
 # patient, v2 or v1; default v2), SONONAV_POLICY (policy stem with {view}), SONONAV_RECOGNIZER
 # (recognizer stem) and SONONAV_CHECKS (the coordinator's checks after each search, e.g.
-# lc+ml+fp; empty = none). Defaults: for v2 models/rl_policy/v2/{view}_asr, v2_cpu_nomsf and
-# lc+ml+fp (the checks' plans are calibrated on v2 patients); for v1 the shipped cpu policies
-# and cpu_nomsf, no checks.
+# lc+ml+fp; empty = none). Defaults: the shipped models/rl_policy/v2/{view}_asr, v2_cpu_nomsf
+# and lc+ml+fp (the checks' plans are calibrated on v2 patients). No models are shipped for
+# v1 any more: SONONAV_DEMO_MODEL=v1 needs SONONAV_POLICY and SONONAV_RECOGNIZER (e.g. the
+# retired v1 files from git history, models/rl_policy/README.md) and runs without checks.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -50,6 +51,9 @@ if [ "$MODEL" = v2 ]; then
     export SONONAV_POLICY="${SONONAV_POLICY-$V2_POLICY}"
     export SONONAV_RECOGNIZER="${SONONAV_RECOGNIZER-$ROOT/models/view_recognizer/v2_cpu_nomsf}"
     export SONONAV_CHECKS="${SONONAV_CHECKS-lc+ml+fp}"
+elif [ -z "${SONONAV_POLICY:-}" ] || [ -z "${SONONAV_RECOGNIZER:-}" ]; then
+    say "SONONAV_DEMO_MODEL=$MODEL: no models are shipped for it; set SONONAV_POLICY and SONONAV_RECOGNIZER"
+    exit 2
 fi
 [ -z "${SONONAV_CHECKS:-}" ] || say "checks after each search: $SONONAV_CHECKS (each sweep image is a robot move: minutes per view)"
 [ "$MODEL" = v1 ] || PH="$OUT/phantom_${MODEL}_subject$SUBJECT"

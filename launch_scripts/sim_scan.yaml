@@ -45,13 +45,13 @@ nodes:
   - name: rl_policy
     binary: rl_policy
     params:
-      # Policy stem with {view} (empty = the shipped models/rl_policy/{view}_asr).
+      # Policy stem with {view} (empty = the shipped models/rl_policy/v2/{view}_asr).
       policy: "${SONONAV_POLICY:-}"
-  # The view classifier (cpu_nomsf weights; parameter `weights` picks others).
+  # The view classifier (v2_cpu_nomsf weights; parameter `weights` picks others).
   - name: view_recognizer
     binary: view_recognizer
     params:
-      # Model stem (empty = the shipped cpu_nomsf).
+      # Model stem (empty = the shipped v2_cpu_nomsf).
       weights: "${SONONAV_RECOGNIZER:-}"
   # The dual-agent state machine behind /scan/acquire_view.
   - name: coordinator

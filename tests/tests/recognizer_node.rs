@@ -1,8 +1,8 @@
 //! The view_recognizer node over loopback DDS with the shipped weights: images of the default
-//! phantom's standard views come back as `/view/recognition` with their own stamps and the
+//! v2 patient's standard views come back as `/view/recognition` with their own stamps and the
 //! right class; wrong sizes and encodings are dropped (a diagnostic, no message, no crash).
 
-use sim_probe::{ImagingParams, Phantom, PhantomSpec, Slicer, StdView};
+use sim_probe::{ImagingParams, Phantom, PhantomModel, PhantomSpec, Slicer, StdView};
 use sononav_integration_tests::{loopback_env, workspace_bin};
 use sononav_msgs::builtin_interfaces::Time;
 use sononav_msgs::sensor_msgs::Image;
@@ -20,7 +20,7 @@ fn image(ns: i64, w: u32, h: u32, data: Vec<u8>) -> Image {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recognizer_node_classifies_views_and_drops_bad_images() {
-    let ph = Phantom::generate(&PhantomSpec::default()).unwrap();
+    let ph = Phantom::generate(&PhantomSpec { model: PhantomModel::V2, ..Default::default() }).unwrap();
     let slicer = Slicer::new(&ph.volume);
     let params = ImagingParams::default();
     let views: Vec<(StdView, Vec<u8>)> = ph.views.iter().map(|(v, p)| (*v, slicer.slice(p, &params))).collect();

@@ -1,7 +1,7 @@
 //! The rl_policy node: `/us/image` (mono8 150×150) → `/nav/q_values` (10 Q-values, the
 //! chosen action, the image stamp). `/scan/status` from the coordinator picks the view's policy
 //! and names each step's decision image, which enters the frame stack. Parameters: policy
-//! (stem with `{view}`; default the shipped cpu policies with the shadow reward), views, view,
+//! (stem with `{view}`; default the shipped v2 policies with the shadow reward), views, view,
 //! topics, stack_every_image, threads; for policies made with `--heading`, pose_topic and
 //! patient_heading_deg (the probe's heading from /probe/pose is an input of theirs).
 
@@ -19,7 +19,7 @@ use std::collections::HashMap;
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Config {
     /// Policy stem (`.yaml` + `.safetensors`); `{view}` is replaced by psl, psap or tsp.
-    /// Empty = the shipped models/rl_policy/{view}_asr.
+    /// Empty = the shipped models/rl_policy/v2/{view}_asr.
     policy: String,
     /// The views to load a policy for; the coordinator's status picks the active one.
     views: Vec<String>,
@@ -69,7 +69,7 @@ async fn main() -> anyhow::Result<()> {
     for v in &views {
         let name = v.name().to_ascii_lowercase();
         let stem: std::path::PathBuf = if cfg.policy.is_empty() {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../models/rl_policy/{name}_asr"))
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../models/rl_policy/v2/{name}_asr"))
         } else {
             cfg.policy.replace("{view}", &name).into()
         };

@@ -27,7 +27,7 @@ struct Config {
     skin_threshold: f64,
     phantom_seed: i64,
     phantom_subject: i64,
-    /// Which virtual patient when no volume is given: "v1" (the shipped models') or "v2".
+    /// Which virtual patient when no volume is given: "v2" (the shipped models') or "v1".
     phantom_model: String,
     image_topic: String,
     pose_topic: String,
@@ -48,7 +48,7 @@ impl Default for Config {
             skin_threshold: sim_probe::phantom::SKIN_THRESHOLD,
             phantom_seed: 0,
             phantom_subject: 0,
-            phantom_model: "v1".into(),
+            phantom_model: "v2".into(),
             image_topic: "/us/image_raw".into(),
             pose_topic: "/probe/pose".into(),
             target_topic: "/probe/target_pose".into(),

@@ -320,7 +320,13 @@ pub fn slice(n: usize, small: bool, model: sim_probe::PhantomModel) -> anyhow::R
     let size = if small { PhantomSize::Small } else { PhantomSize::Full };
     eprintln!("generating the {size:?} {model:?} phantom …");
     let spec = PhantomSpec { size, model, ..Default::default() };
-    let ph = Phantom::generate_cached(&spec, std::path::Path::new("data/cache")).map_err(anyhow::Error::msg)?;
+    // A small patient is made in seconds; only full ones are worth the cache.
+    let ph = if small {
+        Phantom::generate(&spec)
+    } else {
+        Phantom::generate_cached(&spec, std::path::Path::new("data/cache"))
+    }
+    .map_err(anyhow::Error::msg)?;
     eprintln!("volume {:?} voxels", ph.volume.dims);
     let params = ImagingParams::default();
     let kin = ProbeKinematics::new(ph.skin.clone());

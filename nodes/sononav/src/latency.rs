@@ -67,8 +67,9 @@ impl Drop for Graph {
 pub fn run(steps: u32, domain: u16, view: u8) -> anyhow::Result<()> {
     let dir = std::env::temp_dir().join(format!("sononav_latency_{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    eprintln!("[latency] generating the default phantom");
-    let ph = Phantom::generate(&PhantomSpec::default()).map_err(anyhow::Error::msg)?;
+    eprintln!("[latency] the default v2 patient (subject 0; cached in data/cache)");
+    let spec = PhantomSpec { model: sim_probe::PhantomModel::V2, ..Default::default() };
+    let ph = Phantom::generate_cached(&spec, std::path::Path::new("data/cache")).map_err(anyhow::Error::msg)?;
     let vol = dir.join("phantom.mha");
     sim_probe::io::write_volume(&vol, &ph.volume, true)?;
     let bin_dir = std::env::current_exe()?.parent().context("the sononav binary's folder")?.to_path_buf();
@@ -230,7 +231,7 @@ async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>,
 /// The same chain in one process: 150×150 image → policy Q-values, recognizer probabilities,
 /// the machine's step (ms per decision).
 fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
-    let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/psl_asr");
+    let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/v2/psl_asr");
     let policy = rl_policy::dqn::Policy::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
     let net = view_recognizer::model::Net::load(
         &view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS),
@@ -261,7 +262,10 @@ fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
         m.handle(now, Event::Pose { stamp: now, pose });
         let img = slicer.slice(&pose, &params);
         let t = Instant::now();
-        let f = rl_policy::env::box_downsample(&img, 150, 150, size);
+        let mut f = rl_policy::env::box_downsample(&img, 150, 150, size);
+        if policy.meta.net.heading {
+            f.push(rl_policy::env::heading_byte(&pose, 0.0));
+        }
         let obs: Vec<u8> = std::iter::repeat_n(f.as_slice(), rl_policy::env::FRAMES).flatten().copied().collect();
         let (action, _) = policy.act(&obs);
         let p = rec.probabilities(&img, 150, 150);

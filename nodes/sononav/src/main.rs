@@ -152,7 +152,7 @@ enum BagCommand {
         /// (`/view/recognition` from the view recognizer).
         #[arg(long, default_value = "confidence")]
         through: String,
-        /// Recognizer weights (model stem); default: the shipped cpu weights.
+        /// Recognizer weights (model stem); default: the shipped v2_cpu_nomsf.
         #[arg(long)]
         weights: Option<PathBuf>,
         #[arg(short = 'o', long = "output")]
@@ -244,7 +244,7 @@ enum BenchCommand {
     },
     /// View-recognizer latency per image (MSF + forward), against VGG-16 on the same images.
     Recognizer {
-        /// Model stem; default: the shipped cpu weights.
+        /// Model stem; default: the shipped v2_cpu_nomsf.
         #[arg(long)]
         weights: Option<PathBuf>,
         #[arg(long, default_value_t = 200)]
@@ -288,8 +288,8 @@ enum BenchCommand {
         /// Use the small phantom (1 mm voxels) instead of the full one.
         #[arg(long)]
         small: bool,
-        /// Which virtual patient to slice: v1 or v2 (cached in data/cache).
-        #[arg(long, default_value = "v1")]
+        /// Which virtual patient to slice: v2 or v1 (cached in data/cache).
+        #[arg(long, default_value = "v2")]
         model: String,
     },
 }

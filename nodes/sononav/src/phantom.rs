@@ -27,9 +27,9 @@ pub struct PhantomArgs {
     /// Instead of writing a phantom, write a side-by-side figure of its views and slices of this volume.
     #[arg(long)]
     compare: Option<PathBuf>,
-    /// Which virtual patient: v1 (the geometric phantom the shipped models use) or v2 (a
-    /// morphometric spine scanned by a simulated robotic sweep).
-    #[arg(long, default_value = "v1")]
+    /// Which virtual patient: v2 (a morphometric spine scanned by a simulated robotic sweep,
+    /// the one the shipped models use) or v1 (the first, geometric phantom).
+    #[arg(long, default_value = "v2")]
     model: String,
     /// Write the realism report to --out (real PLUS frames beside v2 sweep frames and slices of
     /// the v2 and v1 volumes of this seed / subject).

@@ -26,8 +26,9 @@ pub fn phantoms(split: Split, seed: u64, size: PhantomSize, n: usize) -> anyhow:
 /// volumes are cached.
 #[derive(clap::Args, Clone)]
 pub struct Source {
-    /// The virtual-patient model: v1 or v2.
-    #[arg(long, default_value = "v1")]
+    /// The virtual-patient model: v2 (the shipped models') or v1 (the old geometric phantom:
+    /// no shipped models, pass --policies and --recognizer).
+    #[arg(long, default_value = "v2")]
     pub model: String,
     /// Where v2 volumes are cached (made on first use, about 30 s each; reused by spec).
     #[arg(long, default_value = "data/cache")]
@@ -333,13 +334,17 @@ fn stop_on_signal() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBo
     Ok(flag)
 }
 
-/// Where shipped policies live: `models/rl_policy/<view>_<asr|noasr>`.
-pub fn shipped_policy(model: PhantomModel, view: StdView, asr: bool) -> PathBuf {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy");
+/// Where shipped policies live: `models/rl_policy/v2/<view>_<asr|noasr>` (v2 patients only;
+/// the v1 policies were retired with v1 as the default, models/rl_policy/README.md).
+pub fn shipped_policy(model: PhantomModel, view: StdView, asr: bool) -> anyhow::Result<PathBuf> {
     match model {
-        PhantomModel::V1 => dir.join(policy_name(view, asr)),
-        // The v2 snapshots chosen so far (models/rl_policy/v2/README.md).
-        PhantomModel::V2 => dir.join("v2").join(policy_name(view, asr)),
+        PhantomModel::V1 => bail!(
+            "no policies are shipped for the v1 patients (retired 2026-12-24, models/rl_policy/README.md); \
+             pass --policies DIR"
+        ),
+        PhantomModel::V2 => {
+            Ok(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/v2").join(policy_name(view, asr)))
+        }
     }
 }
 
@@ -526,7 +531,7 @@ fn eval_method(
             let asr = m.contains("asr");
             let stem = match &a.policies {
                 Some(d) => d.join(policy_name(view, asr)),
-                None => shipped_policy(a.source.model()?, view, asr),
+                None => shipped_policy(a.source.model()?, view, asr)?,
             };
             let policy = load_policy(&stem, view)
                 .with_context(|| format!("policy for {} ({m}); train one with `sononav train-policy`", view.name()))?;
@@ -819,11 +824,14 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
 }
 
 fn load_recognizer(stem: Option<&Path>, model: PhantomModel) -> anyhow::Result<view_recognizer::node::Recognizer> {
-    let default = match model {
-        PhantomModel::V1 => view_recognizer::train::DEFAULT_WEIGHTS,
-        PhantomModel::V2 => "v2_cpu_nomsf",
+    let stem = match (stem, model) {
+        (Some(s), _) => s.to_path_buf(),
+        (None, PhantomModel::V2) => view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS),
+        (None, PhantomModel::V1) => bail!(
+            "no recognizer is shipped for the v1 patients (retired 2026-12-24, models/view_recognizer/README.md); \
+             pass --recognizer STEM"
+        ),
     };
-    let stem = stem.map(Path::to_path_buf).unwrap_or_else(|| view_recognizer::train::shipped(default));
     let net = view_recognizer::model::Net::load(&stem, tch::Device::cuda_if_available())
         .map_err(anyhow::Error::msg)
         .with_context(|| format!("view recognizer {}", stem.display()))?;

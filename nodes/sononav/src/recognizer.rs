@@ -20,8 +20,8 @@ pub struct DataArgs {
     /// Where built datasets are cached (git-ignored).
     #[arg(long, default_value = "data/recognizer")]
     pub cache: PathBuf,
-    /// The virtual-patient model: v1 or v2.
-    #[arg(long, default_value = "v1")]
+    /// The virtual-patient model: v2 (the shipped models') or v1 (the old geometric phantom).
+    #[arg(long, default_value = "v2")]
     pub model: String,
     /// Where v2 volumes are cached.
     #[arg(long, default_value = "data/cache")]
@@ -108,7 +108,7 @@ pub struct TrainArgs {
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// Model stem (`STEM.yaml` + `STEM.safetensors`); default: the shipped cpu weights without MSF (`cpu_nomsf`).
+    /// Model stem (`STEM.yaml` + `STEM.safetensors`); default: the shipped v2 weights without MSF (`v2_cpu_nomsf`).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Test set: inter (unseen subjects, the default) or intra (new sessions).
@@ -686,8 +686,9 @@ pub fn bench(weights: Option<PathBuf>, reps: usize, threads: i32) -> anyhow::Res
         tch::Device::Cpu,
     )
     .map_err(anyhow::Error::msg)?;
-    let ph = sim_probe::Phantom::generate(&sim_probe::PhantomSpec { size: PhantomSize::Small, ..Default::default() })
-        .map_err(anyhow::Error::msg)?;
+    let spec =
+        sim_probe::PhantomSpec { size: PhantomSize::Small, model: sim_probe::PhantomModel::V2, ..Default::default() };
+    let ph = sim_probe::Phantom::generate(&spec).map_err(anyhow::Error::msg)?;
     let imaging = ImagingParams::default();
     let slicer = sim_probe::Slicer::new(&ph.volume);
     let images: Vec<Vec<u8>> = ph.views.iter().map(|(_, p)| slicer.slice(p, &imaging)).collect();

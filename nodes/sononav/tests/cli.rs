@@ -101,6 +101,8 @@ fn phantom_command_writes_volume_views_and_previews() {
     let dir = std::env::temp_dir().join(format!("sononav-phantom-{}", std::process::id()));
     let o = sononav(&[
         "phantom",
+        "--model",
+        "v1",
         "--seed",
         "3",
         "--subject",
@@ -367,6 +369,8 @@ fn train_policy_takes_further_subjects_and_refuses_too_many() {
     let _ = std::fs::remove_dir_all(&dir);
     let out = dir.join("run");
     let o = out.to_str().unwrap();
+    let cache = dir.join("cache");
+    let c = cache.to_str().unwrap();
     let r = sononav(&["train-policy", "--view", "psl", "--size", "small", "--extra-subjects", "101", "--out", o]);
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success() && err.contains("100 further subjects"), "{err}");
@@ -386,6 +390,8 @@ fn train_policy_takes_further_subjects_and_refuses_too_many() {
         "2",
         "--updates",
         "2",
+        "--cache",
+        c,
         "--out",
         o,
     ]);
@@ -393,5 +399,41 @@ fn train_policy_takes_further_subjects_and_refuses_too_many() {
     assert!(r.status.success() && err.contains("on 2 volumes"), "{err}");
     let cfg = std::fs::read_to_string(out.join("train_config.yaml")).unwrap();
     assert!(cfg.contains("extra_subjects: 1"), "{cfg}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn evaluate_on_the_retired_v1_models_says_what_to_pass() {
+    let dir = std::env::temp_dir().join(format!("sononav_v1_eval_{}", std::process::id()));
+    let o = dir.to_str().unwrap();
+    for (method, flag) in [("rl+asr", "--policies"), ("supervised", "")] {
+        let r = sononav(&[
+            "evaluate",
+            "--model",
+            "v1",
+            "--method",
+            method,
+            "--views",
+            "psl",
+            "--setting",
+            "intra",
+            "--size",
+            "small",
+            "--starts",
+            "1",
+            "--out",
+            o,
+        ]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        if flag.is_empty() {
+            // Methods without learned models still run on v1.
+            assert!(r.status.success(), "{err}");
+        } else {
+            assert!(
+                !r.status.success() && err.contains(flag) && err.contains("v1") && !err.contains("panicked"),
+                "{err}"
+            );
+        }
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

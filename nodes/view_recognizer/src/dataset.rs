@@ -406,7 +406,7 @@ pub struct Patients {
 
 impl Default for Patients {
     fn default() -> Self {
-        Patients { model: sim_probe::PhantomModel::V1, cache: "data/cache".into() }
+        Patients { model: sim_probe::PhantomModel::V2, cache: "data/cache".into() }
     }
 }
 
@@ -601,7 +601,7 @@ mod tests {
             })
             .to_vec();
         let dir = std::env::temp_dir().join(format!("sononav_build_volumes_{}", std::process::id()));
-        let patients = Patients { cache: dir.clone(), ..Patients::default() };
+        let patients = Patients { model: sim_probe::PhantomModel::V1, cache: dir.clone() };
         let (p, imaging) = (Protocol::default(), ImagingParams::default());
         let mut seen = vec![];
         let ds = build_volumes(&specs, 25, 1, &patients, &p, &imaging, Some(10), |d, n| seen.push((d, n))).unwrap();

@@ -1,6 +1,6 @@
 //! The view_recognizer node: `/us/image` (mono8 150×150) → `/view/recognition` (PSL, PSAP,
 //! TSP, background probabilities + the image stamp). Parameters: weights (model stem, default
-//! the shipped `cpu` weights without MSF, `cpu_nomsf`), topics, image_size, threads.
+//! the shipped v2 weights without MSF, `v2_cpu_nomsf`), topics, image_size, threads.
 
 use anyhow::Context;
 use serde::{Deserialize, Serialize};

@@ -465,9 +465,10 @@ pub fn calibrate_background(net: &Net, val: &Dataset) -> Calibration {
 }
 
 /// The shipped weights that the node, `evaluate-recognizer`, the `+dl` methods and the
-/// benchmarks use by default: without MSF, because on held-out training subjects (the cpu
-/// preset's validation) the no-MSF net is the better one here, unlike in the paper.
-pub const DEFAULT_WEIGHTS: &str = "cpu_nomsf";
+/// benchmarks use by default: trained on the v2 patients with look-alike hard negatives, and
+/// without MSF, because on held-out subjects the no-MSF net is the better one here, unlike in
+/// the paper (models/view_recognizer/README.md).
+pub const DEFAULT_WEIGHTS: &str = "v2_cpu_nomsf";
 
 /// Where the shipped weights live: `<workspace>/models/view_recognizer/<name>`.
 pub fn shipped(name: &str) -> PathBuf {

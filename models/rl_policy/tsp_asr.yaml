@@ -1,4 +1,0 @@
-net:
-  input: 75
-  width: 8
-view: TSP

@@ -1,5 +1,0 @@
-arch: small
-input: 75
-msf: false
-width: 16
-grid: 4
