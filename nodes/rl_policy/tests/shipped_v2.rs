@@ -24,3 +24,36 @@ fn each_shipped_v2_policy_loads_as_its_view_with_its_training_config() {
         assert!(line.is_some_and(|l| l.contains(" update ")), "chosen.txt names {name}: {chosen}");
     }
 }
+
+/// The policies without the shadow reward (the ablation's `rl` rows): each loads as its view,
+/// ships with its log, and was trained exactly as its view's shadow-reward policy but for the
+/// reward's shadow term.
+#[test]
+fn each_shipped_v2_policy_without_the_shadow_reward_differs_from_its_pair_only_in_the_reward() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/v2");
+    let chosen = std::fs::read_to_string(dir.join("chosen.txt")).expect("chosen.txt");
+    let config = |name: &str| -> DqnConfig {
+        let text = std::fs::read_to_string(dir.join(format!("{name}_train_config.yaml"))).expect("its config");
+        serde_yaml::from_str(&text).unwrap_or_else(|e| panic!("{name}_train_config.yaml: {e}"))
+    };
+    let mut found = 0;
+    for view in StdView::ALL {
+        let name = format!("{}_noasr", view.name().to_lowercase());
+        if !dir.join(format!("{name}.yaml")).is_file() {
+            continue;
+        }
+        found += 1;
+        let policy = Policy::load(&dir.join(&name), tch::Device::Cpu).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(policy.meta.view, view, "{name}");
+        let cfg = config(&name);
+        assert!(!cfg.env.asr && cfg.net == policy.meta.net, "{name}: no shadow reward, the shipped net");
+        let pair = config(&format!("{}_asr", view.name().to_lowercase()));
+        let as_pair = DqnConfig { env: rl_policy::env::EnvConfig { asr: true, ..cfg.env }, ..cfg.clone() };
+        assert_eq!(as_pair, pair, "{name}: the same recipe as its shadow-reward pair");
+        for f in ["train.csv", "train.log", "curves.png"] {
+            assert!(dir.join(format!("{name}_{f}")).is_file(), "{name}_{f}");
+        }
+        assert!(chosen.lines().any(|l| l.starts_with(&format!("{name}:")) && l.contains(" update ")), "{chosen}");
+    }
+    assert!(found >= 2, "PSL and TSP ship without the shadow reward");
+}
