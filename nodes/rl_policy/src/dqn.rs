@@ -1007,6 +1007,13 @@ pub fn policy_name(view: StdView, asr: bool) -> String {
     format!("{}_{}", view.name().to_ascii_lowercase(), if asr { "asr" } else { "noasr" })
 }
 
+/// A shipped policy: `<workspace>/models/rl_policy/v2/<view>_<asr|noasr>` (the v2 snapshots,
+/// models/rl_policy/v2/README.md), what the node, `sononav evaluate` and the benchmarks load
+/// by default.
+pub fn shipped(view: StdView, asr: bool) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/v2").join(policy_name(view, asr))
+}
+
 /// What a policy file says about itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -69,7 +69,7 @@ async fn main() -> anyhow::Result<()> {
     for v in &views {
         let name = v.name().to_ascii_lowercase();
         let stem: std::path::PathBuf = if cfg.policy.is_empty() {
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../models/rl_policy/v2/{name}_asr"))
+            rl_policy::dqn::shipped(*v, true)
         } else {
             cfg.policy.replace("{view}", &name).into()
         };

@@ -231,7 +231,7 @@ async fn measure(steps: u32, domain: u16, view: u8) -> anyhow::Result<(Vec<f64>,
 /// The same chain in one process: 150×150 image → policy Q-values, recognizer probabilities,
 /// the machine's step (ms per decision).
 fn baseline(ph: &Phantom, n: usize) -> anyhow::Result<Vec<f64>> {
-    let stem = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/v2/psl_asr");
+    let stem = rl_policy::dqn::shipped(StdView::Psl, true);
     let policy = rl_policy::dqn::Policy::load(&stem, tch::Device::Cpu).map_err(anyhow::Error::msg)?;
     let net = view_recognizer::model::Net::load(
         &view_recognizer::train::shipped(view_recognizer::train::DEFAULT_WEIGHTS),

@@ -342,9 +342,7 @@ pub fn shipped_policy(model: PhantomModel, view: StdView, asr: bool) -> anyhow::
             "no policies are shipped for the v1 patients (retired 2026-12-24, models/rl_policy/README.md); \
              pass --policies DIR"
         ),
-        PhantomModel::V2 => {
-            Ok(Path::new(env!("CARGO_MANIFEST_DIR")).join("../../models/rl_policy/v2").join(policy_name(view, asr)))
-        }
+        PhantomModel::V2 => Ok(rl_policy::dqn::shipped(view, asr)),
     }
 }
 
