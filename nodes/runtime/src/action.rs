@@ -227,11 +227,12 @@ impl<G: RosMessage + 'static, R: RosMessage + 'static, F: RosMessage + 'static> 
         GoalClient { inner }
     }
 
-    /// Completes once the server's goal and result services are matched.
+    /// Completes once the server's goal and result services are matched (it does not give up:
+    /// bound it with a timeout).
     pub async fn wait_for_server(&self, node: &mut crate::RosNode) {
         let raw = node.raw();
-        self.inner.goal_client().wait_for_service(raw).await;
-        self.inner.result_client().wait_for_service(raw).await;
+        crate::node::wait_for_service(self.inner.goal_client(), raw).await;
+        crate::node::wait_for_service(self.inner.result_client(), raw).await;
     }
 
     /// Sends a goal: its id and whether the server accepted it.

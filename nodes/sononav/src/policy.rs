@@ -17,11 +17,6 @@ fn size(s: &str) -> anyhow::Result<PhantomSize> {
     }
 }
 
-/// Generates the first `n` volumes of a split (v1), with a progress bar.
-pub fn phantoms(split: Split, seed: u64, size: PhantomSize, n: usize) -> anyhow::Result<Vec<Phantom>> {
-    Source::v1().phantoms(split, seed, size, 0, n)
-}
-
 /// Which virtual patients a command runs on: the phantom model and, for v2, where its
 /// volumes are cached.
 #[derive(clap::Args, Clone)]
@@ -36,10 +31,6 @@ pub struct Source {
 }
 
 impl Source {
-    pub fn v1() -> Source {
-        Source { model: "v1".into(), cache: "data/cache".into() }
-    }
-
     pub fn model(&self) -> anyhow::Result<PhantomModel> {
         self.model.parse::<PhantomModel>().map_err(anyhow::Error::msg)
     }
@@ -763,6 +754,8 @@ pub fn select(a: SelectArgs) -> anyhow::Result<()> {
 
 #[derive(clap::Args)]
 pub struct RoiArgs {
+    #[command(flatten)]
+    pub source: Source,
     /// Training volumes to run episodes on (the study uses training data only).
     #[arg(long, default_value_t = 4)]
     pub volumes: usize,
@@ -792,7 +785,7 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
         bail!("--explore {} must be in [0, 1]", a.explore);
     }
     let views: Vec<StdView> = a.views.iter().map(|v| v.parse()).collect::<Result<_, _>>()?;
-    let phs = phantoms(Split::Train, a.seed, size(&a.size)?, a.volumes)?;
+    let phs = a.source.phantoms(Split::Train, a.seed, size(&a.size)?, 0, a.volumes)?;
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(indicatif::ProgressStyle::with_template("{spinner} {msg}: {pos} steps ({per_sec})")?);
     let mut rows = vec![];
@@ -805,7 +798,8 @@ pub fn roi_analysis(a: RoiArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let table = roi_study::markdown(&rows);
     println!(
-        "## ROI selection: ρ = 0.5ρ(R_nav, Δc) + 0.25ρ(−d, Δc) + 0.25ρ(−θ, Δc) ({} training volumes × {} episodes, explore {})\n",
+        "## ROI selection: ρ = 0.5ρ(R_nav, Δc) + 0.25ρ(−d, Δc) + 0.25ρ(−θ, Δc) ({} {} training volumes × {} episodes, explore {})\n",
+        a.source.model,
         phs.len(),
         a.episodes,
         a.explore
