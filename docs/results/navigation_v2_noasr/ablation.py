@@ -38,7 +38,7 @@ def stats(xs):
 
 
 def main():
-    print("# v2 ablation: the shadow reward (ASR) and the recognizer (DL), 2026-12-24\n")
+    print("# v2 ablation: the shadow reward (ASR) and the recognizer (DL), 2026-12-24 (PSAP 2026-12-25)\n")
     print("Each row: the same 96 starts per view (intra, inter: 8 volumes × 12; population: 24 × 4),")
     print("without and with the part (ASR: `models/rl_policy/v2/<view>_noasr` against `<view>_asr`;")
     print("DL: the same policy without and with the recognizer's stop and search again). Δ = with − without,")
@@ -49,8 +49,9 @@ def main():
         u = here.name.removeprefix("update")
         print(f"\n## Without the shadow reward at update {u} of the same runs (`{here.name}/`)\n")
         print(f"The no-ASR rows from the runs' snapshot at update {u} (`runs/v2_cpu/<view>_noasr_heading/snapshots/{u}`),")
-        print("against the same shipped ASR policies: at the shipped ASR snapshot's own budget where that is")
-        print(f"{u}, so the two differ in the reward alone. Same starts, paired as above.\n")
+        print("against the same shipped ASR policies, same starts, paired as above. Where the shipped ASR")
+        print(f"snapshot is update {u} too (TSP at 7500), the pair differs in the reward alone; elsewhere (PSL,")
+        print("both picks at 10000) the rows show how much a neighbouring snapshot of the same run moves them.\n")
         table(here, [p for p in pairs if "asr" in p[1] and "asr" not in p[0]])
 
 

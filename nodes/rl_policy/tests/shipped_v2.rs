@@ -55,5 +55,5 @@ fn each_shipped_v2_policy_without_the_shadow_reward_differs_from_its_pair_only_i
         }
         assert!(chosen.lines().any(|l| l.starts_with(&format!("{name}:")) && l.contains(" update ")), "{chosen}");
     }
-    assert!(found >= 2, "PSL and TSP ship without the shadow reward");
+    assert_eq!(found, 3, "every view ships without the shadow reward too");
 }

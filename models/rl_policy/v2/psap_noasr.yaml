@@ -1,0 +1,5 @@
+net:
+  input: 75
+  width: 8
+  heading: true
+view: PSAP
