@@ -217,6 +217,22 @@ impl<G: RosMessage + 'static, R: RosMessage + 'static, F: RosMessage + 'static> 
     }
 }
 
+/// How often [`wait_for_service`] reads the node's match map again.
+const REARM: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// Completes once `client`'s request writer and reply reader are matched. ros2-client's own
+/// wait reads the node's match map again only when a discovery event reaches its 8-slot
+/// channel, which drops events when full (a burst of discovery while the waiting task does not
+/// run), so a dropped match could leave it waiting for good; a fresh wait reads the map first.
+/// `tests/action_wait.rs` starves a wait that way.
+pub(crate) async fn wait_for_service<Req, Resp>(client: &ros2_client::Client<Req, Resp>, node: &ros2_client::Node)
+where
+    Req: ros2_client::Message + 'static,
+    Resp: ros2_client::Message + 'static,
+{
+    while tokio::time::timeout(REARM, client.wait_for_service(node)).await.is_err() {}
+}
+
 /// An action client: send a goal, follow its feedback, get its result, cancel it.
 pub struct GoalClient<G: RosMessage, R: RosMessage, F: RosMessage> {
     inner: ActionClient<G, R, F>,
@@ -231,8 +247,8 @@ impl<G: RosMessage + 'static, R: RosMessage + 'static, F: RosMessage + 'static> 
     /// bound it with a timeout).
     pub async fn wait_for_server(&self, node: &mut crate::RosNode) {
         let raw = node.raw();
-        crate::node::wait_for_service(self.inner.goal_client(), raw).await;
-        crate::node::wait_for_service(self.inner.result_client(), raw).await;
+        wait_for_service(self.inner.goal_client(), raw).await;
+        wait_for_service(self.inner.result_client(), raw).await;
     }
 
     /// Sends a goal: its id and whether the server accepted it.

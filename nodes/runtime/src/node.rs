@@ -259,7 +259,7 @@ impl RosNode {
     {
         let client = self.parameter_client::<Req, Resp>(target, kind)?;
         let dds = |e: String| RuntimeError::Dds(format!("{target} {kind}: {e}"));
-        tokio::time::timeout(timeout, wait_for_service(&client, &self.node))
+        tokio::time::timeout(timeout, crate::action::wait_for_service(&client, &self.node))
             .await
             .map_err(|_| dds(format!("no such service within {timeout:?}")))?;
         // A fresh client's reply reader may not be matched by the server's reply writer yet
@@ -400,22 +400,6 @@ impl RosNode {
     pub(crate) fn raw(&mut self) -> &mut ros2_client::Node {
         &mut self.node
     }
-}
-
-/// How often [`wait_for_service`] reads the node's match map again.
-const REARM: std::time::Duration = std::time::Duration::from_millis(500);
-
-/// Completes once `client`'s request writer and reply reader are matched. ros2-client's own
-/// wait reads the node's match map again only when a discovery event reaches its 8-slot
-/// channel, which drops events when full (a burst of discovery while the waiting task does not
-/// run), so a dropped match could leave it waiting for good; a fresh wait reads the map first.
-/// `tests/action_wait.rs` starves a wait that way.
-pub(crate) async fn wait_for_service<Req, Resp>(client: &ros2_client::Client<Req, Resp>, node: &ros2_client::Node)
-where
-    Req: ros2_client::Message + 'static,
-    Resp: ros2_client::Message + 'static,
-{
-    while tokio::time::timeout(REARM, client.wait_for_service(node)).await.is_err() {}
 }
 
 /// `pkg/action/Type` (or `pkg/Type`) as ros2-client names an action type.
