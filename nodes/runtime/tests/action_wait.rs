@@ -16,17 +16,14 @@ use std::time::{Duration, Instant};
 
 const DOMAIN: u16 = 80;
 const FLOOD: usize = 12;
+const ACTION: &str = "/wait_test/acquire_view";
+const TYPE: &str = "sononav_msgs/action/AcquireView";
 
 #[tokio::test(flavor = "current_thread")]
 async fn a_server_whose_match_events_were_dropped_is_still_found() {
     let disc = DiscoveryConfig { domain_id: DOMAIN, localhost_only: true };
     let (mut me, ()) = RosNode::start_in(&disc, "wait_client", RosArgs::default(), &()).unwrap();
-    let client = me
-        .action_client::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
-            "/wait_test/acquire_view",
-            "sononav_msgs/action/AcquireView",
-        )
-        .unwrap();
+    let client = me.action_client::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(ACTION, TYPE).unwrap();
     let subs: Vec<_> = (0..FLOOD)
         .map(|i| me.subscription::<ScanStatus>(&format!("/wait_test/flood{i}"), qos::reliable()).unwrap())
         .collect();
@@ -54,12 +51,8 @@ async fn a_server_whose_match_events_were_dropped_is_still_found() {
     tokio::time::sleep(Duration::from_millis(500)).await;
     // The server: its match events find the channel full.
     let (mut server_node, ()) = RosNode::start_in(&disc, "wait_server", RosArgs::default(), &()).unwrap();
-    let _server = server_node
-        .action_server::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(
-            "/wait_test/acquire_view",
-            "sononav_msgs/action/AcquireView",
-        )
-        .unwrap();
+    let _server =
+        server_node.action_server::<AcquireViewGoal, AcquireViewResult, AcquireViewFeedback>(ACTION, TYPE).unwrap();
     // Loopback discovery takes well under a second; give it three.
     tokio::time::sleep(Duration::from_secs(3)).await;
 
