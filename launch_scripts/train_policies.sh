@@ -5,7 +5,7 @@
 # and resumes from there exactly: run this script again after a stop (or a reboot) and it goes
 # on where it was, with the binary it started with (a hard link in the run's folder).
 #
-#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact]
+#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact] [--train-seed=N]
 #   (default views: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
@@ -16,6 +16,9 @@
 # --extra-subjects=N: also trains on N further subjects (one volume each, about 0.25 GB of
 # memory per volume); runs go to <view>_..._xN/.
 # --compact: the bricked volume layout, about 0.12 GB less per volume (runs go to <view>_..._c/).
+# --train-seed=N: the trainer's random stream (starts, ε, replay draws, the net's initial
+# weights; the config's `seed`), for the spread between runs of one recipe; runs go to
+# <view>_..._seedN/. Seed 0 is the default and keeps the plain folder name.
 #
 # Snapshots every 500 updates (about 1 MB each): single snapshots swing by several mm, so
 # runs are compared by the mean over several (models/rl_policy/README.md).
@@ -31,6 +34,7 @@ suffix=
 aug=
 more=
 compact=
+seed=
 extra=()
 for a in "$@"; do
   case "$a" in
@@ -39,6 +43,8 @@ for a in "$@"; do
     --augment) aug=_aug; extra+=(--augment) ;;
     --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
     --compact) compact=_c; extra+=(--compact) ;;
+    --train-seed=0) ;;
+    --train-seed=*) seed=_seed${a#*=}; extra+=(--train-seed "${a#*=}") ;;
     *) views+=("$a") ;;
   esac
 done
@@ -46,7 +52,7 @@ done
 torch_lib=$(ls -d .venv/lib/python3*/site-packages/torch/lib | head -1)
 export LD_LIBRARY_PATH="$PWD/$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" OMP_NUM_THREADS=1
 for v in "${views[@]}"; do
-  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact
+  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact$seed
   mkdir -p "$out"
   if [ -f "$out/pid" ] && kill -0 "$(cat "$out/pid")" 2>/dev/null; then
     echo "$v: already running (pid $(cat "$out/pid"))"; continue
