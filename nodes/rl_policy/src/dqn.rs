@@ -1073,9 +1073,129 @@ impl Policy {
     }
 }
 
+/// Writes at `out` (a stem: `.safetensors` + `.yaml`) the mean of the weights of the policies
+/// at `stems` (stochastic weight averaging along one run). They must share one net and view
+/// (the same `.yaml`) and the same variables. Every variable is averaged, batch norm's running
+/// statistics included: they are not recomputed for the averaged weights, as SWA proper does
+/// (Izmailov et al. 2018). Sums in f64, so the order of the stems changes nothing beyond f32
+/// rounding.
+pub fn average_policies(stems: &[&Path], out: &Path) -> Result<(), crate::Error> {
+    let first = stems.first().ok_or_else(|| crate::Error::Config("no policies to average".into()))?;
+    let yaml = |s: &Path| {
+        let y = s.with_extension("yaml");
+        std::fs::read_to_string(&y).map_err(crate::Error::at(&y))
+    };
+    let meta = yaml(first)?;
+    serde_yaml::from_str::<PolicyMeta>(&meta).map_err(crate::Error::at(first.with_extension("yaml")))?;
+    let mut sum: std::collections::BTreeMap<String, Tensor> = Default::default();
+    for (i, s) in stems.iter().enumerate() {
+        if yaml(s)? != meta {
+            return Err(crate::Error::Config(format!("{}: another net or view than {}", s.display(), first.display())));
+        }
+        let w = s.with_extension("safetensors");
+        let named = Tensor::read_safetensors(&w).map_err(crate::Error::at(&w))?;
+        let mut names: Vec<&str> = named.iter().map(|(n, _)| n.as_str()).collect();
+        names.sort_unstable();
+        if i > 0 && !names.iter().copied().eq(sum.keys().map(String::as_str)) {
+            return Err(crate::Error::File { path: w, reason: format!("other variables than {}", first.display()) });
+        }
+        for (name, t) in named {
+            let t = t.to_kind(tch::Kind::Double);
+            match sum.get_mut(&name) {
+                Some(acc) if acc.size() == t.size() => *acc += t,
+                Some(acc) => {
+                    return Err(crate::Error::File {
+                        path: w,
+                        reason: format!("{name} is {:?}, in {} {:?}", t.size(), first.display(), acc.size()),
+                    });
+                }
+                None => {
+                    sum.insert(name, t);
+                }
+            }
+        }
+    }
+    let n = stems.len() as f64;
+    let avg: Vec<(String, Tensor)> = sum.into_iter().map(|(k, v)| (k, (v / n).to_kind(tch::Kind::Float))).collect();
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(crate::Error::at(dir))?;
+    }
+    let w = out.with_extension("safetensors");
+    Tensor::write_safetensors(&avg, &w).map_err(crate::Error::at(&w))?;
+    let y = out.with_extension("yaml");
+    std::fs::write(&y, meta).map_err(crate::Error::at(&y))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_average_of_policies_is_the_mean_of_their_weights_and_refuses_other_nets() {
+        let root = std::env::temp_dir().join(format!("dqn_average_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let dir = Dir(root);
+        let net = NetConfig { input: 30, width: 2, coord: false, prev_action: false, prev_actions: 1, heading: false };
+        let stems: Vec<_> = (0..3).map(|i| dir.path().join(format!("p{i}/psl_asr"))).collect();
+        let mut weights = vec![];
+        for (i, s) in stems.iter().enumerate() {
+            tch::manual_seed(i as i64);
+            let vs = nn::VarStore::new(Device::Cpu);
+            SonoQNet::new(&vs.root(), net).unwrap();
+            // Every variable its own random values (batch norm starts at 0 and 1 in each net).
+            tch::no_grad(|| {
+                for (_, mut v) in vs.variables() {
+                    v.copy_(&Tensor::randn_like(&v));
+                }
+            });
+            std::fs::create_dir_all(s.parent().unwrap()).unwrap();
+            save_policy(&vs, net, StdView::Psl, s).unwrap();
+            weights.push(vs.variables());
+        }
+        let refs: Vec<&Path> = stems.iter().map(|s| s.as_path()).collect();
+        let out = dir.path().join("avg/psl_asr");
+        average_policies(&refs, &out).unwrap();
+        let avg = Policy::load(&out, Device::Cpu).unwrap();
+        let vars = avg.vs.variables();
+        assert_eq!(vars.len(), weights[0].len());
+        for (name, t) in &vars {
+            let mean = (&weights[0][name] + &weights[1][name] + &weights[2][name]) / 3.0;
+            let gap = (t - mean).abs().max().double_value(&[]);
+            assert!(gap < 1e-6, "{name}: {gap}");
+            assert!((t - &weights[0][name]).abs().max().double_value(&[]) > 1e-4, "{name} is the first policy's");
+        }
+        // Another net (width), a missing file and no stems at all are errors, not a result.
+        let wide = dir.path().join("wide/psl_asr");
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net4 = NetConfig { width: 4, ..net };
+        SonoQNet::new(&vs.root(), net4).unwrap();
+        std::fs::create_dir_all(wide.parent().unwrap()).unwrap();
+        save_policy(&vs, net4, StdView::Psl, &wide).unwrap();
+        let e = average_policies(&[refs[0], wide.as_path()], &out).unwrap_err();
+        assert!(e.to_string().contains("another net"), "{e}");
+        let gone = dir.path().join("gone/psl_asr");
+        assert!(average_policies(&[refs[0], gone.as_path()], &out).is_err());
+        assert!(average_policies(&[], &out).is_err());
+        // A file whose yaml matches but whose tensors do not: named, not averaged.
+        std::fs::create_dir_all(gone.parent().unwrap()).unwrap();
+        std::fs::copy(refs[0].with_extension("yaml"), gone.with_extension("yaml")).unwrap();
+        std::fs::copy(wide.with_extension("safetensors"), gone.with_extension("safetensors")).unwrap();
+        let e = average_policies(&[refs[0], gone.as_path()], &out).unwrap_err();
+        assert!(e.to_string().contains("gone"), "{e}");
+    }
+
+    /// A scratch folder removed when the test ends, passed or not.
+    struct Dir(std::path::PathBuf);
+    impl Dir {
+        fn path(&self) -> &Path {
+            &self.0
+        }
+    }
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 
     fn tiny() -> DqnConfig {
         DqnConfig {
