@@ -5,7 +5,7 @@
 # and resumes from there exactly: run this script again after a stop (or a reboot) and it goes
 # on where it was, with the binary it started with (a hard link in the run's folder).
 #
-#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact] [--train-seed=N]
+#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact] [--train-seed=N] [--supervised-updates=N] [--stop-at=N]
 #   (default views: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
@@ -19,6 +19,10 @@
 # --train-seed=N: the trainer's random stream (starts, ε, replay draws, the net's initial
 # weights; the config's `seed`), for the spread between runs of one recipe; runs go to
 # <view>_..._seedN/. Seed 0 is the default and keeps the plain folder name.
+# --supervised-updates=N: a supervised phase of N updates instead of the preset's 2 000; runs
+# go to <view>_..._supN/ (models/rl_policy/README.md, "A longer supervised phase").
+# --stop-at=N: stop (checkpointed) once N updates are done; the script resumes it later (a
+# resumed run keeps going to the next --stop-at given, or to the end without one).
 #
 # Snapshots every 500 updates (about 1 MB each): single snapshots swing by several mm, so
 # runs are compared by the mean over several (models/rl_policy/README.md).
@@ -35,6 +39,7 @@ aug=
 more=
 compact=
 seed=
+sup=
 extra=()
 for a in "$@"; do
   case "$a" in
@@ -44,6 +49,8 @@ for a in "$@"; do
     --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
     --compact) compact=_c; extra+=(--compact) ;;
     --train-seed=0) ;;
+    --supervised-updates=*) sup=_sup${a#*=}; extra+=(--supervised-updates "${a#*=}") ;;
+    --stop-at=*) extra+=(--stop-at "${a#*=}") ;;
     --train-seed=*) seed=_seed${a#*=}; extra+=(--train-seed "${a#*=}") ;;
     *) views+=("$a") ;;
   esac
@@ -52,7 +59,7 @@ done
 torch_lib=$(ls -d .venv/lib/python3*/site-packages/torch/lib | head -1)
 export LD_LIBRARY_PATH="$PWD/$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" OMP_NUM_THREADS=1
 for v in "${views[@]}"; do
-  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact$seed
+  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact$sup$seed
   mkdir -p "$out"
   if [ -f "$out/pid" ] && kill -0 "$(cat "$out/pid")" 2>/dev/null; then
     echo "$v: already running (pid $(cat "$out/pid"))"; continue
