@@ -48,9 +48,9 @@ for a in "$@"; do
     --augment) aug=_aug; extra+=(--augment) ;;
     --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
     --compact) compact=_c; extra+=(--compact) ;;
-    --train-seed=0) ;;
     --supervised-updates=*) sup=_sup${a#*=}; extra+=(--supervised-updates "${a#*=}") ;;
     --stop-at=*) extra+=(--stop-at "${a#*=}") ;;
+    --train-seed=0) ;;  # the default: the plain folder name
     --train-seed=*) seed=_seed${a#*=}; extra+=(--train-seed "${a#*=}") ;;
     *) views+=("$a") ;;
   esac

@@ -1094,24 +1094,22 @@ pub fn average_policies(stems: &[&Path], out: &Path) -> Result<(), crate::Error>
         }
         let w = s.with_extension("safetensors");
         let named = Tensor::read_safetensors(&w).map_err(crate::Error::at(&w))?;
-        let mut names: Vec<&str> = named.iter().map(|(n, _)| n.as_str()).collect();
-        names.sort_unstable();
-        if i > 0 && !names.iter().copied().eq(sum.keys().map(String::as_str)) {
-            return Err(crate::Error::File { path: w, reason: format!("other variables than {}", first.display()) });
+        let other =
+            |why: String| crate::Error::File { path: w.clone(), reason: format!("{why} than {}", first.display()) };
+        if i > 0 && named.len() != sum.len() {
+            return Err(other(format!("{} variables, other", named.len())));
         }
         for (name, t) in named {
             let t = t.to_kind(tch::Kind::Double);
+            if i == 0 {
+                sum.insert(name, t);
+                continue;
+            }
+            // Same count and every name found: the same variables.
             match sum.get_mut(&name) {
                 Some(acc) if acc.size() == t.size() => *acc += t,
-                Some(acc) => {
-                    return Err(crate::Error::File {
-                        path: w,
-                        reason: format!("{name} is {:?}, in {} {:?}", t.size(), first.display(), acc.size()),
-                    });
-                }
-                None => {
-                    sum.insert(name, t);
-                }
+                Some(acc) => return Err(other(format!("{name} is {:?}, not {:?} as", t.size(), acc.size()))),
+                None => return Err(other(format!("{name} is another variable"))),
             }
         }
     }
