@@ -18,12 +18,13 @@ env:
   obs_size: 75
   confidence_downsample: 2
   heading: true
+  compact: true
 replay: 30000
 batch: 32
 update_every: 4
 target_every: 500
 gamma: 0.9
-supervised_updates: 2000
+supervised_updates: 6000
 supervised_lr: 0.001
 updates: 50000
 eps_start: 0.3
@@ -41,5 +42,6 @@ margin: 0.8
 aggregate: 20000
 aggregate_weight: 1.0
 volumes: 25
+extra_subjects: 49
 seed: 0
 log_every: 500
