@@ -45,12 +45,12 @@ def main(argv):
         if a != "--view":
             sys.exit(f"unknown argument {a!r}\n{__doc__}")
         key, path = next(it).split("=", 1)
-        over[key] = pathlib.Path(path)
+        over[key] = path
 
     def folders(s, v):
         if f"{v}@{s}" in over:
-            return [pathlib.Path(p) for p in str(over[f"{v}@{s}"]).split(",")]
-        return [over.get(v, root) / f"{s}_{v}"]
+            return [pathlib.Path(p) for p in over[f"{v}@{s}"].split(",")]
+        return [pathlib.Path(over.get(v, root)) / f"{s}_{v}"]
 
     def folder(s, v):
         return ",".join(map(str, folders(s, v)))

@@ -31,7 +31,7 @@ def source(method, s, v, here=noasr):
         return pathlib.Path(str(moved[v]).format(a=a, s=s, fp=fp)) / "cases.csv"
     if "asr" not in method:
         return here / f"{s}_{v}" / "cases.csv"
-    return asr["+fp" if method.endswith("+fp") else ""] / f"{s}_{v}" / "cases.csv"
+    return asr["+fp" if fp else ""] / f"{s}_{v}" / "cases.csv"
 
 
 def cases(path):
