@@ -5,7 +5,7 @@
 # and resumes from there exactly: run this script again after a stop (or a reboot) and it goes
 # on where it was, with the binary it started with (a hard link in the run's folder).
 #
-#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact] [--train-seed=N] [--supervised-updates=N] [--stop-at=N]
+#   launch_scripts/train_policies.sh [views...] [--no-asr] [--heading] [--augment] [--extra-subjects=N] [--compact] [--train-seed=N] [--supervised-updates=N] [--dagger=P] [--stop-at=N]
 #   (default views: psl psap tsp)
 #   tail -f runs/v2_cpu/psl_asr/train.log
 #
@@ -21,6 +21,9 @@
 # <view>_..._seedN/. Seed 0 is the default and keeps the plain folder name.
 # --supervised-updates=N: a supervised phase of N updates instead of the preset's 2 000; runs
 # go to <view>_..._supN/ (models/rl_policy/README.md, "A longer supervised phase").
+# --dagger=P: DAgger's roll-in in the supervised phase (from a third of it on, the net's own
+# greedy action takes each step with probability P, the labels stay the supervised policy's);
+# runs go to <view>_..._dagP/.
 # --stop-at=N: stop (checkpointed) once N updates are done; the script resumes it later (a
 # resumed run keeps going to the next --stop-at given, or to the end without one).
 #
@@ -40,6 +43,7 @@ more=
 compact=
 seed=
 sup=
+dag=
 extra=()
 for a in "$@"; do
   case "$a" in
@@ -49,6 +53,7 @@ for a in "$@"; do
     --extra-subjects=*) more=_x${a#*=}; extra+=(--extra-subjects "${a#*=}") ;;
     --compact) compact=_c; extra+=(--compact) ;;
     --supervised-updates=*) sup=_sup${a#*=}; extra+=(--supervised-updates "${a#*=}") ;;
+    --dagger=*) dag=_dag${a#*=}; extra+=(--dagger "${a#*=}") ;;
     --stop-at=*) extra+=(--stop-at "${a#*=}") ;;
     --train-seed=0) ;;  # the default: the plain folder name
     --train-seed=*) seed=_seed${a#*=}; extra+=(--train-seed "${a#*=}") ;;
@@ -59,7 +64,7 @@ done
 torch_lib=$(ls -d .venv/lib/python3*/site-packages/torch/lib | head -1)
 export LD_LIBRARY_PATH="$PWD/$torch_lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" OMP_NUM_THREADS=1
 for v in "${views[@]}"; do
-  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact$sup$seed
+  out=runs/v2_cpu/${v}_$asr$suffix$aug$more$compact$sup$dag$seed
   mkdir -p "$out"
   if [ -f "$out/pid" ] && kill -0 "$(cat "$out/pid")" 2>/dev/null; then
     echo "$v: already running (pid $(cat "$out/pid"))"; continue

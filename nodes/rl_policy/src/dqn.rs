@@ -60,6 +60,15 @@ pub struct DqnConfig {
     /// Weight of the large-margin term (margin `margin`) on a batch of the aggregated states.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub aggregate_weight: f64,
+    /// DAgger's roll-in in the supervised phase: from update `dagger_from` on, each step is
+    /// taken by the learned net's greedy action with this probability (else the supervised
+    /// policy's), so that the labels reach the states the net itself drives into (its
+    /// runaways), without ε's random steps or the TD-only phase. Labels are always the
+    /// supervised policy's. 0 = the supervised policy acts throughout (the paper).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub dagger: f64,
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub dagger_from: usize,
     /// Training volumes used (of the benchmark's 25).
     pub volumes: usize,
     /// Further training subjects beyond the paper's 14, one volume each
@@ -118,6 +127,8 @@ impl DqnConfig {
             turn_above_deg: 0.0,
             aggregate: 0,
             aggregate_weight: 0.0,
+            dagger: 0.0,
+            dagger_from: 0,
             volumes: 25,
             extra_subjects: 0,
             envs: 1,
@@ -179,6 +190,8 @@ impl DqnConfig {
             turn_above_deg: 0.0,
             aggregate: 0,
             aggregate_weight: 0.0,
+            dagger: 0.0,
+            dagger_from: 0,
             volumes: 10,
             extra_subjects: 0,
             envs: 1,
@@ -216,6 +229,11 @@ impl DqnConfig {
         {
             return Err(crate::Error::Config(
                 "aggregate_weight must be ≥ 0, and > 0 exactly where aggregate > 0".into(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.dagger) || (self.dagger > 0.0 && self.dagger_from >= self.supervised_updates) {
+            return Err(crate::Error::Config(
+                "dagger must be in [0, 1], and where > 0 dagger_from must fall inside the supervised phase".into(),
             ));
         }
         if !(0.0..180.0).contains(&self.turn_above_deg) {
@@ -724,8 +742,13 @@ impl<'a> Run<'a> {
             if let Some(agg) = &mut self.aggregate {
                 agg.offer(&ac.obs[..FRAMES * frame_len], ac.prevs, expert, &mut self.rng);
             }
+            // The random draw only where DAgger is on: runs without it keep their stream.
             let a = if supervised {
-                expert
+                if cfg.dagger > 0.0 && self.st.update >= cfg.dagger_from && self.rng.uniform() < cfg.dagger {
+                    greedy(&self.net, &ac.obs, self.device).0
+                } else {
+                    expert
+                }
             } else if self.rng.uniform() < self.eps {
                 (self.rng.next_u64() % 10) as usize
             } else {
@@ -1223,6 +1246,8 @@ mod tests {
             turn_above_deg: 0.0,
             aggregate: 0,
             aggregate_weight: 0.0,
+            dagger: 0.0,
+            dagger_from: 0,
             volumes: 1,
             extra_subjects: 0,
             envs: 1,
@@ -1436,6 +1461,43 @@ mod tests {
         std::fs::remove_dir_all(&dir).ok();
     }
 
+    #[test]
+    fn dagger_lets_the_net_drive_in_the_supervised_phase_and_keeps_the_supervised_labels() {
+        let (ph, dir) = small_phantom_and_dir("dqn_dagger");
+        let mut cfg = tiny();
+        // 80 rounds make 40 updates due; none runs (act() alone), so it stays supervised.
+        cfg.supervised_updates = 1000;
+        cfg.replay = 100;
+        let taken = |cfg: &DqnConfig, name: &str| {
+            let d = dir.join(name);
+            let mut run = Run::new(cfg, StdView::Psl, std::slice::from_ref(&ph), &d, false).unwrap();
+            for _ in 0..80 {
+                run.act().unwrap();
+            }
+            assert_eq!(run.st.update, 0);
+            let pairs = run.replay.actions_and_experts();
+            assert_eq!(pairs.len(), 80);
+            pairs.iter().filter(|(a, e)| a != e).count()
+        };
+        assert_eq!(taken(&cfg, "off"), 0, "without DAgger the supervised policy takes every step");
+        cfg.dagger = 1.0;
+        cfg.dagger_from = 999;
+        assert_eq!(taken(&cfg, "later"), 0, "before dagger_from the supervised policy acts");
+        cfg.dagger_from = 0;
+        // An untrained net follows the supervised policy's 10-way choice only by chance.
+        let all = taken(&cfg, "all");
+        assert!(all >= 30, "the net drives: {all} of 80 steps off the supervised label");
+        cfg.dagger = 0.5;
+        let half = taken(&cfg, "half");
+        assert!(half > 0 && half < all, "half the steps: {half} against {all}");
+        cfg.dagger = 1.5;
+        assert!(cfg.validate().is_err());
+        cfg.dagger = 0.5;
+        cfg.dagger_from = cfg.supervised_updates;
+        assert!(cfg.validate().unwrap_err().to_string().contains("dagger_from"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
     /// Every file of a finished run that must not depend on whether it stopped on the way.
     fn outputs(dir: &Path) -> Vec<(String, Vec<u8>)> {
         let mut v = vec![];
@@ -1467,6 +1529,8 @@ mod tests {
         cfg.net.heading = true;
         cfg.env.heading = true;
         cfg.env.augment = true;
+        cfg.dagger = 0.5;
+        cfg.dagger_from = 1;
         let phs = vec![ph.clone(), ph];
         let once = dir.join("once");
         let opts = TrainOptions { checkpoint_every: 4, ..Default::default() };

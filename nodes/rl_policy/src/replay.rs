@@ -48,6 +48,12 @@ impl Replay {
         }
     }
 
+    /// (action taken, supervised label) of every transition held, oldest first.
+    #[cfg(test)]
+    pub(crate) fn actions_and_experts(&self) -> Vec<(u8, u8)> {
+        self.items.iter().map(|t| (t.action, t.expert)).collect()
+    }
+
     pub fn len(&self) -> usize {
         self.items.len()
     }

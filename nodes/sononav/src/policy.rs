@@ -173,6 +173,14 @@ pub struct TrainArgs {
     pub aggregate: Option<usize>,
     #[arg(long, value_name = "W")]
     pub aggregate_weight: Option<f64>,
+    /// DAgger's roll-in: in the supervised phase, from update --dagger-from on (default: a
+    /// third of the phase), the net's own greedy action takes each step with probability P;
+    /// the labels stay the supervised policy's (a departure from the paper, see
+    /// models/rl_policy/README.md).
+    #[arg(long, value_name = "P")]
+    pub dagger: Option<f64>,
+    #[arg(long, value_name = "N")]
+    pub dagger_from: Option<usize>,
     /// Also keep the policy every N updates, as OUT/snapshots/<update>/ (an `evaluate
     /// --policies` folder), to choose among them with `select-policy`.
     #[arg(long)]
@@ -243,6 +251,12 @@ pub fn train(a: TrainArgs) -> anyhow::Result<()> {
     }
     if let Some(w) = a.aggregate_weight {
         cfg.aggregate_weight = w;
+    }
+    if let Some(p) = a.dagger {
+        cfg.dagger = p;
+        cfg.dagger_from = a.dagger_from.unwrap_or(cfg.supervised_updates / 3);
+    } else if a.dagger_from.is_some() {
+        bail!("--dagger-from needs --dagger");
     }
     cfg.seed = a.train_seed.unwrap_or(a.seed);
     cfg.validate().map_err(anyhow::Error::msg)?;

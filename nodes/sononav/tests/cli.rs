@@ -387,7 +387,9 @@ fn train_policy_takes_further_subjects_and_refuses_too_many() {
         "--extra-subjects",
         "1",
         "--supervised-updates",
-        "2",
+        "3",
+        "--dagger",
+        "0.5",
         "--updates",
         "2",
         "--cache",
@@ -399,6 +401,23 @@ fn train_policy_takes_further_subjects_and_refuses_too_many() {
     assert!(r.status.success() && err.contains("on 2 volumes"), "{err}");
     let cfg = std::fs::read_to_string(out.join("train_config.yaml")).unwrap();
     assert!(cfg.contains("extra_subjects: 1"), "{cfg}");
+    // DAgger's roll-in from a third of the supervised phase on, by default.
+    assert!(cfg.contains("dagger: 0.5") && cfg.contains("dagger_from: 1"), "{cfg}");
+    let o2 = dir.join("run2");
+    let r = sononav(&[
+        "train-policy",
+        "--view",
+        "psl",
+        "--size",
+        "small",
+        "--dagger-from",
+        "1",
+        "--out",
+        o2.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("--dagger-from needs --dagger"), "{err}");
+    assert!(!o2.exists(), "a refused run writes nothing");
     std::fs::remove_dir_all(&dir).ok();
 }
 
