@@ -85,6 +85,8 @@ fn short_run() -> DqnConfig {
         turn_above_deg: 0.0,
         aggregate: 2_000,
         aggregate_weight: 1.0,
+        dagger: 0.0,
+        dagger_from: 0,
         volumes: 1,
         extra_subjects: 0,
         envs: 1,
