@@ -14,11 +14,12 @@ pairs = [("rl", "rl+asr"), ("rl+dl", "rl+asr+dl"), ("rl+dl+lc+ml", "rl+asr+dl+lc
          ("rl+dl+lc+ml+fp", "rl+asr+dl+lc+ml+fp"), ("rl", "rl+dl"), ("rl+asr", "rl+asr+dl")]
 
 
-# Views whose shipped pair lives elsewhere (PSAP and TSP since 2026-12-25: the longer
-# supervised phase, `navigation_v2_sup6000/`; PSAP's +fp rows in folders of their own).
+# Views whose shipped pair lives elsewhere (PSAP since 2026-12-25: the longer supervised
+# phase, `navigation_v2_sup6000/`; TSP since 2026-12-25, night: the same with DAgger's
+# roll-in, `navigation_v2_dagger/`). +fp rows sit in `_fp` folders where they were run apart.
 moved = {
     "psap": root / "navigation_v2_sup6000" / "psap_{a}_heading_x49_c_sup6000_6000_{s}{fp}",
-    "tsp": root / "navigation_v2_sup6000" / "tsp_{a}_heading_x49_c_sup6000_5000_{s}",
+    "tsp": root / "navigation_v2_dagger" / "tsp_{a}_heading_x49_c_sup6000_dag0.5_6000_{s}{fp}",
 }
 
 
@@ -28,7 +29,8 @@ def source(method, s, v, here=noasr):
     fp = "_fp" if method.endswith("+fp") else ""
     if v in moved and here == noasr:
         a = "asr" if "asr" in method else "noasr"
-        return pathlib.Path(str(moved[v]).format(a=a, s=s, fp=fp)) / "cases.csv"
+        p = pathlib.Path(str(moved[v]).format(a=a, s=s, fp=fp)) / "cases.csv"
+        return p if p.exists() else pathlib.Path(str(moved[v]).format(a=a, s=s, fp="")) / "cases.csv"
     if "asr" not in method:
         return here / f"{s}_{v}" / "cases.csv"
     return asr["+fp" if fp else ""] / f"{s}_{v}" / "cases.csv"
@@ -50,9 +52,11 @@ def stats(xs):
 
 
 def main():
-    print("# v2 ablation: the shadow reward (ASR) and the recognizer (DL), 2026-12-24 (PSAP 2026-12-25)\n")
-    print("PSAP's and TSP's pairs since 2026-12-25 (later): the longer supervised phase's, update 6 000")
-    print("and 5 000 of `runs/v2_cpu/{psap,tsp}_{asr,noasr}_heading_x49_c_sup6000` (`navigation_v2_sup6000/`);")
+    print("# v2 ablation: the shadow reward (ASR) and the recognizer (DL), 2026-12-24 (PSAP, TSP 2026-12-25)\n")
+    print("PSAP's pair since 2026-12-25 (later): the longer supervised phase's update 6 000 of")
+    print("`runs/v2_cpu/psap_{asr,noasr}_heading_x49_c_sup6000` (`navigation_v2_sup6000/`); TSP's since")
+    print("2026-12-25 (night): the same phase with DAgger's roll-in, update 6 000 of")
+    print("`runs/v2_cpu/tsp_{asr,noasr}_heading_x49_c_sup6000_dag0.5` (`navigation_v2_dagger/`);")
     print("PSL's is the 2026-12-24 pair (this folder and `navigation_v2_shipped/`, `navigation_v2_square/`).\n")
     print("Each row: the same 96 starts per view (intra, inter: 8 volumes × 12; population: 24 × 4),")
     print("without and with the part (ASR: `models/rl_policy/v2/<view>_noasr` against `<view>_asr`;")

@@ -41,6 +41,8 @@ margin_weight: 2.0
 margin: 0.8
 aggregate: 20000
 aggregate_weight: 1.0
+dagger: 0.5
+dagger_from: 2000
 volumes: 25
 extra_subjects: 49
 seed: 0
