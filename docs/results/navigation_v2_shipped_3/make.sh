@@ -21,10 +21,7 @@ done
   echo "and setting (intra and inter 8 volumes × 12 starts, population 24 subjects × 4), one command per"
   echo "view and setting:"
   echo
-  echo '```bash'
-  echo "sononav evaluate --model v2 --method rl+asr,rl+asr+dl,rl+asr+dl+lc+ml,rl+asr+dl+lc+ml+fp --views tsp --setting inter --starts 12 --out DIR"
-  echo "sononav evaluate --model v2 --method rl+asr,rl+asr+dl,rl+asr+dl+lc+ml,rl+asr+dl+lc+ml+fp --views tsp --setting population --starts 4 --out DIR"
-  echo '```'
+  cat table3_commands.md  # the evaluate commands, shared by every Table III folder
   echo
   echo "Built by \`make.sh\` beside this file with \`docs/results/table3.py\` from the cases of"
   echo "\`navigation_v2_shipped/\` and \`navigation_v2_square/\` (PSL), \`navigation_v2_sup6000/\` (PSAP) and"
